@@ -1,0 +1,215 @@
+"""Configuration: one pydantic model per component, :class:`SlamConfig` at the root.
+
+Every value has a default that works on any log; ``slam2d config`` prints them all as YAML,
+``--config FILE`` loads a (partial) YAML file over the defaults and ``--set key=value`` overrides
+single dotted fields, e.g. ``--set pf.n_particles=100``.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any, Literal
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from slam2d.errors import ConfigError
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True, validate_default=True)
+
+
+class GridConfig(_Model):
+    """Log-odds occupancy grid. Units: metres, log-odds."""
+
+    resolution: float = Field(0.05, gt=0.0, le=10.0, description="cell size in metres")
+    l_occ: float = Field(0.85, gt=0.0, description="log-odds added to a cell a beam ends in")
+    l_free: float = Field(-0.4, lt=0.0, description="log-odds added to cells a beam passes through")
+    l_min: float = Field(-5.0, lt=0.0, description="lower clamp of the log-odds")
+    l_max: float = Field(5.0, gt=0.0, description="upper clamp of the log-odds")
+    chunk_cells: int = Field(64, ge=8, le=4096, description="the grid grows in blocks of this many cells")
+
+
+class LaserConfig(_Model):
+    """Beam preprocessing applied to every scan before estimation."""
+
+    min_range: float = Field(0.05, ge=0.0, description="beams shorter than this (m) are ignored")
+    max_range: float | None = Field(
+        None, gt=0.0, description="cap on usable range in metres (None: the sensor's own maximum)"
+    )
+    free_max_range: bool = Field(
+        True, description="clear free space along max-range (no-return) beams, without an occupied end"
+    )
+    free_range_cap: float = Field(
+        15.0, gt=0.0, description="how far (m) free space is cleared along a no-return beam"
+    )
+
+
+class MotionConfig(_Model):
+    """Odometry sample motion model (Thrun et al., Probabilistic Robotics, Table 5.6).
+
+    alpha1: rotation noise from rotation, alpha2: rotation noise from translation (rad/m),
+    alpha3: translation noise from translation, alpha4: translation noise from rotation (m/rad).
+    """
+
+    alpha1: float = Field(0.05, ge=0.0)
+    alpha2: float = Field(0.01, ge=0.0)
+    alpha3: float = Field(0.05, ge=0.0)
+    alpha4: float = Field(0.01, ge=0.0)
+    min_std_xy: float = Field(0.002, ge=0.0, description="floor on the translational noise (m) per step")
+    min_std_theta: float = Field(0.001, ge=0.0, description="floor on the rotational noise (rad) per step")
+
+    @property
+    def alphas(self) -> tuple[float, float, float, float]:
+        return (self.alpha1, self.alpha2, self.alpha3, self.alpha4)
+
+
+class PFConfig(_Model):
+    """Particle-filter SLAM with map-correlation weights (seeds 001/002)."""
+
+    n_particles: int = Field(30, ge=1, le=100000)
+    resampler: Literal["stratified", "systematic", "multinomial"] = "stratified"
+    neff_threshold: float = Field(
+        0.5, gt=0.0, le=1.0, description="resample when N_eff < neff_threshold * N"
+    )
+    predict_update_ratio: int = Field(
+        1, ge=1, description="prediction steps per measurement update (seed 002's 'ratio')"
+    )
+    search_xy_cells: int = Field(3, ge=0, le=50, description="half-width of the x/y search window, cells")
+    search_yaw_deg: float = Field(3.0, ge=0.0, le=45.0, description="half-width of the yaw search, degrees")
+    search_yaw_step_deg: float = Field(0.5, gt=0.0, le=10.0, description="yaw search step, degrees")
+    refine: bool = Field(True, description="refine each particle's best window pose to sub-cell accuracy")
+    temperature: float = Field(
+        1.0, gt=0.0, description="softmax temperature on the correlation, in units of beams"
+    )
+    max_beams: int = Field(180, ge=4, description="beams used for the correlation (evenly subsampled)")
+    min_valid_beams: int = Field(
+        10, ge=1, description="scans with fewer valid beams are predicted only, not matched"
+    )
+
+    @model_validator(mode="after")
+    def _check(self) -> PFConfig:
+        if self.search_yaw_deg > 0 and self.search_yaw_step_deg > 2 * self.search_yaw_deg + 1e-12:
+            raise ValueError("search_yaw_step_deg must not exceed twice search_yaw_deg")
+        return self
+
+
+class SimConfig(_Model):
+    """Simulated world, robot and sensor for ``slam2d simulate`` and ``slam2d demo``."""
+
+    world: Literal["office", "random", "corridor"] = "office"
+    seed: int = 0
+    world_resolution: float = Field(0.05, gt=0.0, le=1.0, description="truth-grid cell size, metres")
+    density: float = Field(0.1, ge=0.0, le=0.9, description="occupied fraction for the random world")
+    steps: int = Field(1200, ge=2, description="number of scans to simulate")
+    rate_hz: float = Field(10.0, gt=0.0, description="scan (and odometry) rate")
+    speed: float = Field(0.5, gt=0.0, le=5.0, description="cruise speed, m/s")
+    turn_rate: float = Field(0.8, gt=0.0, le=10.0, description="maximum yaw rate, rad/s")
+    odom_alpha1: float = Field(0.05, ge=0.0)
+    odom_alpha2: float = Field(0.02, ge=0.0)
+    odom_alpha3: float = Field(0.05, ge=0.0)
+    odom_alpha4: float = Field(0.01, ge=0.0)
+    beams: int = Field(181, ge=1)
+    fov_deg: float = Field(180.0, gt=0.0, le=360.0)
+    max_range: float = Field(12.0, gt=0.0)
+    range_noise: float = Field(0.01, ge=0.0, description="range noise standard deviation, metres")
+
+    @property
+    def odom_alphas(self) -> tuple[float, float, float, float]:
+        return (self.odom_alpha1, self.odom_alpha2, self.odom_alpha3, self.odom_alpha4)
+
+
+class SlamConfig(_Model):
+    """Root configuration of a run."""
+
+    estimator: Literal["pf"] = "pf"
+    seed: int = Field(0, description="seed of every random draw of the run")
+    grid: GridConfig = GridConfig()
+    laser: LaserConfig = LaserConfig()
+    motion: MotionConfig = MotionConfig()
+    pf: PFConfig = PFConfig()
+    sim: SimConfig = SimConfig()
+
+
+def _first_error(exc: ValidationError) -> ConfigError:
+    err = exc.errors()[0]
+    loc = ".".join(str(p) for p in err["loc"]) or "<root>"
+    return ConfigError(loc, err["msg"])
+
+
+def _set_dotted(data: dict[str, Any], key: str, value: Any) -> None:
+    parts = key.split(".")
+    node = data
+    for p in parts[:-1]:
+        child = node.get(p)
+        if child is None:
+            child = {}
+            node[p] = child
+        if not isinstance(child, dict):
+            raise ConfigError(key, f"'{p}' is a value, not a section")
+        node = child
+    node[parts[-1]] = value
+
+
+def build_config(
+    base: dict[str, Any] | None = None, overrides: list[str] | tuple[str, ...] = ()
+) -> SlamConfig:
+    """Build a validated config from a nested dict and ``key=value`` overrides (values parsed as YAML)."""
+    data: dict[str, Any] = {} if base is None else dict(base)
+    data = yaml.safe_load(yaml.safe_dump(data)) or {}
+    for item in overrides:
+        if "=" not in item:
+            raise ConfigError(item, "overrides are written key=value, e.g. pf.n_particles=100")
+        key, raw = item.split("=", 1)
+        key = key.strip()
+        if not key:
+            raise ConfigError(item, "empty key")
+        try:
+            value = yaml.safe_load(raw)
+        except yaml.YAMLError:
+            value = raw
+        _set_dotted(data, key, value)
+    try:
+        cfg = SlamConfig.model_validate(data)
+    except ValidationError as exc:
+        raise _first_error(exc) from None
+    _check_finite(cfg.model_dump(), "")
+    return cfg
+
+
+def _check_finite(node: Any, prefix: str) -> None:
+    if isinstance(node, dict):
+        for k, v in node.items():
+            _check_finite(v, f"{prefix}.{k}" if prefix else k)
+    elif isinstance(node, float) and not math.isfinite(node):
+        raise ConfigError(prefix, "must be a finite number")
+
+
+def load_config(path: str | Path | None, overrides: list[str] | tuple[str, ...] = ()) -> SlamConfig:
+    """Load a YAML config file (may be partial) and apply overrides."""
+    base: dict[str, Any] = {}
+    if path is not None:
+        p = Path(path)
+        try:
+            text = p.read_text()
+        except OSError as exc:
+            raise ConfigError(str(p), f"cannot read config file: {exc.strerror}") from None
+        try:
+            loaded = yaml.safe_load(text)
+        except yaml.YAMLError as exc:
+            mark = getattr(exc, "problem_mark", None)
+            where = f" at line {mark.line + 1}" if mark is not None else ""
+            raise ConfigError(str(p), f"not valid YAML{where}") from None
+        if loaded is None:
+            loaded = {}
+        if not isinstance(loaded, dict):
+            raise ConfigError(str(p), "the top level must be a mapping of sections")
+        base = loaded
+    return build_config(base, overrides)
+
+
+def dump_config(cfg: SlamConfig) -> str:
+    """The full resolved configuration as YAML."""
+    return yaml.safe_dump(cfg.model_dump(mode="json"), sort_keys=False)

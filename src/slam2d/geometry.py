@@ -1,0 +1,131 @@
+"""SE(2) algebra on ``(x, y, theta)`` arrays.
+
+Every function accepts a single pose of shape ``(3,)`` or a stack of poses ``(K, 3)`` and
+broadcasts like numpy. Units: metres and radians. ``T_a_b`` maps b-coordinates into frame a;
+``compose(T_a_b, T_b_c) = T_a_c``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+FloatArray = NDArray[np.float64]
+
+
+def wrap_angle(theta: ArrayLike) -> FloatArray:
+    """Wrap angles (radians) to [-pi, pi)."""
+    t = np.asarray(theta, dtype=np.float64)
+    return (t + np.pi) % (2.0 * np.pi) - np.pi
+
+
+def _as_poses(p: ArrayLike) -> FloatArray:
+    a = np.asarray(p, dtype=np.float64)
+    if a.shape[-1] != 3:
+        raise ValueError(f"poses must have a last dimension of 3, got shape {a.shape}")
+    return a
+
+
+def compose(a: ArrayLike, b: ArrayLike) -> FloatArray:
+    """Return ``a ⊕ b``: the pose b (expressed in a's frame) expressed in a's parent frame."""
+    a = _as_poses(a)
+    b = _as_poses(b)
+    c = np.cos(a[..., 2])
+    s = np.sin(a[..., 2])
+    x = a[..., 0] + c * b[..., 0] - s * b[..., 1]
+    y = a[..., 1] + s * b[..., 0] + c * b[..., 1]
+    th = wrap_angle(a[..., 2] + b[..., 2])
+    return np.stack(np.broadcast_arrays(x, y, th), axis=-1)
+
+
+def inverse(a: ArrayLike) -> FloatArray:
+    """Return ``a⁻¹`` so that ``compose(a, inverse(a))`` is the identity."""
+    a = _as_poses(a)
+    c = np.cos(a[..., 2])
+    s = np.sin(a[..., 2])
+    x = -c * a[..., 0] - s * a[..., 1]
+    y = s * a[..., 0] - c * a[..., 1]
+    return np.stack([x, y, wrap_angle(-a[..., 2])], axis=-1)
+
+
+def between(a: ArrayLike, b: ArrayLike) -> FloatArray:
+    """Return ``a⁻¹ ⊕ b``: pose b expressed in the frame of pose a."""
+    a = _as_poses(a)
+    b = _as_poses(b)
+    c = np.cos(a[..., 2])
+    s = np.sin(a[..., 2])
+    dx = b[..., 0] - a[..., 0]
+    dy = b[..., 1] - a[..., 1]
+    x = c * dx + s * dy
+    y = -s * dx + c * dy
+    th = wrap_angle(b[..., 2] - a[..., 2])
+    return np.stack(np.broadcast_arrays(x, y, th), axis=-1)
+
+
+def transform_points(pose: ArrayLike, points: ArrayLike) -> FloatArray:
+    """Map ``(N, 2)`` points from the frame of ``pose`` (3,) into its parent frame."""
+    p = _as_poses(pose)
+    pts = np.asarray(points, dtype=np.float64)
+    c = np.cos(p[..., 2])
+    s = np.sin(p[..., 2])
+    x = p[..., 0, None] + c[..., None] * pts[..., 0] - s[..., None] * pts[..., 1]
+    y = p[..., 1, None] + s[..., None] * pts[..., 0] + c[..., None] * pts[..., 1]
+    return np.stack([x, y], axis=-1)
+
+
+def log_map(a: ArrayLike) -> FloatArray:
+    """SE(2) logarithm: pose -> twist ``(vx, vy, omega)`` with ``exp_map(log_map(a)) == a``."""
+    a = _as_poses(a)
+    th = wrap_angle(a[..., 2])
+    half = 0.5 * th
+    small = np.abs(th) < 1e-9
+    safe = np.where(small, 1.0, th)
+    # V^-1 for SE(2): [[A, B], [-B, A]] with A = (th/2) cot(th/2), B = th/2
+    a_coef = np.where(small, 1.0 - th**2 / 12.0, half * np.sin(safe) / np.where(small, 1.0, 1.0 - np.cos(safe)))
+    b_coef = half
+    vx = a_coef * a[..., 0] + b_coef * a[..., 1]
+    vy = -b_coef * a[..., 0] + a_coef * a[..., 1]
+    return np.stack([vx, vy, th], axis=-1)
+
+
+def exp_map(v: ArrayLike) -> FloatArray:
+    """SE(2) exponential: twist ``(vx, vy, omega)`` -> pose."""
+    v = _as_poses(v)
+    th = v[..., 2]
+    small = np.abs(th) < 1e-9
+    safe = np.where(small, 1.0, th)
+    s_coef = np.where(small, 1.0 - th**2 / 6.0, np.sin(safe) / safe)
+    c_coef = np.where(small, th / 2.0, (1.0 - np.cos(safe)) / safe)
+    x = s_coef * v[..., 0] - c_coef * v[..., 1]
+    y = c_coef * v[..., 0] + s_coef * v[..., 1]
+    return np.stack([x, y, wrap_angle(th)], axis=-1)
+
+
+def interpolate(a: ArrayLike, b: ArrayLike, alpha: ArrayLike) -> FloatArray:
+    """Geodesic interpolation in SE(2): ``a ⊕ exp(alpha · log(a⁻¹ ⊕ b))``; alpha in [0, 1]."""
+    a = _as_poses(a)
+    d = log_map(between(a, b))
+    al = np.asarray(alpha, dtype=np.float64)[..., None]
+    return compose(a, exp_map(d * al))
+
+
+def to_matrix(pose: ArrayLike) -> FloatArray:
+    """Homogeneous 3x3 matrix (or (K, 3, 3)) of a pose."""
+    p = _as_poses(pose)
+    c = np.cos(p[..., 2])
+    s = np.sin(p[..., 2])
+    m = np.zeros((*p.shape[:-1], 3, 3))
+    m[..., 0, 0] = c
+    m[..., 0, 1] = -s
+    m[..., 1, 0] = s
+    m[..., 1, 1] = c
+    m[..., 0, 2] = p[..., 0]
+    m[..., 1, 2] = p[..., 1]
+    m[..., 2, 2] = 1.0
+    return m
+
+
+def from_matrix(m: ArrayLike) -> FloatArray:
+    """Pose(s) from homogeneous 3x3 matrices."""
+    mm = np.asarray(m, dtype=np.float64)
+    return np.stack([mm[..., 0, 2], mm[..., 1, 2], np.arctan2(mm[..., 1, 0], mm[..., 0, 0])], axis=-1)

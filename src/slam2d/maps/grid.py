@@ -1,0 +1,98 @@
+"""Grid geometry: cell size, origin and shape, world <-> cell conversion, growth.
+
+Convention: a grid array is indexed ``array[iy, ix]``; cell ``(ix, iy)`` covers
+``[origin_x + ix*res, origin_x + (ix+1)*res) x [origin_y + iy*res, origin_y + (iy+1)*res)`` in
+world metres, so row 0 is the lowest y (image writers flip it so that +y points up).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+
+@dataclass(frozen=True)
+class GridSpec:
+    """Geometry of a 2D grid.
+
+    Attributes:
+        resolution: cell size in metres.
+        origin_x, origin_y: world coordinates (m) of the lower-left corner of cell (0, 0).
+        width, height: number of cells along x (columns) and y (rows).
+    """
+
+    resolution: float
+    origin_x: float
+    origin_y: float
+    width: int
+    height: int
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """Array shape ``(height, width)``."""
+        return (self.height, self.width)
+
+    @property
+    def extent(self) -> tuple[float, float, float, float]:
+        """``(xmin, xmax, ymin, ymax)`` in metres."""
+        return (
+            self.origin_x,
+            self.origin_x + self.width * self.resolution,
+            self.origin_y,
+            self.origin_y + self.height * self.resolution,
+        )
+
+    def world_to_cell(self, points: ArrayLike) -> IntArray:
+        """``(N, 2)`` world points (m) -> ``(N, 2)`` integer cells ``(ix, iy)`` (may be outside)."""
+        p = np.asarray(points, dtype=np.float64)
+        ix = np.floor((p[..., 0] - self.origin_x) / self.resolution).astype(np.int64)
+        iy = np.floor((p[..., 1] - self.origin_y) / self.resolution).astype(np.int64)
+        return np.stack([ix, iy], axis=-1)
+
+    def cell_to_world(self, cells: ArrayLike) -> FloatArray:
+        """``(N, 2)`` cells ``(ix, iy)`` -> ``(N, 2)`` world coordinates of the cell centres (m)."""
+        c = np.asarray(cells, dtype=np.float64)
+        x = self.origin_x + (c[..., 0] + 0.5) * self.resolution
+        y = self.origin_y + (c[..., 1] + 0.5) * self.resolution
+        return np.stack([x, y], axis=-1)
+
+    def contains(self, cells: ArrayLike) -> NDArray[np.bool_]:
+        """Mask of the ``(N, 2)`` cells that lie inside the grid."""
+        c = np.asarray(cells)
+        return (c[..., 0] >= 0) & (c[..., 0] < self.width) & (c[..., 1] >= 0) & (c[..., 1] < self.height)
+
+    def covering(self, xmin: float, xmax: float, ymin: float, ymax: float, chunk: int = 1) -> GridSpec:
+        """The smallest grid on the same lattice that covers this one and the given box.
+
+        The lattice (resolution and cell boundaries) is kept, so existing cells map onto whole
+        cells of the new grid; the size grows in multiples of ``chunk`` cells on each side.
+        """
+        r = self.resolution
+        x0, x1, y0, y1 = self.extent
+        need_left = max(0, int(np.ceil((x0 - xmin) / r)))
+        need_right = max(0, int(np.ceil((xmax - x1) / r)))
+        need_down = max(0, int(np.ceil((y0 - ymin) / r)))
+        need_up = max(0, int(np.ceil((ymax - y1) / r)))
+
+        def up(n: int) -> int:
+            return 0 if n == 0 else int(np.ceil(n / chunk)) * chunk
+
+        left, right, down, top = up(need_left), up(need_right), up(need_down), up(need_up)
+        return GridSpec(
+            resolution=r,
+            origin_x=self.origin_x - left * r,
+            origin_y=self.origin_y - down * r,
+            width=self.width + left + right,
+            height=self.height + down + top,
+        )
+
+    def offset_in(self, other: GridSpec) -> tuple[int, int]:
+        """Cell offset ``(dx, dy)`` of this grid's cell (0, 0) inside ``other`` (same lattice)."""
+        dx = int(round((self.origin_x - other.origin_x) / self.resolution))
+        dy = int(round((self.origin_y - other.origin_y) / self.resolution))
+        return dx, dy
