@@ -30,6 +30,12 @@ class GridConfig(_Model):
     l_min: float = Field(-5.0, lt=0.0, description="lower clamp of the log-odds")
     l_max: float = Field(5.0, gt=0.0, description="upper clamp of the log-odds")
     chunk_cells: int = Field(64, ge=8, le=4096, description="the grid grows in blocks of this many cells")
+    score_radius_cells: int = Field(
+        2, ge=0, le=8, description="reach of the smoothed evidence used for scan scoring, in cells"
+    )
+    score_sigma_cells: float = Field(
+        1.0, gt=0.0, description="width of the smoothing of the scan-scoring evidence, in cells"
+    )
 
 
 class LaserConfig(_Model):
@@ -54,10 +60,10 @@ class MotionConfig(_Model):
     alpha3: translation noise from translation, alpha4: translation noise from rotation (m/rad).
     """
 
-    alpha1: float = Field(0.05, ge=0.0)
-    alpha2: float = Field(0.01, ge=0.0)
-    alpha3: float = Field(0.05, ge=0.0)
-    alpha4: float = Field(0.01, ge=0.0)
+    alpha1: float = Field(0.2, ge=0.0)
+    alpha2: float = Field(0.005, ge=0.0)
+    alpha3: float = Field(0.01, ge=0.0)
+    alpha4: float = Field(0.005, ge=0.0)
     min_std_xy: float = Field(0.002, ge=0.0, description="floor on the translational noise (m) per step")
     min_std_theta: float = Field(0.001, ge=0.0, description="floor on the rotational noise (rad) per step")
 
@@ -71,18 +77,40 @@ class PFConfig(_Model):
 
     n_particles: int = Field(30, ge=1, le=100000)
     resampler: Literal["stratified", "systematic", "multinomial"] = "stratified"
-    neff_threshold: float = Field(
-        0.5, gt=0.0, le=1.0, description="resample when N_eff < neff_threshold * N"
-    )
+    neff_threshold: float = Field(0.5, gt=0.0, le=1.0, description="resample when N_eff < neff_threshold * N")
     predict_update_ratio: int = Field(
         1, ge=1, description="prediction steps per measurement update (seed 002's 'ratio')"
     )
     search_xy_cells: int = Field(3, ge=0, le=50, description="half-width of the x/y search window, cells")
     search_yaw_deg: float = Field(3.0, ge=0.0, le=45.0, description="half-width of the yaw search, degrees")
     search_yaw_step_deg: float = Field(0.5, gt=0.0, le=10.0, description="yaw search step, degrees")
+    prior_xy: float = Field(
+        0.03,
+        gt=0.0,
+        description="floor (m) of the std of the prior on a particle's search displacement; "
+        "the motion model's spread for the step is added in quadrature",
+    )
+    prior_yaw_deg: float = Field(
+        1.0, gt=0.0, description="floor (deg) of the std of the prior on a particle's search rotation"
+    )
     refine: bool = Field(True, description="refine each particle's best window pose to sub-cell accuracy")
     temperature: float = Field(
-        1.0, gt=0.0, description="softmax temperature on the correlation, in units of beams"
+        10.0, gt=0.0, description="softmax temperature on the correlation, in units of beams"
+    )
+    recovery_ratio: float = Field(
+        0.6,
+        ge=0.0,
+        le=1.0,
+        description="a best correlation below this fraction of the recent ones triggers a wide search",
+    )
+    recovery_xy: float = Field(0.5, ge=0.0, description="half-width (m) of the wide recovery search")
+    recovery_yaw_deg: float = Field(30.0, ge=0.0, le=180.0, description="half-width of its yaw search, deg")
+    accept_ratio: float = Field(
+        0.5,
+        ge=0.0,
+        le=1.0,
+        description="scans whose best correlation stays below this fraction of the recent ones "
+        "are not written into the map",
     )
     max_beams: int = Field(180, ge=4, description="beams used for the correlation (evenly subsampled)")
     min_valid_beams: int = Field(
@@ -111,6 +139,11 @@ class SimConfig(_Model):
     odom_alpha2: float = Field(0.02, ge=0.0)
     odom_alpha3: float = Field(0.05, ge=0.0)
     odom_alpha4: float = Field(0.01, ge=0.0)
+    odom_trans_bias: float = Field(
+        0.0, ge=-0.5, le=0.5, description="systematic odometry scale error (0.01: reports 1% too far)"
+    )
+    odom_rot_bias: float = Field(0.0, ge=-1.0, le=1.0, description="systematic yaw drift, rad per metre")
+    laser_offset_x: float = Field(0.0, ge=-2.0, le=2.0, description="laser mount ahead of the base, metres")
     beams: int = Field(181, ge=1)
     fov_deg: float = Field(180.0, gt=0.0, le=360.0)
     max_range: float = Field(12.0, gt=0.0)

@@ -81,7 +81,9 @@ def log_map(a: ArrayLike) -> FloatArray:
     small = np.abs(th) < 1e-9
     safe = np.where(small, 1.0, th)
     # V^-1 for SE(2): [[A, B], [-B, A]] with A = (th/2) cot(th/2), B = th/2
-    a_coef = np.where(small, 1.0 - th**2 / 12.0, half * np.sin(safe) / np.where(small, 1.0, 1.0 - np.cos(safe)))
+    a_coef = np.where(
+        small, 1.0 - th**2 / 12.0, half * np.sin(safe) / np.where(small, 1.0, 1.0 - np.cos(safe))
+    )
     b_coef = half
     vx = a_coef * a[..., 0] + b_coef * a[..., 1]
     vy = -b_coef * a[..., 0] + a_coef * a[..., 1]

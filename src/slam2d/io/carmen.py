@@ -1,0 +1,414 @@
+"""CARMEN log reader and writer (plain text or gzip).
+
+Supported messages: ``FLASER``/``RLASER`` (old format), ``RAWLASER1``-``4``, ``ROBOTLASER1``,
+``ODOM`` and ``PARAM``; ``#`` comments and blank lines are skipped, other message types are
+counted in :attr:`Log.unknown`. Stamps are the ``ipc_timestamp`` field in seconds. Ranges are in
+metres in the laser frame; poses ``(x, y, theta)`` in metres/radians, odometry ``T_odom_robot``.
+
+CARMEN has no minimum-range field: every scan read here gets ``range_min = RANGE_MIN`` (0.01 m).
+``FLASER``/``RLASER`` beams are spread evenly over 180° (``-pi/2 .. +pi/2``) with range_max 80 m
+unless ``PARAM`` lines say otherwise; a range ``>= range_max`` is a no-return.
+"""
+
+from __future__ import annotations
+
+import gzip
+import os
+import zlib
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from slam2d import geometry
+from slam2d.errors import InputError
+from slam2d.io import sync
+from slam2d.io.atomic import atomic_write_bytes
+from slam2d.types import FloatArray, Frame, LaserScan, Log, OdometryTrack
+
+RANGE_MIN = 0.01
+DEFAULT_RANGE_MAX = 80.0
+GZIP_MAGIC = b"\x1f\x8b"
+LASER_MESSAGES = ("FLASER", "RLASER", "ROBOTLASER1", "RAWLASER1", "RAWLASER2", "RAWLASER3", "RAWLASER4")
+KNOWN_MESSAGES = (*LASER_MESSAGES, "ODOM", "PARAM")
+_PREFERENCE = {
+    "front": ("FLASER", "ROBOTLASER1", "RAWLASER1"),
+    "rear": ("RLASER", "RAWLASER2"),
+}
+_RANGE_MAX_PARAMS = {
+    "front": ("laser_front_laser_max_range", "laser_front_laser_max", "robot_front_laser_max"),
+    "rear": ("laser_rear_laser_max_range", "laser_rear_laser_max", "robot_rear_laser_max"),
+}
+
+
+def parse_numbers(path: object, line: int, tokens: Sequence[str], names: Sequence[str] | str) -> FloatArray:
+    """Parse ``tokens`` as float64; on failure raise :class:`InputError` naming the bad field.
+
+    ``names`` gives one field name per token, or a single name used as ``name[i]``.
+    NaN/inf spellings are accepted (they are numbers, masked later).
+    """
+    try:
+        return np.array(tokens, dtype=np.float64)
+    except ValueError:
+        for i, tok in enumerate(tokens):
+            try:
+                float(tok)
+            except ValueError:
+                name = names[i] if not isinstance(names, str) else f"{names}[{i}]"
+                raise InputError(path, f"non-numeric field {name}: {tok!r}", line=line) from None
+        raise
+
+
+def _parse_int(path: object, line: int, tok: str, name: str) -> int:
+    try:
+        value = int(tok)
+    except ValueError:
+        raise InputError(path, f"non-numeric field {name}: {tok!r}", line=line) from None
+    if value < 0:
+        raise InputError(path, f"negative {name}: {value}", line=line)
+    return value
+
+
+def read_text(path: str | os.PathLike[str]) -> str:
+    """File contents as text, transparently gunzipped when it starts with the gzip magic bytes."""
+    p = Path(path)
+    try:
+        data = p.read_bytes()
+    except FileNotFoundError:
+        raise InputError(p, "file not found") from None
+    except OSError as err:
+        raise InputError(p, f"cannot read file: {err.strerror or err}") from None
+    if data[:2] == GZIP_MAGIC:
+        try:
+            data = gzip.decompress(data)
+        except (OSError, EOFError, zlib.error) as err:
+            raise InputError(p, f"corrupt or truncated gzip: {err}") from None
+    return data.decode("utf-8", errors="replace")
+
+
+@dataclass
+class _Record:
+    """One parsed laser line."""
+
+    line: int
+    stamp: float
+    ranges: FloatArray
+    angles: FloatArray
+    range_max: float
+    mount: FloatArray | None
+    odom: FloatArray | None
+    intensities: FloatArray | None
+
+
+def _check_len(path: object, line: int, name: str, tokens: list[str], need: int) -> None:
+    if len(tokens) < need:
+        raise InputError(path, f"truncated {name} line: expected {need} fields, got {len(tokens)}", line=line)
+    if len(tokens) > need:
+        raise InputError(
+            path,
+            f"beam count mismatch in {name}: counts imply {need} fields, line has {len(tokens)}",
+            line=line,
+        )
+
+
+def _parse_flaser(path: object, line: int, tokens: list[str], range_max: float) -> _Record:
+    """``FLASER n r1..rn x y theta odom_x odom_y odom_theta ipc_timestamp hostname logger_timestamp``."""
+    name = tokens[0]
+    if len(tokens) < 2:
+        raise InputError(path, f"truncated {name} line: missing num_readings", line=line)
+    n = _parse_int(path, line, tokens[1], "num_readings")
+    _check_len(path, line, name, tokens, n + 11)
+    ranges = parse_numbers(path, line, tokens[2 : 2 + n], "range")
+    tail_names = ("x", "y", "theta", "odom_x", "odom_y", "odom_theta", "ipc_timestamp")
+    tail = parse_numbers(path, line, tokens[2 + n : 2 + n + 7], tail_names)
+    angles = np.linspace(-np.pi / 2, np.pi / 2, n) if n > 1 else np.zeros(n)
+    return _Record(line, float(tail[6]), ranges, angles, range_max, None, tail[3:6].copy(), None)
+
+
+def _parse_raw_common(path: object, line: int, tokens: list[str]) -> tuple[_Record, int]:
+    """Shared head of RAWLASERn/ROBOTLASER1; returns the record and the index after remissions."""
+    name = tokens[0]
+    if len(tokens) < 9:
+        raise InputError(
+            path, f"truncated {name} line: expected at least 9 fields, got {len(tokens)}", line=line
+        )
+    head_names = (
+        "laser_type",
+        "start_angle",
+        "field_of_view",
+        "angular_resolution",
+        "maximum_range",
+        "accuracy",
+        "remission_mode",
+    )
+    head = parse_numbers(path, line, tokens[1:8], head_names)
+    n = _parse_int(path, line, tokens[8], "num_readings")
+    if len(tokens) < 10 + n:
+        raise InputError(
+            path, f"truncated {name} line: expected more than {9 + n} fields, got {len(tokens)}", line=line
+        )
+    ranges = parse_numbers(path, line, tokens[9 : 9 + n], "range")
+    m = _parse_int(path, line, tokens[9 + n], "num_remissions")
+    start, fov, res = float(head[1]), float(head[2]), float(head[3])
+    if n > 1:
+        steps = fov / res if res > 0 else -1.0
+        if not (res > 0 and abs(steps - round(steps)) < 1e-3 and n - 1 <= round(steps) <= n):
+            raise InputError(
+                path,
+                f"beam count mismatch in {name}: num_readings {n} does not fit field_of_view {fov!r} / "
+                f"angular_resolution {res!r}",
+                line=line,
+            )
+    if m not in (0, n):
+        raise InputError(
+            path, f"beam count mismatch in {name}: num_remissions {m} != num_readings {n}", line=line
+        )
+    if len(tokens) < 10 + n + m:
+        raise InputError(
+            path,
+            f"truncated {name} line: expected more than {9 + n + m} fields, got {len(tokens)}",
+            line=line,
+        )
+    rem = parse_numbers(path, line, tokens[10 + n : 10 + n + m], "remission") if m else None
+    angles = start + np.arange(n, dtype=np.float64) * res
+    rec = _Record(line, 0.0, ranges, angles, float(head[4]), None, None, rem)
+    return rec, 10 + n + m
+
+
+def _parse_rawlaser(path: object, line: int, tokens: list[str]) -> _Record:
+    rec, k = _parse_raw_common(path, line, tokens)
+    _check_len(path, line, tokens[0], tokens, k + 3)
+    rec.stamp = float(parse_numbers(path, line, tokens[k : k + 1], ("ipc_timestamp",))[0])
+    return rec
+
+
+def _parse_robotlaser(path: object, line: int, tokens: list[str]) -> _Record:
+    rec, k = _parse_raw_common(path, line, tokens)
+    _check_len(path, line, tokens[0], tokens, k + 14)
+    names = (
+        "laser_pose_x",
+        "laser_pose_y",
+        "laser_pose_theta",
+        "robot_pose_x",
+        "robot_pose_y",
+        "robot_pose_theta",
+        "laser_tv",
+        "laser_rv",
+        "forward_safety_dist",
+        "side_safty_dist",
+        "turn_axis",
+        "ipc_timestamp",
+    )
+    vals = parse_numbers(path, line, tokens[k : k + 12], names)
+    rec.odom = vals[3:6].copy()
+    rec.mount = geometry.between(vals[3:6], vals[0:3])
+    rec.stamp = float(vals[11])
+    return rec
+
+
+def _parse_odom(path: object, line: int, tokens: list[str]) -> tuple[float, FloatArray]:
+    """``ODOM x y theta tv rv accel ipc_timestamp hostname logger_timestamp`` -> (stamp, pose)."""
+    if len(tokens) < 10:
+        raise InputError(path, f"truncated ODOM line: expected 10 fields, got {len(tokens)}", line=line)
+    if len(tokens) > 10:
+        raise InputError(path, f"ODOM line has {len(tokens)} fields, expected 10", line=line)
+    vals = parse_numbers(path, line, tokens[1:8], ("x", "y", "theta", "tv", "rv", "accel", "ipc_timestamp"))
+    return float(vals[6]), vals[0:3].copy()
+
+
+def _param_float(path: object, params: dict[str, tuple[int, str]], name: str) -> float | None:
+    if name not in params:
+        return None
+    line, value = params[name]
+    return float(parse_numbers(path, line, [value], (name,))[0])
+
+
+def read_carmen(path: str | os.PathLike[str], laser: str = "front") -> Log:
+    """Read a CARMEN log (plain or gzip) into a :class:`Log`.
+
+    ``laser`` is ``"front"`` (first present of FLASER, ROBOTLASER1, RAWLASER1), ``"rear"`` (RLASER,
+    RAWLASER2) or an explicit message name. Odometry comes from ODOM lines (interpolated at the
+    scan stamps) or else from the pose embedded in FLASER/RLASER (``odom_*``) or ROBOTLASER1
+    (``robot_pose``) lines. Laser lines out of time order are re-sorted (noted in the log).
+    """
+    spath = str(path)
+    text = read_text(path)
+    groups: dict[str, list[tuple[int, list[str]]]] = {}
+    unknown: dict[str, int] = {}
+    params: dict[str, tuple[int, str]] = {}
+    any_content = False
+    for lineno, raw in enumerate(text.splitlines(), start=1):
+        s = raw.strip()
+        if not s or s.startswith("#"):
+            continue
+        any_content = True
+        tokens = s.split()
+        name = tokens[0]
+        if name == "PARAM":
+            if len(tokens) < 3:
+                raise InputError(
+                    spath, f"truncated PARAM line: expected 6 fields, got {len(tokens)}", line=lineno
+                )
+            params[tokens[1]] = (lineno, tokens[2])
+        elif name in KNOWN_MESSAGES:
+            groups.setdefault(name, []).append((lineno, tokens))
+        else:
+            unknown[name] = unknown.get(name, 0) + 1
+    if not any_content:
+        raise InputError(spath, "empty file: no CARMEN messages")
+    chosen = _choose_laser(spath, groups, laser)
+    notes: list[str] = []
+    for other in LASER_MESSAGES:
+        if other != chosen and other in groups:
+            notes.append(f"ignored {len(groups[other])} {other} messages (reading {chosen})")
+
+    side = "rear" if chosen in ("RLASER", "RAWLASER2") else "front"
+    offset = _param_float(spath, params, f"robot_{side}laser_offset")
+    range_max = DEFAULT_RANGE_MAX
+    for pname in _RANGE_MAX_PARAMS[side]:
+        v = _param_float(spath, params, pname)
+        if v is not None:
+            range_max = v
+            break
+    if chosen in ("FLASER", "RLASER"):
+        recs = [_parse_flaser(spath, ln, tk, range_max) for ln, tk in groups[chosen]]
+        mount = np.array([offset or 0.0, 0.0, np.pi if chosen == "RLASER" else 0.0])
+        for r in recs:
+            r.mount = mount
+    elif chosen == "ROBOTLASER1":
+        recs = [_parse_robotlaser(spath, ln, tk) for ln, tk in groups[chosen]]
+    else:
+        recs = [_parse_rawlaser(spath, ln, tk) for ln, tk in groups[chosen]]
+        mount = np.array([offset or 0.0, 0.0, np.pi if side == "rear" else 0.0])
+        for r in recs:
+            r.mount = mount
+
+    order, note = sync.check_monotonic([r.stamp for r in recs], spath, f"{chosen} lines")
+    if note:
+        notes.append(note)
+    recs = [recs[i] for i in order]
+    stamps = np.array([r.stamp for r in recs])
+
+    track: OdometryTrack
+    if "ODOM" in groups:
+        od = [_parse_odom(spath, ln, tk) for ln, tk in groups["ODOM"]]
+        track = sync.make_track([o[0] for o in od], np.array([o[1] for o in od]), spath, notes)
+        poses = sync.poses_at(track, stamps, notes)
+    elif recs[0].odom is not None:
+        raw = np.array([r.odom for r in recs]).reshape(-1, 3)
+        t_new, p_new = sync.drop_held_samples(stamps, raw, spath, notes)
+        track = sync.make_track(t_new, p_new, spath, notes)
+        poses = sync.poses_at(track, stamps, notes)
+    else:
+        raise InputError(spath, f"no odometry: no ODOM messages and {chosen} lines carry no odometry pose")
+
+    frames = []
+    for i, r in enumerate(recs):
+        scan = LaserScan(
+            stamp=r.stamp,
+            ranges=r.ranges,
+            angles=r.angles,
+            range_min=RANGE_MIN,
+            range_max=r.range_max,
+            T_robot_laser=r.mount if r.mount is not None else np.zeros(3),
+            intensities=r.intensities,
+        )
+        frames.append(Frame(index=i, scan=scan, odom=poses[i]))
+    return Log(path=spath, frames=frames, odometry=track, unknown=unknown, notes=notes)
+
+
+def _choose_laser(path: str, groups: dict[str, list[tuple[int, list[str]]]], laser: str) -> str:
+    present = [m for m in LASER_MESSAGES if m in groups]
+    if not present:
+        raise InputError(path, "no laser messages (FLASER/RLASER/RAWLASER1-4/ROBOTLASER1) in file")
+    if laser.upper() in LASER_MESSAGES:
+        wanted: tuple[str, ...] = (laser.upper(),)
+    elif laser in _PREFERENCE:
+        wanted = _PREFERENCE[laser]
+    else:
+        raise InputError(path, f"unknown laser {laser!r}: use 'front', 'rear' or a message name")
+    for m in wanted:
+        if m in groups:
+            return m
+    raise InputError(
+        path, f"no {'/'.join(wanted)} messages for laser {laser!r}; present: {', '.join(present)}"
+    )
+
+
+def _fmt(values: FloatArray) -> str:
+    return " ".join(repr(v) for v in np.asarray(values, dtype=np.float64).tolist())
+
+
+def write_carmen(
+    path: str | os.PathLike[str],
+    frames: Sequence[Frame],
+    odometry: OdometryTrack | None = None,
+    header: Sequence[str] = (),
+) -> None:
+    """Write frames as a CARMEN log of ROBOTLASER1 lines (gzip if ``path`` ends in ``.gz``).
+
+    Floats are written with ``repr`` so ranges, stamps and odometry read back bit-for-bit;
+    angles are stored as ``start_angle`` + ``angular_resolution`` and read back as
+    ``start + i * res`` (equal to the originals within 1e-12 rad), so each scan's angles must
+    be evenly spaced (else ``ValueError``). ``robot_pose`` is ``frame.odom``; ``laser_pose`` is
+    ``compose(odom, T_robot_laser)``. A ``PARAM robot_frontlaser_offset`` line is written when all
+    scans share one pure-x mounting offset. ``range_min`` and ``time_offsets`` are not stored.
+    The file is written atomically (temporary file in the same directory, then ``os.replace``).
+    """
+    p = Path(path)
+    lines = [f"# {h}" for h in header]
+    mounts = np.array([f.scan.T_robot_laser for f in frames]).reshape(-1, 3)
+    if len(frames) and np.all(mounts == mounts[0]) and mounts[0, 1] == 0.0 and mounts[0, 2] == 0.0:
+        st = repr(float(frames[0].stamp))
+        lines.append(f"PARAM robot_frontlaser_offset {float(mounts[0, 0])!r} {st} slam2d {st}")
+    timed: list[tuple[float, int, str]] = []
+    if odometry is not None:
+        for k in range(len(odometry)):
+            st = repr(float(odometry.stamps[k]))
+            timed.append(
+                (float(odometry.stamps[k]), 0, f"ODOM {_fmt(odometry.poses[k])} 0.0 0.0 0.0 {st} slam2d {st}")
+            )
+    for f in frames:
+        timed.append((f.stamp, 1, _robotlaser_line(f)))
+    timed.sort(key=lambda x: (x[0], x[1]))
+    lines.extend(t[2] for t in timed)
+    data = ("\n".join(lines) + "\n").encode("utf-8")
+    if p.suffix == ".gz":
+        data = gzip.compress(data, mtime=0)
+    atomic_write_bytes(p, data)
+
+
+def _robotlaser_line(f: Frame) -> str:
+    s = f.scan
+    n = len(s)
+    a = np.asarray(s.angles, dtype=np.float64)
+    start = float(a[0]) if n else 0.0
+    fov = float(a[-1] - a[0]) if n > 1 else 0.0
+    res = fov / (n - 1) if n > 1 else 0.0
+    if n > 1:
+        rebuilt = start + np.arange(n) * res
+        if res <= 0 or np.max(np.abs(rebuilt - a)) > 1e-12:
+            raise ValueError(f"frame {f.index}: scan angles are not evenly spaced; cannot write CARMEN")
+    rem = s.intensities if s.intensities is not None and len(s.intensities) == n else None
+    rem_part = f"{n} {_fmt(rem)}" if rem is not None else "0"
+    laser_pose = geometry.compose(f.odom, s.T_robot_laser)
+    st = repr(float(s.stamp))
+    parts = [
+        "ROBOTLASER1 0",
+        repr(start),
+        repr(fov),
+        repr(res),
+        repr(float(s.range_max)),
+        "0.0 0",
+        str(n),
+        _fmt(s.ranges),
+        rem_part,
+        _fmt(laser_pose),
+        _fmt(f.odom),
+        "0.0 0.0 0.0 0.0 0.0",
+        st,
+        "slam2d",
+        st,
+    ]
+    return " ".join(p for p in parts if p != "")

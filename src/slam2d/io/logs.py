@@ -1,0 +1,103 @@
+"""Format dispatch for sensor logs and whole-log validation.
+
+``read_log`` picks a reader by extension or content: ROS bags (``.bag``, ``.db3``, ``.mcap`` or a
+folder with ``metadata.yaml``), CARMEN logs (``.clf``, ``.log``, ``.gz`` or text starting with
+``#``/a CARMEN message name) and rover ``.dat`` logs; every log is checked by :func:`validate_log`.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+from slam2d.errors import InputError
+from slam2d.io.carmen import GZIP_MAGIC, KNOWN_MESSAGES, read_carmen
+from slam2d.io.rosbag import read_rosbag
+from slam2d.io.rover import N_BEAMS, N_HEADER, read_rover
+from slam2d.types import Log
+
+_BAG_SUFFIXES = {".bag", ".db3", ".mcap"}
+_CARMEN_SUFFIXES = {".clf", ".log", ".gz"}
+_BAG_MAGIC = (b"#ROSBAG", b"\x89MCAP", b"SQLite format 3\x00")
+
+
+def detect_format(path: str | os.PathLike[str]) -> str:
+    """Return ``"rosbag"``, ``"carmen"`` or ``"rover"`` for ``path``; raise :class:`InputError` otherwise."""
+    p = Path(path)
+    if not p.exists():
+        raise InputError(p, "file not found")
+    if p.is_dir():
+        if (p / "metadata.yaml").exists():
+            return "rosbag"
+        raise InputError(p, "unknown log format: directory without metadata.yaml")
+    suffix = p.suffix.lower()
+    if suffix in _BAG_SUFFIXES:
+        return "rosbag"
+    if suffix in _CARMEN_SUFFIXES:
+        return "carmen"
+    if suffix == ".dat":
+        return "rover"
+    with p.open("rb") as fh:
+        head = fh.read(65536)
+    if any(head.startswith(m) for m in _BAG_MAGIC):
+        return "rosbag"
+    if head.startswith(GZIP_MAGIC):
+        return "carmen"
+    text = head.decode("utf-8", errors="replace")
+    for line in text.splitlines():
+        tokens = line.split()
+        if not tokens:
+            continue
+        if tokens[0].startswith("#") or tokens[0] in KNOWN_MESSAGES:
+            return "carmen"
+        if len(tokens) >= N_HEADER + N_BEAMS and tokens[0].isdigit():
+            return "rover"
+        break
+    raise InputError(p, "unknown log format (expected a ROS bag, CARMEN log or rover .dat file)")
+
+
+def validate_log(log: Log) -> None:
+    """Check every frame: beam count equals angle count, finite angles and stamps, index order.
+
+    Scans whose beams are all invalid are allowed. Raises :class:`InputError` naming the frame.
+    """
+    for i, f in enumerate(log.frames):
+        s = f.scan
+        where = f"frame {i} (stamp {s.stamp!r})"
+        if f.index != i:
+            raise InputError(log.path, f"{where}: index {f.index} out of sequence")
+        if s.ranges.ndim != 1 or s.angles.shape != s.ranges.shape:
+            raise InputError(log.path, f"{where}: {s.ranges.shape[0]} ranges but {s.angles.shape[0]} angles")
+        if not np.all(np.isfinite(s.angles)):
+            raise InputError(log.path, f"{where}: non-finite beam angle")
+        if not np.isfinite(s.stamp):
+            raise InputError(log.path, f"{where}: non-finite stamp")
+        if f.odom.shape != (3,) or not np.all(np.isfinite(f.odom)):
+            raise InputError(log.path, f"{where}: odometry pose is not a finite (3,) vector")
+        for name, arr in (("time_offsets", s.time_offsets), ("intensities", s.intensities)):
+            if arr is not None and arr.shape != s.ranges.shape:
+                raise InputError(log.path, f"{where}: {name} has {arr.shape[0]} values for {len(s)} beams")
+    stamps = np.array([f.stamp for f in log.frames])
+    if stamps.shape[0] > 1 and np.any(np.diff(stamps) < 0):
+        raise InputError(log.path, "frames are not in time order")
+
+
+def read_log(
+    path: str | os.PathLike[str],
+    *,
+    scan_topic: str | None = None,
+    odom_topic: str | None = None,
+    laser: str = "front",
+) -> Log:
+    """Read any supported log (see module docstring) and validate it."""
+    fmt = detect_format(path)
+    if fmt == "rosbag":
+        log = read_rosbag(path, scan_topic=scan_topic, odom_topic=odom_topic)
+    elif fmt == "carmen":
+        log = read_carmen(path, laser=laser)
+    else:
+        log = read_rover(path)
+    validate_log(log)
+    return log

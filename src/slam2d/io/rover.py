@@ -1,0 +1,105 @@
+"""Reader for the BreezySLAM rover log format (``breezy-exp2.dat``).
+
+One line per scan, whitespace separated: timestamp (µs), an unused field, left and right wheel
+ticks, 20 further fields, then 682 ranges in mm from a Hokuyo URG-04LX (240° field of view
+centred on the front, 0 = no return, stored here as ``inf``). Lines may carry one extra trailing
+field, which is ignored (BreezySLAM's own loader drops the last token too).
+
+Odometry is integrated from the wheel ticks (differential drive, midpoint heading) starting at
+``(0, 0, 0)`` at the first scan: wheel angle [deg] = ticks * 180 / 2000, wheel radius 0.077 m,
+half axle 0.165 m. The laser is mounted ``T_robot_laser = (0.145, 0, 0)`` m. No tick wraparound
+occurs in the data, so none is handled.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+from slam2d.errors import InputError
+from slam2d.io import sync
+from slam2d.io.carmen import parse_numbers, read_text
+from slam2d.types import FloatArray, Frame, LaserScan, Log, OdometryTrack
+
+N_HEADER = 24
+N_BEAMS = 682
+FOV = np.deg2rad(240.0)
+RANGE_MIN = 0.02
+RANGE_MAX = 4.0
+T_ROBOT_LASER = (0.145, 0.0, 0.0)
+WHEEL_RADIUS = 0.077
+HALF_AXLE = 0.165
+TICKS_PER_HALF_TURN = 2000.0
+
+
+def wheel_odometry(left_ticks: FloatArray, right_ticks: FloatArray) -> FloatArray:
+    """Integrate differential-drive odometry ``(K, 3)`` from cumulative wheel ticks ``(K,)``.
+
+    The first pose is ``(0, 0, 0)``; each step moves ``(dl + dr) / 2`` along the midpoint heading
+    and turns ``(dr - dl) / (2 * HALF_AXLE)`` rad (counter-clockwise positive).
+    """
+    to_m = np.pi / TICKS_PER_HALF_TURN * WHEEL_RADIUS
+    dl = np.diff(np.asarray(left_ticks, dtype=np.float64)) * to_m
+    dr = np.diff(np.asarray(right_ticks, dtype=np.float64)) * to_m
+    ds = 0.5 * (dl + dr)
+    dth = (dr - dl) / (2.0 * HALF_AXLE)
+    th = np.concatenate([[0.0], np.cumsum(dth)])
+    mid = th[:-1] + 0.5 * dth
+    x = np.concatenate([[0.0], np.cumsum(ds * np.cos(mid))])
+    y = np.concatenate([[0.0], np.cumsum(ds * np.sin(mid))])
+    return np.stack([x, y, np.arctan2(np.sin(th), np.cos(th))], axis=-1)
+
+
+def read_rover(path: str | os.PathLike[str]) -> Log:
+    """Read a rover ``.dat`` log: ranges in metres, stamps in seconds, odometry from wheel ticks."""
+    spath = str(path)
+    rows: list[FloatArray] = []
+    lines: list[int] = []
+    for lineno, raw in enumerate(read_text(Path(path)).splitlines(), start=1):
+        tokens = raw.split()
+        if not tokens or tokens[0].startswith("#"):
+            continue
+        if len(tokens) not in (N_HEADER + N_BEAMS, N_HEADER + N_BEAMS + 1):
+            raise InputError(
+                spath,
+                f"expected {N_HEADER + N_BEAMS} fields ({N_BEAMS} ranges), got {len(tokens)}",
+                line=lineno,
+            )
+        names = ["timestamp", "unused", "left_ticks", "right_ticks"] + [
+            f"field{i}" for i in range(4, N_HEADER)
+        ]
+        names += [f"range[{i}]" for i in range(N_BEAMS)]
+        rows.append(parse_numbers(spath, lineno, tokens[: N_HEADER + N_BEAMS], names))
+        lines.append(lineno)
+    if not rows:
+        raise InputError(spath, "empty file: no scans")
+    data = np.array(rows)
+    notes: list[str] = []
+    order, note = sync.check_monotonic(data[:, 0], spath, "scan lines")
+    if note:
+        notes.append(note)
+    data = data[order]
+    stamps = data[:, 0] * 1e-6
+    poses = wheel_odometry(data[:, 2], data[:, 3])
+    mm = data[:, N_HEADER:]
+    ranges = np.where(mm == 0.0, np.inf, mm * 1e-3)
+    angles = np.linspace(-FOV / 2, FOV / 2, N_BEAMS)
+    track = sync.make_track(stamps, poses, spath, notes)
+    frames = [
+        Frame(
+            index=i,
+            scan=LaserScan(
+                stamp=float(stamps[i]),
+                ranges=ranges[i].copy(),
+                angles=angles.copy(),
+                range_min=RANGE_MIN,
+                range_max=RANGE_MAX,
+                T_robot_laser=np.array(T_ROBOT_LASER),
+            ),
+            odom=poses[i].copy(),
+        )
+        for i in range(data.shape[0])
+    ]
+    return Log(path=spath, frames=frames, odometry=OdometryTrack(track.stamps, track.poses), notes=notes)

@@ -1,0 +1,128 @@
+"""Time synchronisation helpers: odometry interpolation, nearest-stamp matching, time ordering.
+
+All stamps are seconds (float64); poses are ``T_odom_robot`` ``(x, y, theta)`` in metres/radians.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from slam2d import geometry
+from slam2d.errors import InputError
+from slam2d.types import FloatArray, OdometryTrack
+
+IntArray = NDArray[np.intp]
+
+
+def interpolate_poses(track: OdometryTrack, stamps: ArrayLike) -> tuple[FloatArray, int]:
+    """Odometry poses ``(K, 3)`` at ``stamps`` ``(K,)`` s by SE(2) geodesic interpolation.
+
+    Each stamp is interpolated between its two bracketing odometry samples. Stamps before the
+    first or after the last sample are clamped to that end pose (never extrapolated); the number
+    of clamped stamps is returned as the second value. A stamp equal to a sample stamp returns
+    that sample's pose bit-for-bit.
+    """
+    t = np.asarray(stamps, dtype=np.float64).reshape(-1)
+    ts = track.stamps
+    ps = track.poses
+    if len(track) == 0:
+        raise ValueError("cannot interpolate an empty odometry track")
+    clamped = int(np.count_nonzero((t < ts[0]) | (t > ts[-1])))
+    if len(track) == 1:
+        return np.repeat(ps[:1], t.shape[0], axis=0), clamped
+    i1 = np.clip(np.searchsorted(ts, t, side="right"), 1, len(track) - 1)
+    i0 = i1 - 1
+    dt = ts[i1] - ts[i0]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        alpha = np.where(dt > 0, (t - ts[i0]) / np.where(dt > 0, dt, 1.0), 0.0)
+    alpha = np.clip(alpha, 0.0, 1.0)
+    out = geometry.interpolate(ps[i0], ps[i1], alpha)
+    out = np.where((alpha == 0.0)[:, None], ps[i0], out)
+    out = np.where((alpha == 1.0)[:, None], ps[i1], out)
+    return out, clamped
+
+
+def nearest_indices(src_stamps: ArrayLike, query_stamps: ArrayLike) -> IntArray:
+    """Index into sorted ``src_stamps`` (s) of the nearest stamp to each query stamp (ties: earlier)."""
+    src = np.asarray(src_stamps, dtype=np.float64).reshape(-1)
+    q = np.asarray(query_stamps, dtype=np.float64).reshape(-1)
+    if src.shape[0] == 0:
+        raise ValueError("no source stamps to match against")
+    right = np.clip(np.searchsorted(src, q, side="left"), 0, src.shape[0] - 1)
+    left = np.clip(right - 1, 0, src.shape[0] - 1)
+    pick = np.where(np.abs(q - src[left]) <= np.abs(src[right] - q), left, right)
+    return pick.astype(np.intp)
+
+
+def check_monotonic(stamps: ArrayLike, path: object, what: str = "records") -> tuple[IntArray, str | None]:
+    """Return a stable order that sorts ``stamps`` (s) and a note if any were out of time order.
+
+    Policy: records whose stamp is earlier than one before them are re-sorted (a documented
+    recovery, reported as ``"N <what> out of time order were re-sorted"``); equal stamps are
+    allowed and keep their file order. Non-finite stamps raise :class:`InputError`.
+    """
+    t = np.asarray(stamps, dtype=np.float64).reshape(-1)
+    bad = ~np.isfinite(t)
+    if np.any(bad):
+        raise InputError(path, f"non-finite timestamp in {what} #{int(np.argmax(bad))}")
+    order = np.argsort(t, kind="stable").astype(np.intp)
+    if t.shape[0] < 2:
+        return order, None
+    late = int(np.count_nonzero(t[1:] < np.maximum.accumulate(t)[:-1]))
+    if late == 0:
+        return order, None
+    return order, f"{late} {what} out of time order were re-sorted"
+
+
+def make_track(stamps: ArrayLike, poses: ArrayLike, path: object, notes: list[str]) -> OdometryTrack:
+    """Build an :class:`OdometryTrack` (strictly increasing stamps) from raw samples.
+
+    Samples are sorted by time (note appended when re-sorting was needed); of several samples
+    with the same stamp only the first is kept (note appended).
+    """
+    t = np.asarray(stamps, dtype=np.float64).reshape(-1)
+    p = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
+    order, note = check_monotonic(t, path, "odometry samples")
+    if note:
+        notes.append(note)
+    t, p = t[order], p[order]
+    keep = np.ones(t.shape[0], dtype=bool)
+    keep[1:] = t[1:] > t[:-1]
+    dropped = int(np.count_nonzero(~keep))
+    if dropped:
+        notes.append(f"{dropped} odometry samples with a repeated timestamp were dropped")
+    return OdometryTrack(stamps=t[keep], poses=p[keep])
+
+
+def poses_at(track: OdometryTrack, stamps: ArrayLike, notes: list[str]) -> FloatArray:
+    """:func:`interpolate_poses` that appends a note when scan stamps had to be clamped."""
+    poses, clamped = interpolate_poses(track, stamps)
+    if clamped:
+        notes.append(f"{clamped} scans outside the odometry time span were given the nearest end pose")
+    return poses
+
+
+def drop_held_samples(
+    stamps: ArrayLike, poses: ArrayLike, path: object, notes: list[str]
+) -> tuple[FloatArray, FloatArray]:
+    """Re-time odometry embedded in laser messages when it updates slower than the laser.
+
+    A laser line carries the *latest* odometry pose, so with slow odometry the same pose is
+    repeated over several scans and then jumps. Each pose is kept only at the stamp it was first
+    reported (the last sample is always kept), so interpolation spreads the jump over the scans
+    it belongs to instead of applying it in one step. A note says how many samples were held.
+    """
+    t = np.asarray(stamps, dtype=np.float64).reshape(-1)
+    p = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
+    keep = np.ones(t.shape[0], dtype=bool)
+    if t.shape[0] > 1:
+        keep[1:] = np.any(p[1:] != p[:-1], axis=1)
+        keep[-1] = True
+    held = int(np.count_nonzero(~keep))
+    if held:
+        notes.append(
+            f"{held} scans repeated the previous odometry pose (odometry slower than the laser); "
+            "odometry was re-timed to the first report of each pose and interpolated"
+        )
+    return t[keep], p[keep]

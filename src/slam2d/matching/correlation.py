@@ -1,0 +1,235 @@
+"""Map correlation between projected scans and an occupancy grid (seeds 001/002), numba kernels.
+
+The correlation of a scan at a pose is the sum, over beam end points, of the map's occupied
+evidence in the cell the end point falls in: ``score(cell) = clip(score, 0, l_max) / l_max``
+(0 for free or unknown cells, 1 for cells observed occupied until the clamp). This is seed 001's
+``sum 1{m_i = y_i}`` over the occupied cells of the scan, graded by confidence.
+
+:func:`window_search` evaluates every pose of a small window in x, y and yaw around each
+particle and returns the best; :func:`refine_poses` then moves each pose to the sub-cell optimum
+of the bilinearly interpolated evidence with Gauss-Newton (as Hector SLAM does).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+from numpy.typing import NDArray
+
+FloatArray = NDArray[np.float64]
+
+
+@njit(cache=True, inline="always")
+def _evidence(score: NDArray[np.float32], ix: int, iy: int) -> float:
+    h, w = score.shape
+    if ix < 0 or iy < 0 or ix >= w or iy >= h:
+        return 0.0
+    return float(score[iy, ix])
+
+
+@njit(cache=True)
+def correlation(
+    score: NDArray[np.float32],
+    origin_x: float,
+    origin_y: float,
+    resolution: float,
+    pts: FloatArray,
+    poses: FloatArray,
+) -> FloatArray:
+    """Correlation ``(K,)`` of robot-frame end points ``pts`` ``(M, 2)`` projected from each pose ``(K, 3)``."""
+    inv_res = 1.0 / resolution
+    out = np.zeros(poses.shape[0])
+    for k in range(poses.shape[0]):
+        c = math.cos(poses[k, 2])
+        s = math.sin(poses[k, 2])
+        acc = 0.0
+        for i in range(pts.shape[0]):
+            wx = poses[k, 0] + c * pts[i, 0] - s * pts[i, 1]
+            wy = poses[k, 1] + s * pts[i, 0] + c * pts[i, 1]
+            ix = int(math.floor((wx - origin_x) * inv_res))
+            iy = int(math.floor((wy - origin_y) * inv_res))
+            acc += _evidence(score, ix, iy)
+        out[k] = acc
+    return out
+
+
+@njit(cache=True)
+def window_search(
+    score: NDArray[np.float32],
+    origin_x: float,
+    origin_y: float,
+    resolution: float,
+    pts: FloatArray,
+    poses: FloatArray,
+    yaw_offsets: FloatArray,
+    half_cells: int,
+    penalty_xy: float,
+    penalty_yaw: float,
+) -> tuple[FloatArray, FloatArray]:
+    """Exhaustive correlation search around each pose.
+
+    For each pose ``(K, 3)`` tries every yaw in ``theta + yaw_offsets`` and, for each yaw, every
+    integer cell shift in ``[-half_cells, half_cells]^2`` of the projected scan (so an x/y step
+    equals the grid resolution) and keeps the one maximising
+    ``corr - penalty_xy * (dx^2 + dy^2) - penalty_yaw * dyaw^2`` (dx, dy in metres, dyaw in
+    radians): the penalty keeps a particle where the scan does not constrain it (a corridor's
+    long axis) instead of letting it slide. Returns the best poses ``(K, 3)`` and their
+    (unpenalised) correlations ``(K,)``.
+    """
+    inv_res = 1.0 / resolution
+    n = pts.shape[0]
+    k_count = poses.shape[0]
+    best_pose = poses.copy()
+    best_score = np.full(k_count, -1.0)
+    ix = np.empty(n, dtype=np.int64)
+    iy = np.empty(n, dtype=np.int64)
+    w = 2 * half_cells + 1
+    for k in range(k_count):
+        best_obj = -1e300
+        for a in range(yaw_offsets.shape[0]):
+            th = poses[k, 2] + yaw_offsets[a]
+            c = math.cos(th)
+            s = math.sin(th)
+            for i in range(n):
+                wx = poses[k, 0] + c * pts[i, 0] - s * pts[i, 1]
+                wy = poses[k, 1] + s * pts[i, 0] + c * pts[i, 1]
+                ix[i] = int(math.floor((wx - origin_x) * inv_res))
+                iy[i] = int(math.floor((wy - origin_y) * inv_res))
+            for jy in range(w):
+                dy = jy - half_cells
+                for jx in range(w):
+                    dx = jx - half_cells
+                    acc = 0.0
+                    for i in range(n):
+                        acc += _evidence(score, ix[i] + dx, iy[i] + dy)
+                    d2 = (dx * dx + dy * dy) * resolution * resolution
+                    obj = acc - penalty_xy * d2 - penalty_yaw * yaw_offsets[a] ** 2
+                    if obj > best_obj:
+                        best_obj = obj
+                        best_score[k] = acc
+                        best_pose[k, 0] = poses[k, 0] + dx * resolution
+                        best_pose[k, 1] = poses[k, 1] + dy * resolution
+                        best_pose[k, 2] = th
+    return best_pose, best_score
+
+
+@njit(cache=True, inline="always")
+def _bilinear(score: NDArray[np.float32], u: float, v: float) -> tuple[float, float, float]:
+    """Evidence and its gradient (per cell) at continuous cell coordinates (u, v); centres at .5."""
+    fu = u - 0.5
+    fv = v - 0.5
+    x0 = int(math.floor(fu))
+    y0 = int(math.floor(fv))
+    ax = fu - x0
+    ay = fv - y0
+    m00 = _evidence(score, x0, y0)
+    m10 = _evidence(score, x0 + 1, y0)
+    m01 = _evidence(score, x0, y0 + 1)
+    m11 = _evidence(score, x0 + 1, y0 + 1)
+    val = (1 - ay) * ((1 - ax) * m00 + ax * m10) + ay * ((1 - ax) * m01 + ax * m11)
+    du = (1 - ay) * (m10 - m00) + ay * (m11 - m01)
+    dv = (1 - ax) * (m01 - m00) + ax * (m11 - m10)
+    return val, du, dv
+
+
+@njit(cache=True)
+def smooth_correlation(
+    score: NDArray[np.float32],
+    origin_x: float,
+    origin_y: float,
+    resolution: float,
+    pts: FloatArray,
+    poses: FloatArray,
+) -> FloatArray:
+    """Correlation ``(K,)`` using bilinearly interpolated evidence (continuous in the pose)."""
+    inv_res = 1.0 / resolution
+    out = np.zeros(poses.shape[0])
+    for k in range(poses.shape[0]):
+        c = math.cos(poses[k, 2])
+        s = math.sin(poses[k, 2])
+        acc = 0.0
+        for i in range(pts.shape[0]):
+            wx = poses[k, 0] + c * pts[i, 0] - s * pts[i, 1]
+            wy = poses[k, 1] + s * pts[i, 0] + c * pts[i, 1]
+            val, _, _ = _bilinear(score, (wx - origin_x) * inv_res, (wy - origin_y) * inv_res)
+            acc += val
+        out[k] = acc
+    return out
+
+
+@njit(cache=True)
+def refine_poses(
+    score: NDArray[np.float32],
+    origin_x: float,
+    origin_y: float,
+    resolution: float,
+    pts: FloatArray,
+    poses: FloatArray,
+    iterations: int,
+    max_step: float,
+) -> tuple[FloatArray, FloatArray]:
+    """Gauss-Newton refinement of each pose ``(K, 3)`` maximising the interpolated evidence.
+
+    Minimises ``sum_i (1 - M(T(pose) p_i))^2`` with M the bilinear evidence; a step is kept only
+    if it raises the smooth correlation, and the total displacement is limited to ``max_step``
+    metres (and ``max_step`` radians per metre... i.e. yaw to ``max_step`` rad) so the search
+    result is only polished, never replaced. Returns refined poses and smooth correlations ``(K,)``.
+    """
+    inv_res = 1.0 / resolution
+    out = poses.copy()
+    scores = np.zeros(poses.shape[0])
+    n = pts.shape[0]
+    for k in range(poses.shape[0]):
+        x = poses[k, 0]
+        y = poses[k, 1]
+        th = poses[k, 2]
+        cur = smooth_correlation(score, origin_x, origin_y, resolution, pts, poses[k : k + 1])[0]
+        for _ in range(iterations):
+            c = math.cos(th)
+            s = math.sin(th)
+            h00 = h01 = h02 = h11 = h12 = h22 = 0.0
+            b0 = b1 = b2 = 0.0
+            for i in range(n):
+                px = pts[i, 0]
+                py = pts[i, 1]
+                wx = x + c * px - s * py
+                wy = y + s * px + c * py
+                val, du, dv = _bilinear(score, (wx - origin_x) * inv_res, (wy - origin_y) * inv_res)
+                gx = du * inv_res
+                gy = dv * inv_res
+                jt = gx * (-s * px - c * py) + gy * (c * px - s * py)
+                r = 1.0 - val
+                h00 += gx * gx
+                h01 += gx * gy
+                h02 += gx * jt
+                h11 += gy * gy
+                h12 += gy * jt
+                h22 += jt * jt
+                b0 += gx * r
+                b1 += gy * r
+                b2 += jt * r
+            hm = np.array([[h00, h01, h02], [h01, h11, h12], [h02, h12, h22]])
+            tr = h00 + h11 + h22
+            if tr <= 1e-12:
+                break
+            hm += np.eye(3) * (1e-3 * tr)
+            step = np.linalg.solve(hm, np.array([b0, b1, b2]))
+            nx = x + step[0]
+            ny = y + step[1]
+            nth = th + step[2]
+            if math.hypot(nx - poses[k, 0], ny - poses[k, 1]) > max_step or abs(nth - poses[k, 2]) > max_step:
+                break
+            cand = np.array([[nx, ny, nth]])
+            sc = smooth_correlation(score, origin_x, origin_y, resolution, pts, cand)[0]
+            if sc <= cur:
+                break
+            x, y, th, cur = nx, ny, nth, sc
+            if abs(step[0]) + abs(step[1]) < 1e-4 and abs(step[2]) < 1e-4:
+                break
+        out[k, 0] = x
+        out[k, 1] = y
+        out[k, 2] = math.atan2(math.sin(th), math.cos(th))
+        scores[k] = cur
+    return out, scores

@@ -1,0 +1,445 @@
+"""Simulated laser logs: a truth world, a collision-free trajectory, noisy odometry and scans.
+
+Frames: ``world`` (truth map frame), ``odom`` (the frame wheel odometry integrates in; it coincides
+with ``world`` at the first pose), ``robot`` (base) and ``laser`` (mounted at ``T_robot_laser``).
+Units: metres, radians, seconds. Every random draw comes from ``np.random.default_rng(cfg.seed)``
+in a fixed order (world, trajectory, odometry noise, range noise), so a seed fixes the result.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy import ndimage
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import dijkstra
+
+from slam2d import geometry
+from slam2d.config import SimConfig
+from slam2d.errors import InputError, SimulationError
+from slam2d.io.atomic import atomic_path, atomic_write_text
+from slam2d.maps.grid import GridSpec
+from slam2d.sim.lidar import cast_rays_batch, mark_visible
+from slam2d.sim.worlds import World, make_world
+from slam2d.types import Frame, LaserScan, OdometryTrack, Trajectory
+
+FloatArray = NDArray[np.float64]
+
+__all__ = [
+    "SimResult",
+    "beam_angles",
+    "load_world",
+    "plan_trajectory",
+    "save_world",
+    "simulate",
+    "simulate_odometry",
+    "simulate_scans",
+    "write_simulation",
+]
+
+T0 = 1000.0
+"""Stamp (s) of the first simulated frame."""
+
+PLAN_RES = 0.1  # planning grid cell (m)
+PLAN_CLEARANCE = 0.4  # hard clearance (m) of planning-graph nodes
+GOAL_CLEARANCE = 0.6  # goals are drawn among nodes with at least this clearance (m)
+COST_REF = 1.0  # clearance (m) above which a node costs nothing extra
+COST_WEIGHT = 5.0  # extra cost factor of a node at PLAN_CLEARANCE
+SAFE_CLEARANCE = 0.3  # the controller never moves into a cell with less clearance (m)
+VISIT_RANGE = 4.0  # nodes seen within this range (m) from the driven path count as visited
+VISIT_EVERY = 5  # ... checked from every VISIT_EVERY-th pose
+VISIT_ANGLES = np.linspace(-np.pi, np.pi, 120, endpoint=False)  # ... in all directions
+MIN_GOAL_DIST = 2.0  # goals are at least this far (m, along the graph) from the robot
+P_RANDOM_GOAL = 0.05  # probability of a uniformly random goal instead of the nearest unvisited one
+LOOKAHEAD = 0.4  # pure-pursuit look-ahead (m)
+K_TURN = 2.0  # yaw-rate gain (1/s) on the heading error
+STOP_ANGLE = 0.6  # heading error (rad) at which the robot stops and turns on the spot
+ACCEL = 1.0  # forward acceleration limit (m/s^2)
+GOAL_TOL = 0.3  # a goal counts as reached within this distance (m)
+
+
+@dataclass(frozen=True, eq=False)
+class SimResult:
+    """A simulated run.
+
+    Attributes:
+        world: the truth world.
+        truth: true robot base poses in the world frame at the frame stamps.
+        odometry: noisy odometry poses ``T_odom_robot`` at the same stamps.
+        frames: one :class:`Frame` per step (scan + odometry pose).
+        config: the configuration that produced it.
+    """
+
+    world: World
+    truth: Trajectory
+    odometry: OdometryTrack
+    frames: list[Frame]
+    config: SimConfig
+
+
+# --------------------------------------------------------------------------------------------
+# trajectory planning
+
+
+class _Planner:
+    """8-connected planning graph on a ``PLAN_RES`` grid of cells with clearance >= PLAN_CLEARANCE."""
+
+    def __init__(self, world: World) -> None:
+        spec = world.spec
+        f = max(1, round(PLAN_RES / spec.resolution))
+        self.res = f * spec.resolution
+        h, w = spec.height // f, spec.width // f
+        self.shape = (h, w)
+        self.ox, self.oy = spec.origin_x, spec.origin_y
+        self.fine_clear = world.clearance()
+        clear = self.fine_clear[: h * f, : w * f].reshape(h, f, w, f).min(axis=(1, 3))
+        free = world.free_space[: h * f, : w * f].reshape(h, f, w, f).all(axis=(1, 3))
+        ok = free & (clear >= PLAN_CLEARANCE)
+        labels, _ = ndimage.label(ok, structure=np.ones((3, 3), dtype=bool))
+        sx, sy = self.cell(world.start[0], world.start[1])
+        if not (0 <= sx < w and 0 <= sy < h) or labels[sy, sx] == 0:
+            raise SimulationError("the start pose is not on the planning graph (too close to a wall)")
+        self.node_mask = labels == labels[sy, sx]
+        self.node_id = np.full((h, w), -1, dtype=np.int64)
+        ys, xs = np.nonzero(self.node_mask)
+        self.node_id[ys, xs] = np.arange(ys.size)
+        self.node_xy = np.stack([self.ox + (xs + 0.5) * self.res, self.oy + (ys + 0.5) * self.res], axis=1)
+        self.node_fine = np.stack([ys * f + f // 2, xs * f + f // 2], axis=1)
+        node_clear = clear[ys, xs]
+        self.good_goal = node_clear >= GOAL_CLEARANCE
+        pen = np.clip((COST_REF - node_clear) / (COST_REF - PLAN_CLEARANCE), 0.0, 1.0) ** 2
+        rows: list[NDArray[np.int64]] = []
+        cols: list[NDArray[np.int64]] = []
+        wts: list[FloatArray] = []
+        for dy, dx in ((0, 1), (1, 0), (1, 1), (1, -1)):
+            a = self.node_id[max(0, -dy) : h - max(0, dy), max(0, -dx) : w - max(0, dx)]
+            b = self.node_id[max(0, dy) : h - max(0, -dy), max(0, dx) : w - max(0, -dx)]
+            m = (a >= 0) & (b >= 0)
+            ia, ib = a[m], b[m]
+            step = self.res * math.hypot(dx, dy)
+            rows.append(ia)
+            cols.append(ib)
+            wts.append(step * (1.0 + COST_WEIGHT * 0.5 * (pen[ia] + pen[ib])))
+        n = ys.size
+        self.graph = coo_matrix(
+            (np.concatenate(wts), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n)
+        ).tocsr()
+
+    def cell(self, x: float, y: float) -> tuple[int, int]:
+        return math.floor((x - self.ox) / self.res), math.floor((y - self.oy) / self.res)
+
+    def nearest_node(self, x: float, y: float) -> int:
+        d = np.hypot(self.node_xy[:, 0] - x, self.node_xy[:, 1] - y)
+        return int(np.argmin(d))
+
+    def fine_clearance_at(self, spec: GridSpec, x: float, y: float) -> float:
+        ix = math.floor((x - spec.origin_x) / spec.resolution)
+        iy = math.floor((y - spec.origin_y) / spec.resolution)
+        if not (0 <= ix < spec.width and 0 <= iy < spec.height):
+            return 0.0
+        return float(self.fine_clear[iy, ix])
+
+
+def _smooth(path: FloatArray, window: int = 5) -> FloatArray:
+    """Moving average of a ``(M, 2)`` polyline, endpoints kept."""
+    if path.shape[0] <= window:
+        return path
+    k = np.ones(window) / window
+    pad = window // 2
+    padded = np.concatenate([np.repeat(path[:1], pad, 0), path, np.repeat(path[-1:], pad, 0)])
+    out = np.stack([np.convolve(padded[:, i], k, mode="valid") for i in range(2)], axis=1)
+    out[0], out[-1] = path[0], path[-1]
+    return out
+
+
+def _unicycle(x: float, y: float, th: float, v: float, w: float, dt: float) -> tuple[float, float, float]:
+    """Exact unicycle integration over ``dt`` s at forward speed ``v`` m/s and yaw rate ``w`` rad/s."""
+    if abs(w) < 1e-9:
+        return x + v * dt * math.cos(th), y + v * dt * math.sin(th), th
+    th2 = th + w * dt
+    r = v / w
+    return x + r * (math.sin(th2) - math.sin(th)), y - r * (math.cos(th2) - math.cos(th)), th2
+
+
+def plan_trajectory(world: World, cfg: SimConfig, rng: np.random.Generator) -> FloatArray:
+    """True robot poses ``(cfg.steps, 3)`` in the world frame, one every ``1 / cfg.rate_hz`` s.
+
+    The robot starts at ``world.start`` and explores: it repeatedly picks a goal (mostly the
+    nearest node of the planning graph not yet seen within ``VISIT_RANGE`` m from the driven
+    path, sometimes a random one; once everything is seen the marks are cleared, so areas are
+    revisited and loops closed), plans a clearance-weighted
+    Dijkstra path on a ``PLAN_RES`` grid inflated to ``PLAN_CLEARANCE`` and follows it with a
+    pure-pursuit unicycle controller limited by ``cfg.speed`` and ``cfg.turn_rate``. The robot
+    never moves into a cell with less than ``SAFE_CLEARANCE`` m clearance.
+    """
+    planner = _Planner(world)
+    spec = world.spec
+    dt = 1.0 / cfg.rate_hz
+    n_steps = cfg.steps
+    out = np.empty((n_steps, 3))
+    x, y, th = (float(v) for v in world.start)
+    out[0] = (x, y, th)
+    k = 1
+    v_prev = 0.0
+    visited = np.zeros(planner.node_xy.shape[0], dtype=bool)
+    while k < n_steps:
+        cur = planner.nearest_node(x, y)
+        dist, pred = dijkstra(planner.graph, directed=False, indices=cur, return_predecessors=True)
+        reach = np.isfinite(dist)
+        cand = reach & ~visited & planner.good_goal & (dist > MIN_GOAL_DIST)
+        if not cand.any():
+            visited[:] = False
+            cand = reach & planner.good_goal & (dist > MIN_GOAL_DIST)
+        if not cand.any():
+            cand = reach & (dist > 2.0 * planner.res)
+        if not cand.any():  # nowhere to go: turn on the spot
+            while k < n_steps:
+                th += cfg.turn_rate * dt
+                out[k] = (x, y, th)
+                k += 1
+            break
+        idx = np.flatnonzero(cand)
+        if rng.random() < P_RANDOM_GOAL:
+            goal = int(idx[rng.integers(idx.size)])
+        else:
+            goal = int(idx[np.argmin(dist[idx] * rng.uniform(1.0, 1.5, idx.size))])
+        nodes = [goal]
+        while nodes[-1] != cur:
+            nodes.append(int(pred[nodes[-1]]))
+        path = _smooth(planner.node_xy[np.array(nodes[::-1])])
+        m = path.shape[0]
+        budget = int(3.0 * dist[goal] / (cfg.speed * dt)) + int(2.0 * math.pi / (cfg.turn_rate * dt)) + 20
+        i = 0
+        k_start = k
+        while k < n_steps and k - k_start < budget:
+            while i < m - 1 and math.hypot(path[i, 0] - x, path[i, 1] - y) < LOOKAHEAD:
+                i += 1
+            gx, gy = path[-1]
+            d_goal = math.hypot(gx - x, gy - y)
+            if i == m - 1 and d_goal < GOAL_TOL:
+                break
+            tx, ty = path[i]
+            e = float(geometry.wrap_angle(math.atan2(ty - y, tx - x) - th))
+            om = max(-cfg.turn_rate, min(cfg.turn_rate, K_TURN * e))
+            v = cfg.speed * max(0.0, 1.0 - abs(e) / STOP_ANGLE)
+            v = min(v, v_prev + ACCEL * dt, 0.5 * d_goal + 0.1)
+            nx, ny, nth = _unicycle(x, y, th, v, om, dt)
+            if v > 0.0 and planner.fine_clearance_at(spec, nx, ny) < SAFE_CLEARANCE:
+                v = 0.0
+                nx, ny, nth = _unicycle(x, y, th, 0.0, om, dt)
+            x, y, th = nx, ny, nth
+            v_prev = v
+            out[k] = (x, y, th)
+            k += 1
+        # nodes seen (within VISIT_RANGE) from the driven segment count as visited
+        seg = out[max(0, k_start - 1) : k : VISIT_EVERY]
+        seen = mark_visible(world.occupied, spec, seg, VISIT_ANGLES, VISIT_RANGE)
+        visited |= seen[planner.node_fine[:, 0], planner.node_fine[:, 1]]
+    out[:, 2] = geometry.wrap_angle(out[:, 2])
+    return out
+
+
+# --------------------------------------------------------------------------------------------
+# odometry and laser
+
+
+def _decompose_batch(poses: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Vectorised :func:`slam2d.motion.odometry.decompose` of consecutive poses ``(K, 3)`` -> ``(K-1,)``."""
+    d = poses[1:, :2] - poses[:-1, :2]
+    trans = np.hypot(d[:, 0], d[:, 1])
+    rot1 = np.where(trans > 1e-3, geometry.wrap_angle(np.arctan2(d[:, 1], d[:, 0]) - poses[:-1, 2]), 0.0)
+    back = np.abs(rot1) > np.pi / 2
+    rot1 = np.where(back, geometry.wrap_angle(rot1 + np.pi), rot1)
+    trans = np.where(back, -trans, trans)
+    rot2 = geometry.wrap_angle(poses[1:, 2] - poses[:-1, 2] - rot1)
+    return rot1, trans, rot2
+
+
+def simulate_odometry(
+    truth: ArrayLike,
+    alphas: tuple[float, float, float, float],
+    rng: np.random.Generator,
+    trans_bias: float = 0.0,
+    rot_bias: float = 0.0,
+) -> FloatArray:
+    """Noisy odometry poses ``(K, 3)`` in the odom frame for true poses ``(K, 3)``.
+
+    Each true increment is decomposed into ``(rot1, trans, rot2)``; zero-mean Gaussian noise with
+    the standard deviations of :func:`slam2d.motion.odometry.motion_stds` is added, then the
+    systematic errors: ``trans *= 1 + trans_bias`` (relative scale error) and
+    ``rot2 += rot_bias * |trans|`` (rad per metre driven). The noisy increments are integrated
+    from ``truth[0]`` (the odom frame coincides with the world frame at the start).
+    """
+    p = np.asarray(truth, dtype=np.float64).reshape(-1, 3)
+    rot1, trans, rot2 = _decompose_batch(p)
+    a1, a2, a3, a4 = alphas
+    s_r1 = np.sqrt(a1 * rot1**2 + a2 * trans**2)
+    s_t = np.sqrt(a3 * trans**2 + a4 * (rot1**2 + rot2**2))
+    s_r2 = np.sqrt(a1 * rot2**2 + a2 * trans**2)
+    noise = rng.standard_normal((rot1.shape[0], 3))
+    r1 = rot1 + s_r1 * noise[:, 0]
+    t = trans * (1.0 + trans_bias) + s_t * noise[:, 1]
+    r2 = rot2 + s_r2 * noise[:, 2] + rot_bias * np.abs(trans)
+    theta = p[0, 2] + np.concatenate([[0.0], np.cumsum(r1 + r2)])
+    heading = theta[:-1] + r1
+    x = p[0, 0] + np.concatenate([[0.0], np.cumsum(t * np.cos(heading))])
+    y = p[0, 1] + np.concatenate([[0.0], np.cumsum(t * np.sin(heading))])
+    return np.stack([x, y, geometry.wrap_angle(theta)], axis=1)
+
+
+def beam_angles(beams: int, fov_deg: float) -> FloatArray:
+    """``(beams,)`` angles (rad, laser frame) evenly over ``fov_deg`` centred on the front (+x)."""
+    fov = math.radians(fov_deg)
+    if beams == 1:
+        return np.zeros(1)
+    if fov_deg >= 360.0:
+        return np.asarray(-math.pi + np.arange(beams) * (2.0 * math.pi / beams), dtype=np.float64)
+    return np.linspace(-0.5 * fov, 0.5 * fov, beams)
+
+
+def simulate_scans(
+    world: World, poses: ArrayLike, cfg: SimConfig, rng: np.random.Generator
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Noisy ranges ``(K, N)``, beam angles ``(N,)`` and ``T_robot_laser`` ``(3,)`` for robot poses.
+
+    Rays are cast from ``compose(pose, T_robot_laser)``; hits get Gaussian noise of
+    ``cfg.range_noise`` m and are clipped to ``[0, max_range]``; no-return beams are exactly
+    ``cfg.max_range``.
+    """
+    p = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
+    t_rl = np.array([cfg.laser_offset_x, 0.0, 0.0])
+    angles = beam_angles(cfg.beams, cfg.fov_deg)
+    laser_poses = geometry.compose(p, t_rl)
+    r = cast_rays_batch(world.occupied, world.spec, laser_poses, angles, cfg.max_range)
+    hit = np.isfinite(r)
+    noisy = r + cfg.range_noise * rng.standard_normal(r.shape)
+    ranges = np.where(hit, np.clip(noisy, 0.0, cfg.max_range), cfg.max_range)
+    return ranges, angles, t_rl
+
+
+def simulate(cfg: SimConfig | None = None) -> SimResult:
+    """Simulate a run of ``cfg.steps`` frames; the same config (seed) gives an identical result."""
+    cfg = SimConfig.model_validate({}) if cfg is None else cfg
+    rng = np.random.default_rng(cfg.seed)
+    world = make_world(cfg, rng)
+    truth = plan_trajectory(world, cfg, rng)
+    odom = simulate_odometry(truth, cfg.odom_alphas, rng, cfg.odom_trans_bias, cfg.odom_rot_bias)
+    ranges, angles, t_rl = simulate_scans(world, truth, cfg, rng)
+    stamps = T0 + np.arange(cfg.steps) / cfg.rate_hz
+    frames = [
+        Frame(
+            index=k,
+            scan=LaserScan(
+                stamp=float(stamps[k]),
+                ranges=ranges[k],
+                angles=angles,
+                range_min=0.0,
+                range_max=cfg.max_range,
+                T_robot_laser=t_rl,
+            ),
+            odom=odom[k],
+        )
+        for k in range(cfg.steps)
+    ]
+    return SimResult(world, Trajectory(stamps, truth), OdometryTrack(stamps, odom), frames, cfg)
+
+
+# --------------------------------------------------------------------------------------------
+# files
+
+
+def _tum_text(traj: Trajectory) -> str:
+    """TUM lines ``t tx ty tz qx qy qz qw`` (z = 0, yaw quaternion), every value in repr precision."""
+    lines = ["# timestamp tx ty tz qx qy qz qw"]
+    for t, (x, y, th) in zip(traj.stamps.tolist(), traj.poses.tolist(), strict=True):
+        lines.append(f"{t!r} {x!r} {y!r} 0.0 0.0 0.0 {math.sin(0.5 * th)!r} {math.cos(0.5 * th)!r}")
+    return "\n".join(lines) + "\n"
+
+
+def _world_image(world: World) -> NDArray[np.uint8]:
+    """Grey image (+y up): occupied 0, reachable free space 255, other free cells 170."""
+    img = np.full(world.occupied.shape, 170, dtype=np.uint8)
+    img[world.free_space] = 255
+    img[world.occupied] = 0
+    return np.ascontiguousarray(img[::-1])
+
+
+def save_world(world: World, path: str | os.PathLike[str]) -> None:
+    """Atomically write ``world`` to an ``.npz`` file (grids, spec fields, start, name)."""
+    s = world.spec
+    with atomic_path(path) as tmp, open(tmp, "wb") as f:
+        np.savez_compressed(
+            f,
+            occupied=world.occupied,
+            free_space=world.free_space,
+            resolution=s.resolution,
+            origin_x=s.origin_x,
+            origin_y=s.origin_y,
+            width=s.width,
+            height=s.height,
+            start=world.start,
+            name=np.array(world.name),
+        )
+
+
+def load_world(path: str | os.PathLike[str]) -> World:
+    """Read a world written by :func:`write_simulation` / :func:`save_world`."""
+    try:
+        with np.load(Path(path), allow_pickle=False) as z:
+            spec = GridSpec(
+                float(z["resolution"]),
+                float(z["origin_x"]),
+                float(z["origin_y"]),
+                int(z["width"]),
+                int(z["height"]),
+            )
+            occ = np.asarray(z["occupied"], dtype=bool)
+            free = np.asarray(z["free_space"], dtype=bool)
+            start = np.asarray(z["start"], dtype=np.float64)
+            name = str(z["name"])
+    except (OSError, KeyError, ValueError) as exc:
+        raise InputError(path, f"not a slam2d world file: {exc}") from None
+    if occ.shape != spec.shape or free.shape != spec.shape or start.shape != (3,):
+        raise InputError(path, "grid shapes do not match the stored spec")
+    return World(spec, occ, free, start, name)
+
+
+def write_simulation(
+    result: SimResult, out_dir: str | os.PathLike[str], header: Sequence[str] = ()
+) -> dict[str, Path]:
+    """Write ``log.clf`` (CARMEN), ``truth.tum``, ``world.npz`` and ``world.png`` into ``out_dir``.
+
+    Returns the paths by kind: ``log``, ``truth``, ``world``, ``image``. Every file is written
+    atomically; ``out_dir`` is created if needed.
+    """
+    from PIL import Image
+
+    from slam2d.io.carmen import write_carmen
+
+    d = Path(out_dir)
+    d.mkdir(parents=True, exist_ok=True)
+    paths = {
+        "log": d / "log.clf",
+        "truth": d / "truth.tum",
+        "world": d / "world.npz",
+        "image": d / "world.png",
+    }
+    cfg = result.config
+    lines = [
+        f"slam2d simulated log: world={cfg.world} seed={cfg.seed} steps={cfg.steps}",
+        "sim config: " + json.dumps(cfg.model_dump(mode="json"), sort_keys=True),
+        *header,
+    ]
+    write_carmen(paths["log"], result.frames, odometry=None, header=lines)
+    atomic_write_text(paths["truth"], _tum_text(result.truth))
+    save_world(result.world, paths["world"])
+    with atomic_path(paths["image"]) as tmp:
+        Image.fromarray(_world_image(result.world), mode="L").save(tmp, format="PNG")
+    return paths
