@@ -46,7 +46,7 @@ class LaserConfig(_Model):
         None, gt=0.0, description="cap on usable range in metres (None: the sensor's own maximum)"
     )
     free_max_range: bool = Field(
-        True, description="clear free space along max-range (no-return) beams, without an occupied end"
+        False, description="clear free space along max-range (no-return) beams, without an occupied end"
     )
     free_range_cap: float = Field(
         15.0, gt=0.0, description="how far (m) free space is cleared along a no-return beam"

@@ -92,7 +92,52 @@ def make_track(stamps: ArrayLike, poses: ArrayLike, path: object, notes: list[st
     dropped = int(np.count_nonzero(~keep))
     if dropped:
         notes.append(f"{dropped} odometry samples with a repeated timestamp were dropped")
-    return OdometryTrack(stamps=t[keep], poses=p[keep])
+    t, p = t[keep], p[keep]
+    good = spike_mask(p)
+    spikes = int(np.count_nonzero(~good))
+    if spikes:
+        notes.append(
+            f"{spikes} odometry samples that jumped away from their neighbours and back "
+            "(stale messages with new stamps) were dropped"
+        )
+    return OdometryTrack(stamps=t[good], poses=p[good])
+
+
+def spike_mask(
+    poses: ArrayLike, jump_m: float = 0.3, jump_rad: float = 0.35, lookahead: int = 5
+) -> NDArray[np.bool_]:
+    """``(K,)`` mask that is False on odometry spikes.
+
+    A sample is a spike when it lies more than ``jump_m`` metres or ``jump_rad`` radians from the
+    last good sample while one of the next ``lookahead`` samples is back within those bounds of
+    it: odometry cannot leave and return that fast, so such samples are stale or corrupt
+    messages. A jump that persists (a real fast motion, or odometry slower than the robot) is
+    kept.
+    """
+    p = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
+    n = p.shape[0]
+    keep = np.ones(n, dtype=bool)
+
+    def close(a: int, b: int) -> bool:
+        d = geometry.between(p[a], p[b])
+        return bool(np.hypot(d[0], d[1]) <= jump_m and abs(d[2]) <= jump_rad)
+
+    last = 0
+    i = 1
+    while i < n:
+        if close(last, i):
+            last = i
+            i += 1
+            continue
+        back = next((j for j in range(i + 1, min(n, i + 1 + lookahead)) if close(last, j)), None)
+        if back is None:
+            last = i
+            i += 1
+        else:
+            keep[i:back] = False
+            last = back
+            i = back + 1
+    return keep
 
 
 def poses_at(track: OdometryTrack, stamps: ArrayLike, notes: list[str]) -> FloatArray:
