@@ -131,7 +131,7 @@ class SimConfig(_Model):
     seed: int = 0
     world_resolution: float = Field(0.05, gt=0.0, le=1.0, description="truth-grid cell size, metres")
     density: float = Field(0.1, ge=0.0, le=0.9, description="occupied fraction for the random world")
-    steps: int = Field(1200, ge=2, description="number of scans to simulate")
+    steps: int = Field(2400, ge=2, description="number of scans to simulate")
     rate_hz: float = Field(10.0, gt=0.0, description="scan (and odometry) rate")
     speed: float = Field(0.5, gt=0.0, le=5.0, description="cruise speed, m/s")
     turn_rate: float = Field(0.8, gt=0.0, le=10.0, description="maximum yaw rate, rad/s")

@@ -1,0 +1,366 @@
+"""Command-line interface: ``slam2d demo | run | simulate | evaluate | config``.
+
+Every :class:`slam2d.errors.Slam2dError` (and file-system error) becomes a one-line message on
+stderr with exit code 2; Ctrl-C during a run keeps what was done and exits with 130.
+"""
+
+from __future__ import annotations
+
+import functools
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Annotated, Any, TypeVar
+
+import numpy as np
+import typer
+from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.table import Table
+
+from slam2d.config import SlamConfig, dump_config, load_config
+from slam2d.errors import Slam2dError
+
+app = typer.Typer(
+    add_completion=False,
+    no_args_is_help=True,
+    help="2D laser SLAM: particle-filter SLAM on CARMEN logs, ROS bags and simulated worlds.\n\n"
+    "Every parameter has a default that works on any log; print them with 'slam2d config' and "
+    "change any with --set section.key=value (e.g. --set pf.n_particles=100) or --config FILE.",
+)
+console = Console(stderr=True)
+out = Console()
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+SetOpt = Annotated[
+    list[str] | None,
+    typer.Option("--set", "-s", help="override a config value: section.key=value (repeatable)"),
+]
+ConfigOpt = Annotated[Path | None, typer.Option("--config", "-c", help="YAML config file (may be partial)")]
+
+
+def _clean_errors(fn: F) -> F:
+    @functools.wraps(fn)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        try:
+            return fn(*args, **kwargs)
+        except Slam2dError as exc:
+            console.print(f"[red]error:[/red] {exc}", highlight=False, markup=True)
+            raise typer.Exit(2) from None
+        except OSError as exc:
+            where = f" {exc.filename}" if exc.filename else ""
+            console.print(f"[red]error:[/red]{where}: {exc.strerror or exc}", highlight=False)
+            raise typer.Exit(2) from None
+        except MemoryError:
+            console.print("[red]error:[/red] out of memory", highlight=False)
+            raise typer.Exit(2) from None
+
+    return wrapper  # type: ignore[return-value]
+
+
+def _config(config: Path | None, sets: list[str] | None, extra: list[str] | None = None) -> SlamConfig:
+    return load_config(config, [*(extra or []), *(sets or [])])
+
+
+class _Progress:
+    """A rich progress bar showing scans per second."""
+
+    def __init__(self, total: int, label: str) -> None:
+        self.total = total
+        self.progress = Progress(
+            TextColumn("[bold]{task.description}"),
+            BarColumn(),
+            MofNCompleteColumn(),
+            TextColumn("{task.fields[rate]:>7.1f} scans/s"),
+            TimeElapsedColumn(),
+            console=console,
+            transient=False,
+        )
+        self.task = self.progress.add_task(label, total=total, rate=0.0)
+        self.t0 = time.perf_counter()
+
+    def __enter__(self) -> _Progress:
+        self.progress.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.progress.stop()
+
+    def __call__(self, n: int, _est: object) -> None:
+        if n % 10 == 0 or n == self.total:
+            dt = time.perf_counter() - self.t0
+            self.progress.update(self.task, completed=n, rate=n / dt if dt > 0 else 0.0)
+
+
+def _run_frames(cfg: SlamConfig, frames: list[Any], out_dir: Path, report: dict[str, Any], label: str) -> Any:
+    """Run the configured estimator with progress and checkpoints; writes the output folder."""
+    from slam2d.io.run_output import write_run
+    from slam2d.pipeline import make_estimator, run_estimator
+
+    estimator = make_estimator(cfg)
+
+    def checkpoint(result: Any, n: int) -> None:
+        write_run(out_dir, result, cfg, {**report, "complete": False, "processed_scans": n})
+
+    with _Progress(len(frames), label) as prog:
+        outcome = run_estimator(estimator, frames, on_progress=prog, on_checkpoint=checkpoint, checkpoint_s=30.0)
+    return outcome
+
+
+def _print_table(title: str, rows: list[tuple[str, str]]) -> None:
+    t = Table(title=title, show_header=False)
+    t.add_column("metric")
+    t.add_column("value", justify="right")
+    for k, v in rows:
+        t.add_row(k, v)
+    out.print(t)
+
+
+@app.command("config")
+@_clean_errors
+def config_cmd(config: ConfigOpt = None, set_: SetOpt = None) -> None:
+    """Print the full configuration (defaults, then --config FILE, then --set overrides) as YAML."""
+    cfg = _config(config, set_)
+    sys.stdout.write(dump_config(cfg))
+
+
+@app.command()
+@_clean_errors
+def simulate(
+    out_dir: Annotated[Path, typer.Option("--out", "-o", help="output folder")] = Path("sim"),
+    config: ConfigOpt = None,
+    set_: SetOpt = None,
+) -> None:
+    """Simulate a world (sim.world), write log.clf (CARMEN), truth.tum, world.npz and world.png."""
+    from slam2d.sim.simulate import simulate as run_sim
+    from slam2d.sim.simulate import write_simulation
+
+    cfg = _config(config, set_)
+    res = run_sim(cfg.sim)
+    paths = write_simulation(res, out_dir)
+    out.print(f"simulated {len(res.frames)} scans in the {cfg.sim.world} world -> {paths['log'].parent}")
+
+
+@app.command()
+@_clean_errors
+def run(
+    log: Annotated[Path, typer.Argument(help="CARMEN log (.clf/.log/.gz), ROS bag (.bag/.db3/.mcap) or rover .dat")],
+    out_dir: Annotated[Path, typer.Option("--out", "-o", help="output folder")] = Path("out"),
+    config: ConfigOpt = None,
+    set_: SetOpt = None,
+    estimator: Annotated[str | None, typer.Option(help="estimator: pf")] = None,
+    relations: Annotated[Path | None, typer.Option(help="reference relations to score the run against")] = None,
+    truth: Annotated[Path | None, typer.Option(help="ground-truth trajectory (TUM) to score against")] = None,
+    scan_topic: Annotated[str | None, typer.Option(help="ROS bag: LaserScan topic (default: detected)")] = None,
+    odom_topic: Annotated[str | None, typer.Option(help="ROS bag: Odometry topic (default: detected)")] = None,
+    laser: Annotated[str, typer.Option(help="CARMEN: front or rear laser")] = "front",
+    max_scans: Annotated[int | None, typer.Option(help="stop after this many scans")] = None,
+) -> None:
+    """Run SLAM on a log and write map.png, map.pgm/yaml, trajectory.tum, config.yaml, report.json."""
+    from slam2d.io.logs import read_log
+    from slam2d.io.run_output import write_run
+
+    extra = [f"estimator={estimator}"] if estimator else []
+    cfg = _config(config, set_, extra)
+    rel = _load_relations(relations) if relations else None
+    tru = _load_truth(truth) if truth else None
+    data = read_log(log, scan_topic=scan_topic, odom_topic=odom_topic, laser=laser)
+    frames = data.frames if max_scans is None else data.frames[:max_scans]
+    for note in data.notes:
+        console.print(f"[yellow]note:[/yellow] {note}", highlight=False)
+    if data.unknown:
+        console.print(f"[yellow]note:[/yellow] skipped unknown messages: {data.unknown}", highlight=False)
+    report: dict[str, Any] = {
+        "log": str(log),
+        "scans_in_log": len(data.frames),
+        "reader_notes": data.notes,
+        "unknown_messages": data.unknown,
+    }
+    outcome = _run_frames(cfg, frames, out_dir, report, f"{cfg.estimator} {log.name}")
+    metrics = _score(outcome.result.trajectory, data.odometry_trajectory(), rel, tru, outcome.interrupted)
+    report.update(
+        complete=not outcome.interrupted,
+        interrupted=outcome.interrupted,
+        processed_scans=outcome.processed,
+        wall_time_s=outcome.wall_s,
+        scans_per_s=outcome.scans_per_s,
+        metrics=metrics,
+    )
+    write_run(out_dir, outcome.result, cfg, report)
+    rows = [
+        ("scans", f"{outcome.processed} / {len(data.frames)}"),
+        ("wall time", f"{outcome.wall_s:.1f} s"),
+        ("scans/s", f"{outcome.scans_per_s:.1f}"),
+    ]
+    rows += _metric_rows(metrics)
+    _print_table(f"slam2d run {log.name}", rows)
+    out.print(f"outputs in {out_dir}")
+    if outcome.interrupted:
+        console.print("[yellow]interrupted:[/yellow] outputs hold the scans processed so far")
+        raise typer.Exit(130)
+
+
+def _load_relations(path: Path) -> Any:
+    from slam2d.io.relations import read_relations
+
+    return read_relations(path)
+
+
+def _load_truth(path: Path) -> Any:
+    from slam2d.io.trajectory import read_tum
+
+    return read_tum(path)
+
+
+def _score(traj: Any, odom: Any, rel: Any, truth: Any, partial: bool) -> dict[str, Any]:
+    """Metrics of a trajectory (and of raw odometry, as the baseline) against relations / truth."""
+    from slam2d.analysis.metrics import ate, relations_error
+
+    m: dict[str, Any] = {}
+    if rel is not None:
+        if partial:
+            keep = (rel.t1 <= traj.stamps[-1] + 1e-4) & (rel.t2 <= traj.stamps[-1] + 1e-4)
+            rel = type(rel)(rel.t1[keep], rel.t2[keep], rel.delta[keep])
+        if len(rel.t1):
+            m["relations"] = relations_error(traj, rel).as_dict()
+            m["relations_odometry"] = relations_error(odom, rel).as_dict()
+    if truth is not None:
+        m["ate"] = ate(traj, truth, align=True)
+        m["ate_odometry"] = ate(odom, truth, align=True)
+    return m
+
+
+def _metric_rows(m: dict[str, Any]) -> list[tuple[str, str]]:
+    rows: list[tuple[str, str]] = []
+    if "relations" in m:
+        r, o = m["relations"], m["relations_odometry"]
+        rows.append(("relations", str(r["n"])))
+        rows.append(
+            ("trans error (m)", f"{r['trans_mean_m']:.4f} ± {r['trans_std_m']:.4f}  (odometry {o['trans_mean_m']:.3f})")
+        )
+        rows.append(
+            ("rot error (deg)", f"{r['rot_mean_deg']:.3f} ± {r['rot_std_deg']:.3f}  (odometry {o['rot_mean_deg']:.2f})")
+        )
+    if "ate" in m:
+        rows.append(("ATE RMSE (m)", f"{m['ate']['trans_rmse_m']:.4f}  (odometry {m['ate_odometry']['trans_rmse_m']:.3f})"))
+    return rows
+
+
+@app.command()
+@_clean_errors
+def evaluate(
+    trajectory: Annotated[Path, typer.Argument(help="estimated trajectory (TUM)")],
+    relations: Annotated[Path | None, typer.Option(help="reference relations file")] = None,
+    truth: Annotated[Path | None, typer.Option(help="ground-truth trajectory (TUM)")] = None,
+    json_out: Annotated[bool, typer.Option("--json", help="print the metrics as JSON")] = False,
+) -> None:
+    """Score a trajectory against reference relations (the Kümmerle et al. metric) or a ground truth."""
+    import json
+
+    from slam2d.analysis.metrics import ate, relations_error, rpe
+    from slam2d.io.report import to_jsonable
+    from slam2d.io.trajectory import read_tum
+
+    if (relations is None) == (truth is None):
+        raise typer.BadParameter("give exactly one of --relations FILE or --truth FILE")
+    traj = read_tum(trajectory)
+    m: dict[str, Any] = {}
+    if relations is not None:
+        m["relations"] = relations_error(traj, _load_relations(relations)).as_dict()
+    else:
+        tr = _load_truth(truth)  # type: ignore[arg-type]
+        m["ate"] = ate(traj, tr, align=True)
+        m["ate_unaligned"] = ate(traj, tr, align=False)
+        m["rpe"] = rpe(traj, tr)
+    if json_out:
+        sys.stdout.write(json.dumps(to_jsonable(m), indent=2) + "\n")
+        return
+    rows: list[tuple[str, str]] = []
+    if "relations" in m:
+        r = m["relations"]
+        rows += [
+            ("relations", str(r["n"])),
+            ("trans error (m)", f"{r['trans_mean_m']:.4f} ± {r['trans_std_m']:.4f}"),
+            ("rot error (deg)", f"{r['rot_mean_deg']:.3f} ± {r['rot_std_deg']:.3f}"),
+            ("trans² (m²)", f"{r['trans2_mean_m2']:.5f} ± {r['trans2_std_m2']:.5f}"),
+            ("rot² (deg²)", f"{r['rot2_mean_deg2']:.4f} ± {r['rot2_std_deg2']:.4f}"),
+        ]
+    else:
+        rows += [
+            ("ATE RMSE aligned (m)", f"{m['ate']['trans_rmse_m']:.4f}"),
+            ("ATE RMSE unaligned (m)", f"{m['ate_unaligned']['trans_rmse_m']:.4f}"),
+            ("ATE rot RMSE (deg)", f"{m['ate']['rot_rmse_deg']:.3f}"),
+        ]
+    _print_table(f"slam2d evaluate {trajectory.name}", rows)
+
+
+@app.command()
+@_clean_errors
+def demo(
+    out_dir: Annotated[Path, typer.Option("--out", "-o", help="output folder")] = Path("demo-out"),
+    config: ConfigOpt = None,
+    set_: SetOpt = None,
+) -> None:
+    """Simulate the office world, run PF SLAM on its CARMEN log, and score it against the truth."""
+    from slam2d.analysis.metrics import ate, map_error
+    from slam2d.io.carmen import read_carmen
+    from slam2d.io.maps import to_three_state
+    from slam2d.io.run_output import write_run
+    from slam2d.io.trajectory import read_tum
+    from slam2d.sim.simulate import simulate as run_sim
+    from slam2d.sim.simulate import write_simulation
+
+    cfg = _config(config, set_)
+    sim = run_sim(cfg.sim)
+    paths = write_simulation(sim, out_dir / "sim")
+    log = read_carmen(paths["log"])
+    truth = read_tum(paths["truth"])
+    report: dict[str, Any] = {"log": str(paths["log"]), "scans_in_log": len(log.frames), "demo": True}
+    outcome = _run_frames(cfg, log.frames, out_dir, report, f"{cfg.estimator} simulated {cfg.sim.world}")
+    res = outcome.result
+    odom = log.odometry_trajectory()
+    est_ate = ate(res.trajectory, truth, align=False)
+    odo_ate = ate(odom, truth, align=False)
+    state = to_three_state(res.grid.probability_with_unknown())
+    merr = map_error(state, res.grid.spec, sim.world.occupied, sim.world.spec, tolerance_cells=1)
+    ratio = est_ate["trans_rmse_m"] / odo_ate["trans_rmse_m"]
+    report.update(
+        complete=not outcome.interrupted,
+        interrupted=outcome.interrupted,
+        processed_scans=outcome.processed,
+        wall_time_s=outcome.wall_s,
+        scans_per_s=outcome.scans_per_s,
+        metrics={
+            "ate": est_ate,
+            "ate_odometry": odo_ate,
+            "ate_ratio": ratio,
+            "map_error": merr.as_dict(),
+        },
+    )
+    write_run(out_dir, res, cfg, report)
+    _print_table(
+        "slam2d demo (simulated office world)",
+        [
+            ("scans", str(outcome.processed)),
+            ("scans/s", f"{outcome.scans_per_s:.1f}"),
+            ("odometry ATE RMSE (m)", f"{odo_ate['trans_rmse_m']:.3f}"),
+            ("PF SLAM ATE RMSE (m)", f"{est_ate['trans_rmse_m']:.3f}"),
+            ("PF / odometry", f"{ratio:.3f}"),
+            ("map error (known cells)", f"{100 * merr.error_fraction:.2f} %"),
+        ],
+    )
+    out.print(f"outputs in {out_dir}")
+    if outcome.interrupted:
+        raise typer.Exit(130)
+
+
+def main() -> None:
+    """Console-script entry point."""
+    np.seterr(all="ignore")
+    app()
+
+
+if __name__ == "__main__":  # pragma: no cover
+    main()
