@@ -29,7 +29,7 @@ app = typer.Typer(
     "Every parameter has a default that works on any log; print them with 'slam2d config' and "
     "change any with --set section.key=value (e.g. --set pf.n_particles=100) or --config FILE.",
 )
-console = Console(stderr=True)
+console = Console(stderr=True, soft_wrap=True)
 out = Console()
 
 F = TypeVar("F", bound=Callable[..., Any])
@@ -47,14 +47,14 @@ def _clean_errors(fn: F) -> F:
         try:
             return fn(*args, **kwargs)
         except Slam2dError as exc:
-            console.print(f"[red]error:[/red] {exc}", highlight=False, markup=True)
+            typer.echo(f"error: {exc}", err=True)
             raise typer.Exit(2) from None
         except OSError as exc:
             where = f" {exc.filename}" if exc.filename else ""
-            console.print(f"[red]error:[/red]{where}: {exc.strerror or exc}", highlight=False)
+            typer.echo(f"error:{where}: {exc.strerror or exc}", err=True)
             raise typer.Exit(2) from None
         except MemoryError:
-            console.print("[red]error:[/red] out of memory", highlight=False)
+            typer.echo("error: out of memory", err=True)
             raise typer.Exit(2) from None
 
     return wrapper  # type: ignore[return-value]
@@ -105,7 +105,9 @@ def _run_frames(cfg: SlamConfig, frames: list[Any], out_dir: Path, report: dict[
         write_run(out_dir, result, cfg, {**report, "complete": False, "processed_scans": n})
 
     with _Progress(len(frames), label) as prog:
-        outcome = run_estimator(estimator, frames, on_progress=prog, on_checkpoint=checkpoint, checkpoint_s=30.0)
+        outcome = run_estimator(
+            estimator, frames, on_progress=prog, on_checkpoint=checkpoint, checkpoint_s=30.0
+        )
     return outcome
 
 
@@ -146,15 +148,23 @@ def simulate(
 @app.command()
 @_clean_errors
 def run(
-    log: Annotated[Path, typer.Argument(help="CARMEN log (.clf/.log/.gz), ROS bag (.bag/.db3/.mcap) or rover .dat")],
+    log: Annotated[
+        Path, typer.Argument(help="CARMEN log (.clf/.log/.gz), ROS bag (.bag/.db3/.mcap) or rover .dat")
+    ],
     out_dir: Annotated[Path, typer.Option("--out", "-o", help="output folder")] = Path("out"),
     config: ConfigOpt = None,
     set_: SetOpt = None,
     estimator: Annotated[str | None, typer.Option(help="estimator: pf")] = None,
-    relations: Annotated[Path | None, typer.Option(help="reference relations to score the run against")] = None,
+    relations: Annotated[
+        Path | None, typer.Option(help="reference relations to score the run against")
+    ] = None,
     truth: Annotated[Path | None, typer.Option(help="ground-truth trajectory (TUM) to score against")] = None,
-    scan_topic: Annotated[str | None, typer.Option(help="ROS bag: LaserScan topic (default: detected)")] = None,
-    odom_topic: Annotated[str | None, typer.Option(help="ROS bag: Odometry topic (default: detected)")] = None,
+    scan_topic: Annotated[
+        str | None, typer.Option(help="ROS bag: LaserScan topic (default: detected)")
+    ] = None,
+    odom_topic: Annotated[
+        str | None, typer.Option(help="ROS bag: Odometry topic (default: detected)")
+    ] = None,
     laser: Annotated[str, typer.Option(help="CARMEN: front or rear laser")] = "front",
     max_scans: Annotated[int | None, typer.Option(help="stop after this many scans")] = None,
 ) -> None:
@@ -238,13 +248,24 @@ def _metric_rows(m: dict[str, Any]) -> list[tuple[str, str]]:
         r, o = m["relations"], m["relations_odometry"]
         rows.append(("relations", str(r["n"])))
         rows.append(
-            ("trans error (m)", f"{r['trans_mean_m']:.4f} ± {r['trans_std_m']:.4f}  (odometry {o['trans_mean_m']:.3f})")
+            (
+                "trans error (m)",
+                f"{r['trans_mean_m']:.4f} ± {r['trans_std_m']:.4f}  (odometry {o['trans_mean_m']:.3f})",
+            )
         )
         rows.append(
-            ("rot error (deg)", f"{r['rot_mean_deg']:.3f} ± {r['rot_std_deg']:.3f}  (odometry {o['rot_mean_deg']:.2f})")
+            (
+                "rot error (deg)",
+                f"{r['rot_mean_deg']:.3f} ± {r['rot_std_deg']:.3f}  (odometry {o['rot_mean_deg']:.2f})",
+            )
         )
     if "ate" in m:
-        rows.append(("ATE RMSE (m)", f"{m['ate']['trans_rmse_m']:.4f}  (odometry {m['ate_odometry']['trans_rmse_m']:.3f})"))
+        rows.append(
+            (
+                "ATE RMSE (m)",
+                f"{m['ate']['trans_rmse_m']:.4f}  (odometry {m['ate_odometry']['trans_rmse_m']:.3f})",
+            )
+        )
     return rows
 
 

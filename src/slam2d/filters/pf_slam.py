@@ -91,9 +91,7 @@ class ParticleFilterSlam:
         sig_yaw2 = np.deg2rad(p.prior_yaw_deg) ** 2 + step_std[1] ** 2
         pen_xy = 0.5 * p.temperature / sig_xy2
         pen_yaw = 0.5 * p.temperature / sig_yaw2
-        poses, scores = window_search(
-            *args, self.poses, self.yaw_offsets, p.search_xy_cells, pen_xy, pen_yaw
-        )
+        poses, scores = window_search(*args, self.poses, self.yaw_offsets, p.search_xy_cells, pen_xy, pen_yaw)
         if p.refine:
             poses, scores = refine_poses(*args, poses, 10, 2.0 * s.resolution)
         self.poses = poses

@@ -296,8 +296,8 @@ def read_carmen(path: str | os.PathLike[str], laser: str = "front") -> Log:
         track = sync.make_track([o[0] for o in od], np.array([o[1] for o in od]), spath, notes)
         poses = sync.poses_at(track, stamps, notes)
     elif recs[0].odom is not None:
-        raw = np.array([r.odom for r in recs]).reshape(-1, 3)
-        t_new, p_new = sync.drop_held_samples(stamps, raw, spath, notes)
+        embedded = np.array([r.odom for r in recs]).reshape(-1, 3)
+        t_new, p_new = sync.drop_held_samples(stamps, embedded, spath, notes)
         track = sync.make_track(t_new, p_new, spath, notes)
         poses = sync.poses_at(track, stamps, notes)
     else:

@@ -20,7 +20,9 @@ from slam2d.io.trajectory import write_tum
 OUTPUT_FILES = ("map.png", "map.pgm", "map.yaml", "trajectory.tum", "config.yaml", "report.json")
 
 
-def write_run(out_dir: str | os.PathLike[str], result: SlamResult, cfg: SlamConfig, report: dict[str, Any]) -> Path:
+def write_run(
+    out_dir: str | os.PathLike[str], result: SlamResult, cfg: SlamConfig, report: dict[str, Any]
+) -> Path:
     """Write the run folder ``out_dir`` (created if needed); returns its path.
 
     ``report`` is merged with the estimator statistics and the library versions into report.json.

@@ -38,7 +38,7 @@ def correlation(
     pts: FloatArray,
     poses: FloatArray,
 ) -> FloatArray:
-    """Correlation ``(K,)`` of robot-frame end points ``pts`` ``(M, 2)`` projected from each pose ``(K, 3)``."""
+    """Correlation ``(K,)`` of robot-frame end points ``pts`` ``(M, 2)`` seen from each pose ``(K, 3)``."""
     inv_res = 1.0 / resolution
     out = np.zeros(poses.shape[0])
     for k in range(poses.shape[0]):

@@ -53,10 +53,13 @@ def motion_stds(
 def apply_increment(poses: ArrayLike, rot1: ArrayLike, trans: ArrayLike, rot2: ArrayLike) -> FloatArray:
     """Apply ``(rot1, trans, rot2)`` (scalars or ``(K,)``) to poses ``(K, 3)``; returns ``(K, 3)``."""
     p = np.asarray(poses, dtype=np.float64)
-    h = p[..., 2] + rot1
-    x = p[..., 0] + trans * np.cos(h)
-    y = p[..., 1] + trans * np.sin(h)
-    th = wrap_angle(h + rot2)
+    r1 = np.asarray(rot1, dtype=np.float64)
+    tr = np.asarray(trans, dtype=np.float64)
+    r2 = np.asarray(rot2, dtype=np.float64)
+    h = p[..., 2] + r1
+    x = p[..., 0] + tr * np.cos(h)
+    y = p[..., 1] + tr * np.sin(h)
+    th = wrap_angle(h + r2)
     return np.stack([x, y, th], axis=-1)
 
 

@@ -1,0 +1,47 @@
+"""Whole-log accuracy of PF SLAM against the reference relations (Kümmerle et al. 2009 metric).
+
+These run the CLI exactly as a user would and read the report it writes.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+from typer.testing import CliRunner
+
+from slam2d.cli import app
+
+
+def _run(data_dir: Path, log: str, rel: str, out: Path) -> dict:
+    res = CliRunner().invoke(
+        app, ["run", str(data_dir / log), "--out", str(out), "--relations", str(data_dir / rel)]
+    )
+    assert res.exit_code == 0, res.output
+    report = json.loads((out / "report.json").read_text())
+    assert report["complete"] is True
+    return report
+
+
+def test_mit_csail_relations(data_dir: Path, tmp_path: Path) -> None:
+    report = _run(data_dir, "mit-csail.clf", "mit-csail.relations", tmp_path)
+    m = report["metrics"]["relations"]
+    assert m["n"] == 1172
+    assert report["processed_scans"] == 1988
+    # Issue bar 0.15 m (odometry alone 1.68 m). Measured 0.057 m / 0.39 deg.
+    assert report["metrics"]["relations_odometry"]["trans_mean_m"] == pytest.approx(1.68, abs=0.01)
+    assert m["trans_mean_m"] <= 0.15
+    assert m["rot_mean_deg"] <= 1.0
+
+
+@pytest.mark.slow
+def test_intel_relations(data_dir: Path, tmp_path: Path) -> None:
+    report = _run(data_dir, "intel.bag", "intel.relations", tmp_path)
+    m = report["metrics"]["relations"]
+    assert m["n"] == 2984
+    assert report["processed_scans"] == 13631
+    # Issue bar 0.25 m (odometry alone 7.38 m). Measured 0.115 m / 0.55 deg.
+    assert report["metrics"]["relations_odometry"]["trans_mean_m"] == pytest.approx(7.38, abs=0.05)
+    assert m["trans_mean_m"] <= 0.25
+    assert m["rot_mean_deg"] <= 1.5

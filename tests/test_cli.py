@@ -1,0 +1,134 @@
+"""The command line: clean one-line errors, outputs written atomically, interrupts keep results."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+import yaml
+from typer.testing import CliRunner
+
+from slam2d import pipeline
+from slam2d.cli import app
+from slam2d.io.maps import read_ros_map
+from slam2d.io.trajectory import read_tum
+
+runner = CliRunner()
+
+
+@pytest.fixture(scope="module")
+def sim_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    d = tmp_path_factory.mktemp("sim")
+    res = runner.invoke(app, ["simulate", "--out", str(d), "--set", "sim.steps=300"])
+    assert res.exit_code == 0, res.output
+    return d
+
+
+def _one_line_error(res: Any) -> str:
+    assert res.exit_code == 2, res.output
+    assert "Traceback" not in res.output
+    lines = [ln for ln in res.output.strip().splitlines() if ln.strip()]
+    assert len(lines) == 1, res.output
+    return lines[0]
+
+
+def test_config_prints_every_section_and_applies_overrides() -> None:
+    res = runner.invoke(app, ["config", "--set", "pf.n_particles=77"])
+    assert res.exit_code == 0
+    data = yaml.safe_load(res.stdout)
+    assert set(data) >= {"estimator", "seed", "grid", "laser", "motion", "pf", "sim"}
+    assert data["pf"]["n_particles"] == 77
+
+
+@pytest.mark.parametrize(
+    ("override", "field"),
+    [("pf.n_particles=-3", "pf.n_particles"), ("grid.resolution=abc", "grid.resolution"), ("pf.nope=1", "pf.nope")],
+)
+def test_bad_config_values_give_one_line_error(override: str, field: str, tmp_path: Path) -> None:
+    line = _one_line_error(runner.invoke(app, ["config", "--set", override]))
+    assert field in line
+
+
+def test_run_writes_valid_outputs_and_evaluate_reads_them(sim_dir: Path, tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    res = runner.invoke(
+        app, ["run", str(sim_dir / "log.clf"), "--out", str(out), "--truth", str(sim_dir / "truth.tum")]
+    )
+    assert res.exit_code == 0, res.output
+    for name in ("map.png", "map.pgm", "map.yaml", "trajectory.tum", "config.yaml", "report.json"):
+        assert (out / name).stat().st_size > 0
+    report = json.loads((out / "report.json").read_text())
+    assert report["complete"] and report["processed_scans"] == 300
+    assert report["metrics"]["ate"]["trans_rmse_m"] < 0.4 * report["metrics"]["ate_odometry"]["trans_rmse_m"]
+    traj = read_tum(out / "trajectory.tum")
+    assert len(traj) == 300
+    state, spec = read_ros_map(out / "map.yaml")
+    assert state.shape == spec.shape and (state == 1).sum() > 500
+    ev = runner.invoke(app, ["evaluate", str(out / "trajectory.tum"), "--truth", str(sim_dir / "truth.tum"), "--json"])
+    assert ev.exit_code == 0, ev.output
+    metrics = json.loads(ev.stdout)
+    assert metrics["ate"]["trans_rmse_m"] == pytest.approx(report["metrics"]["ate"]["trans_rmse_m"], rel=1e-6)
+
+
+def test_interrupt_keeps_what_was_done(sim_dir: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    real = pipeline.make_estimator
+
+    class Stopping:
+        def __init__(self, cfg: Any) -> None:
+            self.inner = real(cfg)
+            self.n = 0
+
+        def update(self, frame: Any) -> Any:
+            if self.n == 120:
+                raise KeyboardInterrupt
+            self.n += 1
+            return self.inner.update(frame)
+
+        def result(self) -> Any:
+            return self.inner.result()
+
+    monkeypatch.setattr(pipeline, "make_estimator", Stopping)
+    out = tmp_path / "out"
+    res = runner.invoke(app, ["run", str(sim_dir / "log.clf"), "--out", str(out)])
+    assert res.exit_code == 130
+    report = json.loads((out / "report.json").read_text())
+    assert report["interrupted"] is True and report["processed_scans"] == 120
+    assert len(read_tum(out / "trajectory.tum")) == 120
+    assert not list(out.glob("*.tmp*"))
+
+
+def test_corrupt_log_gives_one_line_error(tmp_path: Path) -> None:
+    bad = tmp_path / "bad.clf"
+    bad.write_text("FLASER 3 1.0 2.0\n")
+    line = _one_line_error(runner.invoke(app, ["run", str(bad), "--out", str(tmp_path / "o")]))
+    assert "bad.clf" in line and "line 1" in line
+
+
+def test_missing_log_and_bad_evaluate_arguments(tmp_path: Path) -> None:
+    line = _one_line_error(runner.invoke(app, ["run", str(tmp_path / "nope.clf"), "--out", str(tmp_path)]))
+    assert "nope.clf" in line
+    traj = tmp_path / "t.tum"
+    traj.write_text("1.0 0 0 0 0 0 0 1\n0.5 0 0 0 0 0 0 1\n")
+    line = _one_line_error(runner.invoke(app, ["evaluate", str(traj), "--truth", str(traj)]))
+    assert "t.tum" in line and "line 2" in line
+
+
+def test_nan_ranges_are_masked_not_fatal(sim_dir: Path, tmp_path: Path) -> None:
+    src = (sim_dir / "log.clf").read_text().splitlines()
+    lines = []
+    for ln in src:
+        if ln.startswith("ROBOTLASER1") and len(lines) % 7 == 0:
+            tok = ln.split()
+            tok[9] = "nan"
+            tok[10] = "inf"
+            ln = " ".join(tok)
+        lines.append(ln)
+    p = tmp_path / "nan.clf"
+    p.write_text("\n".join(lines) + "\n")
+    res = runner.invoke(app, ["run", str(p), "--out", str(tmp_path / "o"), "--max-scans", "100"])
+    assert res.exit_code == 0, res.output
+    traj = read_tum(tmp_path / "o" / "trajectory.tum")
+    assert np.all(np.isfinite(traj.poses))
