@@ -45,7 +45,11 @@ def test_config_prints_every_section_and_applies_overrides() -> None:
 
 @pytest.mark.parametrize(
     ("override", "field"),
-    [("pf.n_particles=-3", "pf.n_particles"), ("grid.resolution=abc", "grid.resolution"), ("pf.nope=1", "pf.nope")],
+    [
+        ("pf.n_particles=-3", "pf.n_particles"),
+        ("grid.resolution=abc", "grid.resolution"),
+        ("pf.nope=1", "pf.nope"),
+    ],
 )
 def test_bad_config_values_give_one_line_error(override: str, field: str, tmp_path: Path) -> None:
     line = _one_line_error(runner.invoke(app, ["config", "--set", override]))
@@ -67,13 +71,17 @@ def test_run_writes_valid_outputs_and_evaluate_reads_them(sim_dir: Path, tmp_pat
     assert len(traj) == 300
     state, spec = read_ros_map(out / "map.yaml")
     assert state.shape == spec.shape and (state == 1).sum() > 500
-    ev = runner.invoke(app, ["evaluate", str(out / "trajectory.tum"), "--truth", str(sim_dir / "truth.tum"), "--json"])
+    ev = runner.invoke(
+        app, ["evaluate", str(out / "trajectory.tum"), "--truth", str(sim_dir / "truth.tum"), "--json"]
+    )
     assert ev.exit_code == 0, ev.output
     metrics = json.loads(ev.stdout)
     assert metrics["ate"]["trans_rmse_m"] == pytest.approx(report["metrics"]["ate"]["trans_rmse_m"], rel=1e-6)
 
 
-def test_interrupt_keeps_what_was_done(sim_dir: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_interrupt_keeps_what_was_done(
+    sim_dir: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     real = pipeline.make_estimator
 
     class Stopping:

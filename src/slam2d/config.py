@@ -204,11 +204,11 @@ def build_config(
         except yaml.YAMLError:
             value = raw
         _set_dotted(data, key, value)
+    _check_finite(data, "")
     try:
         cfg = SlamConfig.model_validate(data)
     except ValidationError as exc:
         raise _first_error(exc) from None
-    _check_finite(cfg.model_dump(), "")
     return cfg
 
 

@@ -16,7 +16,9 @@ FloatArray = NDArray[np.float64]
 def wrap_angle(theta: ArrayLike) -> FloatArray:
     """Wrap angles (radians) to [-pi, pi)."""
     t = np.asarray(theta, dtype=np.float64)
-    return (t + np.pi) % (2.0 * np.pi) - np.pi
+    r = (t + np.pi) % (2.0 * np.pi) - np.pi
+    # Rounding can land exactly on +pi (e.g. for the float just below -pi): keep [-pi, pi).
+    return np.where(r >= np.pi, r - 2.0 * np.pi, r)
 
 
 def _as_poses(p: ArrayLike) -> FloatArray:
@@ -78,12 +80,10 @@ def log_map(a: ArrayLike) -> FloatArray:
     a = _as_poses(a)
     th = wrap_angle(a[..., 2])
     half = 0.5 * th
-    small = np.abs(th) < 1e-9
-    safe = np.where(small, 1.0, th)
-    # V^-1 for SE(2): [[A, B], [-B, A]] with A = (th/2) cot(th/2), B = th/2
-    a_coef = np.where(
-        small, 1.0 - th**2 / 12.0, half * np.sin(safe) / np.where(small, 1.0, 1.0 - np.cos(safe))
-    )
+    small = np.abs(th) < 1e-4
+    safe_half = np.where(small, 1.0, half)
+    # V^-1 for SE(2): [[A, B], [-B, A]] with A = (th/2) cot(th/2), B = th/2 (series near 0).
+    a_coef = np.where(small, 1.0 - th**2 / 12.0, safe_half / np.tan(safe_half))
     b_coef = half
     vx = a_coef * a[..., 0] + b_coef * a[..., 1]
     vy = -b_coef * a[..., 0] + a_coef * a[..., 1]
@@ -97,7 +97,7 @@ def exp_map(v: ArrayLike) -> FloatArray:
     small = np.abs(th) < 1e-9
     safe = np.where(small, 1.0, th)
     s_coef = np.where(small, 1.0 - th**2 / 6.0, np.sin(safe) / safe)
-    c_coef = np.where(small, th / 2.0, (1.0 - np.cos(safe)) / safe)
+    c_coef = np.where(small, th / 2.0, 2.0 * np.sin(safe / 2.0) ** 2 / safe)
     x = s_coef * v[..., 0] - c_coef * v[..., 1]
     y = c_coef * v[..., 0] + s_coef * v[..., 1]
     return np.stack([x, y, wrap_angle(th)], axis=-1)

@@ -27,8 +27,11 @@ def test_mit_csail_reads(data_dir: Path) -> None:
     assert f0.range_max == 80.0 and not f0.valid()[24]  # 81.91 is a no-return
     assert np.all(np.diff([f.stamp for f in log.frames]) >= 0)
     assert [f.index for f in log.frames] == list(range(1988))
-    assert log.odometry is not None and len(log.odometry) == 1988
-    assert log.unknown == {} and log.notes == []
+    # 86 scans repeat the previous odometry pose (odometry slower than the laser); each pose is
+    # kept at the stamp it was first reported and interpolated in between.
+    assert log.odometry is not None and len(log.odometry) == 1988 - 86
+    assert log.unknown == {}
+    assert len(log.notes) == 1 and log.notes[0].startswith("86 scans repeated the previous odometry pose")
 
 
 def test_flaser_fields_and_param_offset(tmp_path: Path) -> None:

@@ -104,7 +104,9 @@ def test_intel_bag(data_dir: Path) -> None:
         np.pi / 2, abs=1e-5
     )
     np.testing.assert_array_equal(s.T_robot_laser, [0.0, 0.0, 0.0])
-    assert log.odometry is not None and len(log.odometry) == 26915
+    # 216 stale /odom messages (a pose from before, with a new stamp) are dropped as spikes.
+    assert log.odometry is not None and len(log.odometry) == 26915 - 216
+    assert any(n.startswith("216 odometry samples that jumped away") for n in log.notes)
     rel = read_relations(data_dir / "intel.relations")
     stamps = np.array([f.stamp for f in log.frames])
     for q in (rel.t1, rel.t2):

@@ -49,3 +49,29 @@ def test_make_track_dedupes() -> None:
     np.testing.assert_array_equal(tr.stamps, [1.0, 2.0])
     np.testing.assert_array_equal(tr.poses[0], [3.0, 4.0, 5.0])
     assert len(notes) == 2
+
+
+def test_spike_mask_drops_stale_samples_and_keeps_real_jumps() -> None:
+    from slam2d.io.sync import spike_mask
+
+    yaw = np.deg2rad(np.arange(20) * 5.0)
+    poses = np.stack([np.zeros(20), np.zeros(20), yaw], axis=1)
+    poses[7] = poses[0]  # stale messages re-stamped: 30 and 25 deg back, then the turn goes on
+    poses[8] = poses[1]
+    keep = spike_mask(poses)
+    assert list(np.flatnonzero(~keep)) == [7, 8]
+    # A lasting jump (odometry slower than the motion) is real and kept.
+    jump = np.stack([np.r_[np.zeros(5), np.ones(5)], np.zeros(10), np.zeros(10)], axis=1)
+    assert spike_mask(jump).all()
+
+
+def test_held_odometry_is_retimed_to_first_report() -> None:
+    from slam2d.io.sync import drop_held_samples
+
+    t = np.arange(6.0)
+    p = np.array([[0, 0, 0], [0, 0, 0], [0, 0, 0], [1, 0, 0], [1, 0, 0], [2, 0, 0]], dtype=float)
+    notes: list[str] = []
+    tk, pk = drop_held_samples(t, p, "x", notes)
+    np.testing.assert_array_equal(tk, [0.0, 3.0, 5.0])
+    np.testing.assert_array_equal(pk[:, 0], [0.0, 1.0, 2.0])
+    assert notes and notes[0].startswith("3 scans repeated")

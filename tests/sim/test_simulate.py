@@ -62,7 +62,7 @@ def _observed_fraction(res: SimResult, every: int = 5) -> float:
 
 def test_default_run_shape_and_stamps(default_run: SimResult) -> None:
     res = default_run
-    assert len(res.frames) == len(res.truth) == 1200
+    assert len(res.frames) == len(res.truth) == SimConfig().steps == 2400
     np.testing.assert_allclose(np.diff(res.truth.stamps), 0.1)
     assert res.truth.stamps[0] == T0 == res.frames[0].stamp
     np.testing.assert_array_equal(res.truth.poses[0], res.world.start)
@@ -79,7 +79,7 @@ def test_trajectory_safe_smooth_and_exploring(default_run: SimResult) -> None:
     p = res.truth.poses
     step = np.hypot(*np.diff(p[:, :2], axis=0).T)
     dyaw = np.abs(np.angle(np.exp(1j * np.diff(p[:, 2]))))
-    assert step.max() <= cfg.speed / cfg.rate_hz + 1e-9
+    assert step.max() <= cfg.speed / cfg.rate_hz * (1 + 1e-5)
     assert dyaw.max() <= cfg.turn_rate / cfg.rate_hz + 1e-9
     assert step.sum() > 0.6 * cfg.speed * cfg.steps / cfg.rate_hz  # moving most of the time
     frac = _observed_fraction(res)

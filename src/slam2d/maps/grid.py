@@ -73,11 +73,12 @@ class GridSpec:
         cells of the new grid; the size grows in multiples of ``chunk`` cells on each side.
         """
         r = self.resolution
-        x0, x1, y0, y1 = self.extent
-        need_left = max(0, int(np.ceil((x0 - xmin) / r)))
-        need_right = max(0, int(np.ceil((xmax - x1) / r)))
-        need_down = max(0, int(np.ceil((y0 - ymin) / r)))
-        need_up = max(0, int(np.ceil((ymax - y1) / r)))
+        lo = self.world_to_cell(np.array([xmin, ymin]))
+        hi = self.world_to_cell(np.array([xmax, ymax]))
+        need_left = max(0, -int(lo[0]))
+        need_down = max(0, -int(lo[1]))
+        need_right = max(0, int(hi[0]) - (self.width - 1))
+        need_up = max(0, int(hi[1]) - (self.height - 1))
 
         def up(n: int) -> int:
             return 0 if n == 0 else int(np.ceil(n / chunk)) * chunk

@@ -60,8 +60,8 @@ class OccupancyGrid:
             return False
         xmin, ymin = points.min(axis=0) - margin
         xmax, ymax = points.max(axis=0) + margin
-        x0, x1, y0, y1 = self.spec.extent
-        if xmin >= x0 and xmax < x1 and ymin >= y0 and ymax < y1:
+        corners = np.array([[xmin, ymin], [xmax, ymax]])
+        if bool(np.all(self.spec.contains(self.spec.world_to_cell(corners)))):
             return False
         new = self.spec.covering(float(xmin), float(xmax), float(ymin), float(ymax), self.cfg.chunk_cells)
         grown = np.zeros(new.shape, dtype=np.float32)
