@@ -154,7 +154,9 @@ def run(
     out_dir: Annotated[Path, typer.Option("--out", "-o", help="output folder")] = Path("out"),
     config: ConfigOpt = None,
     set_: SetOpt = None,
-    estimator: Annotated[str | None, typer.Option(help="estimator: pf")] = None,
+    estimator: Annotated[
+        str | None, typer.Option(help="estimator: pf (seeds 001/002) or rbpf (GMapping-class, seed 003)")
+    ] = None,
     relations: Annotated[
         Path | None, typer.Option(help="reference relations to score the run against")
     ] = None,

@@ -124,6 +124,41 @@ class PFConfig(_Model):
         return self
 
 
+class RBPFConfig(_Model):
+    """GMapping-class Rao-Blackwellized particle filter (seed 003, Grisetti et al. 2007)."""
+
+    n_particles: int = Field(30, ge=1, le=10000)
+    motion_model: Literal["thrun", "gmapping"] = Field(
+        "thrun", description="odometry sample motion model: alpha1-alpha4 (motion.*) or srr/srt/str/stt"
+    )
+    srr: float = Field(0.1, ge=0.0, description="GMapping model: translation noise from translation")
+    srt: float = Field(0.2, ge=0.0, description="GMapping model: rotation noise from translation")
+    str_: float = Field(
+        0.1, ge=0.0, description="GMapping model (its 'str'): translation noise from rotation"
+    )
+    stt: float = Field(0.2, ge=0.0, description="GMapping model: rotation noise from rotation")
+    linear_update: float = Field(0.5, ge=0.0, description="process a scan after moving this far (m)")
+    angular_update: float = Field(0.25, ge=0.0, description="... or after turning this much (rad)")
+    neff_threshold: float = Field(0.5, gt=0.0, le=1.0, description="resample when N_eff < this * N")
+    resampler: Literal["stratified", "systematic", "multinomial"] = "systematic"
+    sigma: float = Field(0.05, gt=0.0, description="end-point likelihood std (m)")
+    gain: float = Field(1.0, gt=0.0, description="scale on the scan log-likelihood (beams are correlated)")
+    occ_threshold: float = Field(0.0, description="log-odds above which a cell counts as occupied")
+    linear_step: float = Field(0.05, gt=0.0, description="hill-climbing initial x/y step (m)")
+    angular_step: float = Field(0.05, gt=0.0, description="hill-climbing initial yaw step (rad)")
+    refinements: int = Field(5, ge=1, le=20, description="hill-climbing step halvings")
+    max_beams: int = Field(180, ge=4, description="beams used for matching (evenly subsampled)")
+    min_match_fraction: float = Field(
+        0.3, ge=0.0, le=1.0, description="below this fraction of matched beams the motion model is used"
+    )
+    min_std_xy: float = Field(0.01, gt=0.0, description="floor of the proposal's x/y std (m)")
+    min_std_theta: float = Field(0.002, gt=0.0, description="floor of the proposal's yaw std (rad)")
+    deskew: bool = Field(True, description="undo motion distortion when scans carry per-beam times")
+    relocalize: bool = Field(
+        True, description="polish every scan's output pose against the final (best particle's) map"
+    )
+
+
 class SimConfig(_Model):
     """Simulated world, robot and sensor for ``slam2d simulate`` and ``slam2d demo``."""
 
@@ -157,12 +192,13 @@ class SimConfig(_Model):
 class SlamConfig(_Model):
     """Root configuration of a run."""
 
-    estimator: Literal["pf"] = "pf"
+    estimator: Literal["pf", "rbpf"] = "pf"
     seed: int = Field(0, description="seed of every random draw of the run")
     grid: GridConfig = GridConfig()
     laser: LaserConfig = LaserConfig()
     motion: MotionConfig = MotionConfig()
     pf: PFConfig = PFConfig()
+    rbpf: RBPFConfig = RBPFConfig()
     sim: SimConfig = SimConfig()
 
 

@@ -39,6 +39,10 @@ def make_estimator(cfg: SlamConfig) -> Estimator:
         from slam2d.filters.pf_slam import ParticleFilterSlam
 
         return ParticleFilterSlam(cfg)
+    if cfg.estimator == "rbpf":
+        from slam2d.filters.rbpf import RaoBlackwellizedPF
+
+        return RaoBlackwellizedPF(cfg)
     raise ValueError(f"unknown estimator {cfg.estimator!r}")  # pragma: no cover - config validates
 
 

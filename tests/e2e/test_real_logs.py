@@ -14,9 +14,10 @@ from typer.testing import CliRunner
 from slam2d.cli import app
 
 
-def _run(data_dir: Path, log: str, rel: str, out: Path) -> dict:
+def _run(data_dir: Path, log: str, rel: str, out: Path, extra: list[str] | None = None) -> dict:
     res = CliRunner().invoke(
-        app, ["run", str(data_dir / log), "--out", str(out), "--relations", str(data_dir / rel)]
+        app,
+        ["run", str(data_dir / log), "--out", str(out), "--relations", str(data_dir / rel), *(extra or [])],
     )
     assert res.exit_code == 0, res.output
     report = json.loads((out / "report.json").read_text())
@@ -45,3 +46,25 @@ def test_intel_relations(data_dir: Path, tmp_path: Path) -> None:
     assert report["metrics"]["relations_odometry"]["trans_mean_m"] == pytest.approx(7.38, abs=0.05)
     assert m["trans_mean_m"] <= 0.25
     assert m["rot_mean_deg"] <= 1.5
+
+
+@pytest.mark.slow
+def test_rbpf_intel_relations(data_dir: Path, tmp_path: Path) -> None:
+    report = _run(data_dir, "intel.bag", "intel.relations", tmp_path, ["--estimator", "rbpf"])
+    m = report["metrics"]["relations"]
+    assert m["n"] == 2984 and report["processed_scans"] == 13631
+    # Issue 3's bar: 0.05 m / 1.5 deg (GMapping on this run: 0.057 m / 2.32 deg). Measured 0.029 m / 0.61 deg.
+    assert m["trans_mean_m"] <= 0.05
+    assert m["rot_mean_deg"] <= 1.5
+    stats = report["estimator_stats"]
+    assert 0 < stats["processed"] < 13631
+    assert stats["peak_map_bytes"] < 1 << 30
+
+
+@pytest.mark.slow
+def test_rbpf_mit_relations(data_dir: Path, tmp_path: Path) -> None:
+    report = _run(data_dir, "mit-csail.clf", "mit-csail.relations", tmp_path, ["--estimator", "rbpf"])
+    m = report["metrics"]["relations"]
+    assert m["n"] == 1172
+    # Issue 3's bar: 0.05 m. Measured 0.036 m / 0.98 deg over seeds 0-2.
+    assert m["trans_mean_m"] <= 0.05

@@ -1,0 +1,258 @@
+"""End-point (likelihood-field) scan scoring and GMapping-style matching on tiled maps (numba).
+
+For a beam end point at continuous cell coordinates ``(u, v)`` the kernel looks for the nearest
+occupied cell (log-odds above ``occ_threshold``) among the 3 x 3 cells around it; with ``d`` the
+distance (m) to that cell's centre, the end point contributes ``exp(-d^2 / (2 sigma^2))`` to the
+*score* and ``-d^2 / (2 sigma^2)`` to the *log-likelihood*. An end point with no occupied cell
+within reach contributes ``-reach^2 / (2 sigma^2)`` (a capped penalty, robust to unmapped space).
+This is GMapping's scoring (``ScanMatcher::score`` / ``likelihoodAndScore``).
+
+:func:`propose` runs, for every particle, hill climbing from its predicted pose, then evaluates
+the likelihood times the motion prior at ``K = 27`` poses around the optimum (Grisetti et al.
+2007, the improved proposal) and returns the Gaussian (mean, covariance) fitted to them and the
+log of their sum (the particle's weight factor).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+from numpy.typing import NDArray
+
+from slam2d.maps.tiled import TILE_MASK, TILE_SHIFT
+
+FloatArray = NDArray[np.float64]
+
+
+@njit(cache=True, inline="always")
+def _logodds(pool: NDArray[np.float32], table: NDArray[np.int32], ix: int, iy: int) -> float:
+    th, tw = table.shape
+    tx = ix >> TILE_SHIFT
+    ty = iy >> TILE_SHIFT
+    if ix < 0 or iy < 0 or tx >= tw or ty >= th:
+        return 0.0
+    return float(pool[table[ty, tx], iy & TILE_MASK, ix & TILE_MASK])
+
+
+@njit(cache=True)
+def scan_likelihood(
+    pool: NDArray[np.float32],
+    table: NDArray[np.int32],
+    origin_x: float,
+    origin_y: float,
+    resolution: float,
+    pts: FloatArray,
+    x: float,
+    y: float,
+    th: float,
+    sigma: float,
+    occ_threshold: float,
+) -> tuple[float, float, int]:
+    """``(score, loglik, matched)`` of robot-frame end points ``pts`` ``(M, 2)`` at pose (x, y, th)."""
+    inv_res = 1.0 / resolution
+    c = math.cos(th)
+    s = math.sin(th)
+    inv2s2 = 1.0 / (2.0 * sigma * sigma)
+    reach2 = (1.5 * resolution) ** 2
+    score = 0.0
+    loglik = 0.0
+    matched = 0
+    for i in range(pts.shape[0]):
+        wx = x + c * pts[i, 0] - s * pts[i, 1]
+        wy = y + s * pts[i, 0] + c * pts[i, 1]
+        u = (wx - origin_x) * inv_res
+        v = (wy - origin_y) * inv_res
+        ix = int(math.floor(u))
+        iy = int(math.floor(v))
+        best = 1e30
+        for dy in range(-1, 2):
+            for dx in range(-1, 2):
+                if _logodds(pool, table, ix + dx, iy + dy) > occ_threshold:
+                    du = u - (ix + dx + 0.5)
+                    dv = v - (iy + dy + 0.5)
+                    d2 = (du * du + dv * dv) * resolution * resolution
+                    if d2 < best:
+                        best = d2
+        if best < 1e29:
+            score += math.exp(-best * inv2s2)
+            loglik -= best * inv2s2
+            matched += 1
+        else:
+            loglik -= reach2 * inv2s2
+    return score, loglik, matched
+
+
+@njit(cache=True)
+def hill_climb(
+    pool: NDArray[np.float32],
+    table: NDArray[np.int32],
+    origin_x: float,
+    origin_y: float,
+    resolution: float,
+    pts: FloatArray,
+    pose: FloatArray,
+    sigma: float,
+    occ_threshold: float,
+    linear_step: float,
+    angular_step: float,
+    refinements: int,
+) -> tuple[FloatArray, float]:
+    """GMapping's ``ScanMatcher::optimize``: try +-x, +-y, +-theta moves, keep the best, halve the
+    steps when none improves, ``refinements`` times. Returns the pose ``(3,)`` and its score."""
+    best = pose.copy()
+    best_score, _, _ = scan_likelihood(
+        pool, table, origin_x, origin_y, resolution, pts, best[0], best[1], best[2], sigma, occ_threshold
+    )
+    ls = linear_step
+    a_s = angular_step
+    r = 0
+    while r < refinements:
+        cand = best.copy()
+        cand_score = best_score
+        for move in range(6):
+            x = best[0]
+            y = best[1]
+            t = best[2]
+            if move == 0:
+                x += ls
+            elif move == 1:
+                x -= ls
+            elif move == 2:
+                y += ls
+            elif move == 3:
+                y -= ls
+            elif move == 4:
+                t += a_s
+            else:
+                t -= a_s
+            sc, _, _ = scan_likelihood(
+                pool, table, origin_x, origin_y, resolution, pts, x, y, t, sigma, occ_threshold
+            )
+            if sc > cand_score:
+                cand_score = sc
+                cand[0] = x
+                cand[1] = y
+                cand[2] = t
+        if cand_score > best_score:
+            best = cand
+            best_score = cand_score
+        else:
+            ls *= 0.5
+            a_s *= 0.5
+            r += 1
+    return best, best_score
+
+
+@njit(cache=True)
+def propose(
+    pool: NDArray[np.float32],
+    tables: NDArray[np.int32],
+    origin_x: float,
+    origin_y: float,
+    resolution: float,
+    pts: FloatArray,
+    predicted: FloatArray,
+    motion_std: FloatArray,
+    sigma: float,
+    occ_threshold: float,
+    linear_step: float,
+    angular_step: float,
+    refinements: int,
+    gain: float,
+    kernel: FloatArray,
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
+    """Improved proposal for every particle ``k`` (its map ``tables[k]``, prediction ``predicted[k]``).
+
+    Returns ``(match (N,3), mean (N,3), cov (N,3,3), log_eta (N,), matched_fraction (N,))``:
+    the hill-climbed pose, the Gaussian fitted to ``gain * loglik + log prior`` over the poses
+    ``match + kernel[j] * step`` (``kernel`` ``(K, 3)`` in units of one cell / ``angular_step``),
+    and the log-sum of those weights. ``motion_std`` ``(3,)`` is the prior's x, y, theta spread.
+    """
+    n = predicted.shape[0]
+    m = pts.shape[0]
+    match = np.empty((n, 3))
+    mean = np.empty((n, 3))
+    cov = np.zeros((n, 3, 3))
+    log_eta = np.empty(n)
+    frac = np.empty(n)
+    kk = kernel.shape[0]
+    logw = np.empty(kk)
+    cand = np.empty((kk, 3))
+    for k in range(n):
+        table = tables[k]
+        pose, _ = hill_climb(
+            pool,
+            table,
+            origin_x,
+            origin_y,
+            resolution,
+            pts,
+            predicted[k],
+            sigma,
+            occ_threshold,
+            linear_step,
+            angular_step,
+            refinements,
+        )
+        match[k] = pose
+        _, _, matched = scan_likelihood(
+            pool, table, origin_x, origin_y, resolution, pts, pose[0], pose[1], pose[2], sigma, occ_threshold
+        )
+        frac[k] = matched / max(m, 1)
+        for j in range(kk):
+            cx = pose[0] + kernel[j, 0] * resolution
+            cy = pose[1] + kernel[j, 1] * resolution
+            ct = pose[2] + kernel[j, 2] * angular_step * 0.25
+            cand[j, 0] = cx
+            cand[j, 1] = cy
+            cand[j, 2] = ct
+            _, ll, _ = scan_likelihood(
+                pool, table, origin_x, origin_y, resolution, pts, cx, cy, ct, sigma, occ_threshold
+            )
+            ex = (cx - predicted[k, 0]) / motion_std[0]
+            ey = (cy - predicted[k, 1]) / motion_std[1]
+            et = math.atan2(math.sin(ct - predicted[k, 2]), math.cos(ct - predicted[k, 2])) / motion_std[2]
+            logw[j] = gain * ll - 0.5 * (ex * ex + ey * ey + et * et)
+        mx = logw.max()
+        tot = 0.0
+        mu0 = 0.0
+        mu1 = 0.0
+        mu2 = 0.0
+        for j in range(kk):
+            w = math.exp(logw[j] - mx)
+            tot += w
+            mu0 += w * cand[j, 0]
+            mu1 += w * cand[j, 1]
+            mu2 += w * (cand[j, 2] - pose[2])
+        mu0 /= tot
+        mu1 /= tot
+        mu2 = mu2 / tot + pose[2]
+        c = np.zeros((3, 3))
+        for j in range(kk):
+            w = math.exp(logw[j] - mx) / tot
+            d0 = cand[j, 0] - mu0
+            d1 = cand[j, 1] - mu1
+            d2 = cand[j, 2] - mu2
+            c[0, 0] += w * d0 * d0
+            c[0, 1] += w * d0 * d1
+            c[0, 2] += w * d0 * d2
+            c[1, 1] += w * d1 * d1
+            c[1, 2] += w * d1 * d2
+            c[2, 2] += w * d2 * d2
+        c[1, 0] = c[0, 1]
+        c[2, 0] = c[0, 2]
+        c[2, 1] = c[1, 2]
+        mean[k, 0] = mu0
+        mean[k, 1] = mu1
+        mean[k, 2] = math.atan2(math.sin(mu2), math.cos(mu2))
+        cov[k] = c
+        log_eta[k] = mx + math.log(tot)
+    return match, mean, cov, log_eta, frac
+
+
+def proposal_kernel() -> FloatArray:
+    """The 27 offsets ``{-1, 0, 1}^3`` (cells, cells, quarter angular steps) of the proposal."""
+    g = np.array(np.meshgrid([-1.0, 0.0, 1.0], [-1.0, 0.0, 1.0], [-1.0, 0.0, 1.0], indexing="ij"))
+    return np.ascontiguousarray(g.reshape(3, -1).T)
