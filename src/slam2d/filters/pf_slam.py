@@ -29,7 +29,7 @@ from slam2d.estimator import Estimate, SlamResult
 from slam2d.filters.particles import n_eff, normalize_log_weights, resample
 from slam2d.geometry import transform_points
 from slam2d.maps.occupancy import OccupancyGrid
-from slam2d.matching.correlation import refine_poses, window_search
+from slam2d.matching.correlation import match_poses, refine_poses, window_search
 from slam2d.motion.odometry import decompose, motion_stds, sample_motion_model_odometry
 from slam2d.sensors.preprocess import prepare_scan, subsample
 from slam2d.types import Frame, Trajectory
@@ -83,17 +83,21 @@ class ParticleFilterSlam:
         ``step_std = (xy m, yaw rad)`` is the motion model's spread for this step; together with
         the configured floors it sets the Gaussian prior on how far the search may move a particle.
         """
-        g = self.grid
-        s = g.spec
         p = self.cfg.pf
-        args = (g.score, s.origin_x, s.origin_y, s.resolution, pts_robot)
-        sig_xy2 = p.prior_xy**2 + step_std[0] ** 2
-        sig_yaw2 = np.deg2rad(p.prior_yaw_deg) ** 2 + step_std[1] ** 2
-        pen_xy = 0.5 * p.temperature / sig_xy2
-        pen_yaw = 0.5 * p.temperature / sig_yaw2
-        poses, scores = window_search(*args, self.poses, self.yaw_offsets, p.search_xy_cells, pen_xy, pen_yaw)
-        if p.refine:
-            poses, scores = refine_poses(*args, poses, 10, 2.0 * s.resolution)
+        prior_xy = float(np.hypot(p.prior_xy, step_std[0]))
+        prior_yaw = float(np.hypot(np.deg2rad(p.prior_yaw_deg), step_std[1]))
+        poses, scores = match_poses(
+            self.grid.score,
+            self.grid.spec,
+            pts_robot,
+            self.poses,
+            self.yaw_offsets,
+            p.search_xy_cells,
+            prior_xy,
+            prior_yaw,
+            p.temperature,
+            p.refine,
+        )
         self.poses = poses
         return scores
 

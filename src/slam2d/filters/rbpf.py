@@ -33,7 +33,7 @@ from slam2d.estimator import Estimate, SlamResult
 from slam2d.filters.particles import n_eff, normalize_log_weights, resample
 from slam2d.maps.occupancy import OccupancyGrid
 from slam2d.maps.tiled import TiledMaps
-from slam2d.matching.likelihood import propose, proposal_kernel, scan_likelihood
+from slam2d.matching.likelihood import proposal_kernel, propose, scan_likelihood
 from slam2d.motion.odometry import decompose, motion_stds, sample_motion_model_odometry
 from slam2d.sensors.preprocess import prepare_scan, subsample
 from slam2d.types import Frame, LaserScan, Trajectory
@@ -249,23 +249,18 @@ class RaoBlackwellizedPF:
         """Polish every scan's pose against the final map (the best particle's), within a small
         window around its ancestry pose and with a prior that keeps it there where the scan
         says little; the map itself is not changed."""
-        from slam2d.matching.correlation import refine_poses, window_search
+        from slam2d.matching.correlation import match_poses
 
         score = grid.score
-        s = grid.spec
         p = self.cfg.pf
         yaw = np.deg2rad(np.arange(-4, 5) * 0.25)
-        pen_xy = 0.5 * p.temperature / 0.03**2
-        pen_yaw = 0.5 * p.temperature / np.deg2rad(1.0) ** 2
         out = poses.copy()
         for i, pts in enumerate(self._frame_pts):
-            if pts.shape[0] < 10:
-                continue
-            args = (score, s.origin_x, s.origin_y, s.resolution, pts)
-            start = poses[i : i + 1]
-            cand, sc0 = window_search(*args, start, yaw, 2, pen_xy, pen_yaw)
-            cand, sc = refine_poses(*args, cand, 10, 2.0 * s.resolution)
-            out[i] = cand[0]
+            if pts.shape[0] >= 10:
+                cand, _ = match_poses(
+                    score, grid.spec, pts, poses[i : i + 1], yaw, 2, 0.03, np.deg2rad(1.0), p.temperature
+                )
+                out[i] = cand[0]
         return out
 
     def result(self) -> SlamResult:

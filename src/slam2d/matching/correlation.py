@@ -18,6 +18,8 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
+from slam2d.maps.grid import GridSpec
+
 FloatArray = NDArray[np.float64]
 
 
@@ -233,3 +235,30 @@ def refine_poses(
         out[k, 2] = math.atan2(math.sin(th), math.cos(th))
         scores[k] = cur
     return out, scores
+
+
+def match_poses(
+    score: NDArray[np.float32],
+    spec: GridSpec,
+    pts: FloatArray,
+    poses: FloatArray,
+    yaw_offsets: FloatArray,
+    half_cells: int,
+    prior_xy: float,
+    prior_yaw: float,
+    temperature: float,
+    refine: bool = True,
+) -> tuple[FloatArray, FloatArray]:
+    """Window search then (optionally) Gauss-Newton polish of each pose ``(K, 3)`` on a score field.
+
+    The search maximises ``corr / temperature`` minus a Gaussian prior with stds ``prior_xy`` (m)
+    and ``prior_yaw`` (rad) on the displacement from each start pose. Returns the poses ``(K, 3)``
+    and their correlations ``(K,)``.
+    """
+    args = (score, spec.origin_x, spec.origin_y, spec.resolution, pts)
+    pen_xy = 0.5 * temperature / prior_xy**2
+    pen_yaw = 0.5 * temperature / prior_yaw**2
+    out, corr = window_search(*args, poses, yaw_offsets, half_cells, pen_xy, pen_yaw)
+    if refine:
+        out, corr = refine_poses(*args, out, 10, 2.0 * spec.resolution)
+    return out, corr
