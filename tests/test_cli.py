@@ -140,3 +140,14 @@ def test_nan_ranges_are_masked_not_fatal(sim_dir: Path, tmp_path: Path) -> None:
     assert res.exit_code == 0, res.output
     traj = read_tum(tmp_path / "o" / "trajectory.tum")
     assert np.all(np.isfinite(traj.poses))
+
+
+def test_demo_command_reports_ratio_and_map_error(tmp_path: Path) -> None:
+    res = runner.invoke(app, ["demo", "--out", str(tmp_path), "--set", "sim.steps=600"])
+    assert res.exit_code == 0, res.output
+    assert "PF / odometry" in res.stdout
+    report = json.loads((tmp_path / "report.json").read_text())
+    m = report["metrics"]
+    assert m["ate_ratio"] <= 0.4
+    assert m["map_error"]["error_fraction"] <= 0.05
+    assert (tmp_path / "sim" / "log.clf").exists() and (tmp_path / "map.pgm").exists()

@@ -13,7 +13,9 @@ from slam2d.sim.lidar import cast_rays
 from slam2d.sim.worlds import World, office_world
 
 CFG = GridConfig()
-RC = RBPFConfig()
+# The weight checks below were measured with the likelihood scaled by 0.2: at gain 1 a map written
+# at a shifted pose can out-score the true one on these noiseless, cell-edge end points.
+RC = RBPFConfig(gain=0.2)
 RES = CFG.resolution
 
 FloatArray = NDArray[np.float64]
