@@ -32,32 +32,6 @@ def _evidence(score: NDArray[np.float32], ix: int, iy: int) -> float:
 
 
 @njit(cache=True)
-def correlation(
-    score: NDArray[np.float32],
-    origin_x: float,
-    origin_y: float,
-    resolution: float,
-    pts: FloatArray,
-    poses: FloatArray,
-) -> FloatArray:
-    """Correlation ``(K,)`` of robot-frame end points ``pts`` ``(M, 2)`` seen from each pose ``(K, 3)``."""
-    inv_res = 1.0 / resolution
-    out = np.zeros(poses.shape[0])
-    for k in range(poses.shape[0]):
-        c = math.cos(poses[k, 2])
-        s = math.sin(poses[k, 2])
-        acc = 0.0
-        for i in range(pts.shape[0]):
-            wx = poses[k, 0] + c * pts[i, 0] - s * pts[i, 1]
-            wy = poses[k, 1] + s * pts[i, 0] + c * pts[i, 1]
-            ix = int(math.floor((wx - origin_x) * inv_res))
-            iy = int(math.floor((wy - origin_y) * inv_res))
-            acc += _evidence(score, ix, iy)
-        out[k] = acc
-    return out
-
-
-@njit(cache=True)
 def window_search(
     score: NDArray[np.float32],
     origin_x: float,
@@ -137,6 +111,47 @@ def _bilinear(score: NDArray[np.float32], u: float, v: float) -> tuple[float, fl
 
 
 @njit(cache=True)
+def _correlate(
+    score: NDArray[np.float32],
+    origin_x: float,
+    origin_y: float,
+    resolution: float,
+    pts: FloatArray,
+    poses: FloatArray,
+    smooth: bool,
+) -> FloatArray:
+    inv_res = 1.0 / resolution
+    out = np.zeros(poses.shape[0])
+    for k in range(poses.shape[0]):
+        c = math.cos(poses[k, 2])
+        s = math.sin(poses[k, 2])
+        acc = 0.0
+        for i in range(pts.shape[0]):
+            u = (poses[k, 0] + c * pts[i, 0] - s * pts[i, 1] - origin_x) * inv_res
+            v = (poses[k, 1] + s * pts[i, 0] + c * pts[i, 1] - origin_y) * inv_res
+            if smooth:
+                acc += _bilinear(score, u, v)[0]
+            else:
+                acc += _evidence(score, int(math.floor(u)), int(math.floor(v)))
+        out[k] = acc
+    return out
+
+
+@njit(cache=True)
+def correlation(
+    score: NDArray[np.float32],
+    origin_x: float,
+    origin_y: float,
+    resolution: float,
+    pts: FloatArray,
+    poses: FloatArray,
+) -> FloatArray:
+    """Correlation ``(K,)`` of robot-frame end points ``pts`` ``(M, 2)`` seen from each pose ``(K, 3)``
+    (each point scores the field value of the cell it falls in)."""
+    return _correlate(score, origin_x, origin_y, resolution, pts, poses, False)
+
+
+@njit(cache=True)
 def smooth_correlation(
     score: NDArray[np.float32],
     origin_x: float,
@@ -146,19 +161,7 @@ def smooth_correlation(
     poses: FloatArray,
 ) -> FloatArray:
     """Correlation ``(K,)`` using bilinearly interpolated evidence (continuous in the pose)."""
-    inv_res = 1.0 / resolution
-    out = np.zeros(poses.shape[0])
-    for k in range(poses.shape[0]):
-        c = math.cos(poses[k, 2])
-        s = math.sin(poses[k, 2])
-        acc = 0.0
-        for i in range(pts.shape[0]):
-            wx = poses[k, 0] + c * pts[i, 0] - s * pts[i, 1]
-            wy = poses[k, 1] + s * pts[i, 0] + c * pts[i, 1]
-            val, _, _ = _bilinear(score, (wx - origin_x) * inv_res, (wy - origin_y) * inv_res)
-            acc += val
-        out[k] = acc
-    return out
+    return _correlate(score, origin_x, origin_y, resolution, pts, poses, True)
 
 
 @njit(cache=True)
