@@ -31,15 +31,15 @@ def test_breezy_rover_log(data_dir: Path) -> None:
     np.testing.assert_array_equal(poses[0], [0.0, 0.0, 0.0])
     length = float(np.hypot(*np.diff(poses[:, :2], axis=0).T).sum())
     print(f"rover odometry path length {length:.3f} m")
-    assert 21.0 < length < 23.5  # measured 22.25 m over 63 s
+    assert 42.0 < length < 47.0  # measured 44.5 m over 63 s (PF SLAM's path: 43.8 m)
     raw0 = np.array((data_dir / "breezy-exp2.dat").read_text().split("\n", 1)[0].split()[24:706], dtype=float)
     np.testing.assert_array_equal(np.isinf(s.ranges), raw0 == 0)
 
 
 def test_wheel_odometry_straight_and_turn() -> None:
-    ticks = np.array([0.0, 2000.0])  # half a wheel turn each: pi * r forward
+    ticks = np.array([0.0, 1000.0])  # half a wheel turn each: pi * r forward
     np.testing.assert_allclose(wheel_odometry(ticks, ticks)[-1], [np.pi * 0.077, 0, 0], atol=1e-12)
-    spin = wheel_odometry(np.array([0.0, -1000.0]), np.array([0.0, 1000.0]))[-1]
+    spin = wheel_odometry(np.array([0.0, -500.0]), np.array([0.0, 500.0]))[-1]
     np.testing.assert_allclose(spin, [0, 0, np.pi / 2 * 0.077 / 0.165], atol=1e-12)
 
 

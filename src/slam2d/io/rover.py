@@ -31,7 +31,12 @@ RANGE_MAX = 4.0
 T_ROBOT_LASER = (0.145, 0.0, 0.0)
 WHEEL_RADIUS = 0.077
 HALF_AXLE = 0.165
-TICKS_PER_HALF_TURN = 2000.0
+# The data README gives "wheel angle in degrees = ticks * 180 / 2000" together with BreezySLAM's
+# formulas, which move r * (angle_l + angle_r) and turn (r / half_axle) * (angle_r - angle_l):
+# twice the textbook differential drive. Both together mean 2000 ticks per wheel revolution, the
+# constant used here; scan matching agrees (PF SLAM on breezy-exp2.dat drives 43.8 m, the
+# 180-degree reading would give 22.3 m of odometry).
+TICKS_PER_TURN = 2000.0
 
 
 def wheel_odometry(left_ticks: FloatArray, right_ticks: FloatArray) -> FloatArray:
@@ -40,7 +45,7 @@ def wheel_odometry(left_ticks: FloatArray, right_ticks: FloatArray) -> FloatArra
     The first pose is ``(0, 0, 0)``; each step moves ``(dl + dr) / 2`` along the midpoint heading
     and turns ``(dr - dl) / (2 * HALF_AXLE)`` rad (counter-clockwise positive).
     """
-    to_m = np.pi / TICKS_PER_HALF_TURN * WHEEL_RADIUS
+    to_m = 2.0 * np.pi / TICKS_PER_TURN * WHEEL_RADIUS
     dl = np.diff(np.asarray(left_ticks, dtype=np.float64)) * to_m
     dr = np.diff(np.asarray(right_ticks, dtype=np.float64)) * to_m
     ds = 0.5 * (dl + dr)
