@@ -7,9 +7,13 @@ returns what was done, flagged ``interrupted``.
 
 from __future__ import annotations
 
+import signal
+import threading
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
+from typing import Any
 
 from slam2d.config import SlamConfig
 from slam2d.estimator import Estimate, Estimator, SlamResult
@@ -46,6 +50,25 @@ def make_estimator(cfg: SlamConfig) -> Estimator:
     raise ValueError(f"unknown estimator {cfg.estimator!r}")  # pragma: no cover - config validates
 
 
+@contextmanager
+def _stop_on_sigint() -> Iterator[list[bool]]:
+    """While active, Ctrl-C (SIGINT) only sets a flag that the run loop checks between frames, so
+    the interrupt never lands inside a numba kernel. Outside the main thread it does nothing."""
+    flag = [False]
+    if threading.current_thread() is not threading.main_thread():
+        yield flag
+        return
+
+    def handler(_sig: int, _frame: Any) -> None:
+        flag[0] = True
+
+    old = signal.signal(signal.SIGINT, handler)
+    try:
+        yield flag
+    finally:
+        signal.signal(signal.SIGINT, old)
+
+
 def run_estimator(
     estimator: Estimator,
     frames: Iterable[Frame],
@@ -58,25 +81,30 @@ def run_estimator(
 
     ``on_progress(i, estimate)`` is called after every frame; ``on_checkpoint(result, i)`` every
     ``checkpoint_s`` seconds of wall time (if > 0) so that a long run that dies still leaves
-    outputs. A KeyboardInterrupt ends the loop cleanly and the outcome is marked interrupted.
+    outputs. Ctrl-C (or a KeyboardInterrupt raised by a callback) ends the loop cleanly after the
+    current frame and the outcome is marked interrupted.
     """
     t0 = time.perf_counter()
     last_ckpt = t0
     n = 0
     interrupted = False
     try:
-        for frame in frames:
-            if max_frames is not None and n >= max_frames:
-                break
-            est = estimator.update(frame)
-            n += 1
-            if on_progress is not None:
-                on_progress(n, est)
-            if on_checkpoint is not None and checkpoint_s > 0:
-                now = time.perf_counter()
-                if now - last_ckpt >= checkpoint_s:
-                    on_checkpoint(estimator.result(), n)
-                    last_ckpt = now
+        with _stop_on_sigint() as stop:
+            for frame in frames:
+                if stop[0]:
+                    interrupted = True
+                    break
+                if max_frames is not None and n >= max_frames:
+                    break
+                est = estimator.update(frame)
+                n += 1
+                if on_progress is not None:
+                    on_progress(n, est)
+                if on_checkpoint is not None and checkpoint_s > 0:
+                    now = time.perf_counter()
+                    if now - last_ckpt >= checkpoint_s:
+                        on_checkpoint(estimator.result(), n)
+                        last_ckpt = now
     except KeyboardInterrupt:
         interrupted = True
     wall = time.perf_counter() - t0
