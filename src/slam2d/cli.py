@@ -56,6 +56,9 @@ def _clean_errors(fn: F) -> F:
         except MemoryError:
             typer.echo("error: out of memory", err=True)
             raise typer.Exit(2) from None
+        except KeyboardInterrupt:
+            typer.echo("interrupted", err=True)
+            raise typer.Exit(130) from None
 
     return wrapper  # type: ignore[return-value]
 
