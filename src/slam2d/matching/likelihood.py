@@ -18,7 +18,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 from numpy.typing import NDArray
 
 from slam2d.maps.tiled import TILE_MASK, TILE_SHIFT
@@ -145,7 +145,7 @@ def hill_climb(
     return best, best_score
 
 
-@njit(cache=True)
+@njit(cache=True, parallel=True)
 def propose(
     pool: NDArray[np.float32],
     tables: NDArray[np.int32],
@@ -178,9 +178,9 @@ def propose(
     log_eta = np.empty(n)
     frac = np.empty(n)
     kk = kernel.shape[0]
-    logw = np.empty(kk)
-    cand = np.empty((kk, 3))
-    for k in range(n):
+    for k in prange(n):
+        logw = np.empty(kk)
+        cand = np.empty((kk, 3))
         table = tables[k]
         pose, _ = hill_climb(
             pool,
