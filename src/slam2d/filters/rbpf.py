@@ -186,7 +186,7 @@ class RaoBlackwellizedPF:
         if self._prev_odom is None:
             self.poses[:] = odom
             self.maps = TiledMaps(self.cfg.grid, n, center=(float(odom[0]), float(odom[1])))
-            _, pts_all, hit_mask = self._points(frame)
+            pts, pts_all, hit_mask = self._points(frame)
             if pts_all.shape[0] == 0:
                 raise EstimatorError(f"scan {frame.index} at t={frame.stamp:.6f} has no usable beams")
             # Write the first scan once and share its tiles among all particles.
@@ -197,7 +197,7 @@ class RaoBlackwellizedPF:
             self._last_odom = odom.copy()
             self._prev_odom = odom.copy()
             self._prev_stamp = frame.stamp
-            self._record(frame, odom)
+            self._record(frame, odom, pts)
             return Estimate(frame.stamp, odom.copy(), float(n), True)
 
         self._dt = max(frame.stamp - self._prev_stamp, 1e-3)
@@ -207,6 +207,7 @@ class RaoBlackwellizedPF:
         moved = float(np.hypot(d[0], d[1]))
         turned = abs(float(d[2]))
         processed = False
+        pts: FloatArray | None = None
         w = normalize_log_weights(self.logw)
         if moved >= self.rc.linear_update or turned >= self.rc.angular_update:
             pts, pts_all, hit_mask = self._points(frame)
@@ -229,18 +230,18 @@ class RaoBlackwellizedPF:
                 self._integrate(pts_all, hit_mask, frame.scan.T_robot_laser)
                 self._last_odom = odom.copy()
                 self._var[:] = 0.0
+        self._record(frame, odom, pts)  # before _prev_odom moves on: deskewing needs the old one
         self._prev_odom = odom.copy()
         self._prev_stamp = frame.stamp
-        self._record(frame, odom)
         best = int(np.argmax(w))
         return Estimate(frame.stamp, self.poses[best].copy(), n_eff(w), processed)
 
-    def _record(self, frame: Frame, odom: FloatArray) -> None:
+    def _record(self, frame: Frame, odom: FloatArray, pts: FloatArray | None) -> None:
+        """Remember the frame for the output trajectory; ``pts`` are its matching points if the
+        frame was already prepared (they are kept for the final relocalisation)."""
         assert self._last_odom is not None
         if self.rc.relocalize:
-            prepared = prepare_scan(frame.scan, self.cfg.laser)
-            hits = geometry.transform_points(frame.scan.T_robot_laser, prepared.hits)
-            self._frame_pts.append(subsample(hits, self.rc.max_beams))
+            self._frame_pts.append(pts if pts is not None else self._points(frame)[0])
         self._stamps.append(frame.stamp)
         self._frame_step.append(len(self._steps) - 1)
         self._frame_delta.append(geometry.between(self._last_odom, odom))

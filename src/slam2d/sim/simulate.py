@@ -24,7 +24,7 @@ from scipy.sparse.csgraph import dijkstra
 from slam2d import geometry
 from slam2d.config import SimConfig
 from slam2d.errors import InputError, SimulationError
-from slam2d.io.atomic import atomic_path, atomic_write_text
+from slam2d.io.atomic import atomic_path
 from slam2d.maps.grid import GridSpec
 from slam2d.sim.lidar import cast_rays_batch, mark_visible
 from slam2d.sim.worlds import World, make_world
@@ -355,14 +355,6 @@ def simulate(cfg: SimConfig | None = None) -> SimResult:
 # files
 
 
-def _tum_text(traj: Trajectory) -> str:
-    """TUM lines ``t tx ty tz qx qy qz qw`` (z = 0, yaw quaternion), every value in repr precision."""
-    lines = ["# timestamp tx ty tz qx qy qz qw"]
-    for t, (x, y, th) in zip(traj.stamps.tolist(), traj.poses.tolist(), strict=True):
-        lines.append(f"{t!r} {x!r} {y!r} 0.0 0.0 0.0 {math.sin(0.5 * th)!r} {math.cos(0.5 * th)!r}")
-    return "\n".join(lines) + "\n"
-
-
 def _world_image(world: World) -> NDArray[np.uint8]:
     """Grey image (+y up): occupied 0, reachable free space 255, other free cells 170."""
     img = np.full(world.occupied.shape, 170, dtype=np.uint8)
@@ -422,6 +414,7 @@ def write_simulation(
     from PIL import Image
 
     from slam2d.io.carmen import write_carmen
+    from slam2d.io.trajectory import write_tum
 
     d = Path(out_dir)
     d.mkdir(parents=True, exist_ok=True)
@@ -438,7 +431,7 @@ def write_simulation(
         *header,
     ]
     write_carmen(paths["log"], result.frames, odometry=None, header=lines)
-    atomic_write_text(paths["truth"], _tum_text(result.truth))
+    write_tum(paths["truth"], result.truth)
     save_world(result.world, paths["world"])
     with atomic_path(paths["image"]) as tmp:
         Image.fromarray(_world_image(result.world), mode="L").save(tmp, format="PNG")
