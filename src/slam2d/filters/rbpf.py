@@ -186,7 +186,7 @@ class RaoBlackwellizedPF:
         if self._prev_odom is None:
             self.poses[:] = odom
             self.maps = TiledMaps(self.cfg.grid, n, center=(float(odom[0]), float(odom[1])))
-            pts, pts_all, hit_mask = self._points(frame)
+            first_pts, pts_all, hit_mask = self._points(frame)
             if pts_all.shape[0] == 0:
                 raise EstimatorError(f"scan {frame.index} at t={frame.stamp:.6f} has no usable beams")
             # Write the first scan once and share its tiles among all particles.
@@ -197,7 +197,7 @@ class RaoBlackwellizedPF:
             self._last_odom = odom.copy()
             self._prev_odom = odom.copy()
             self._prev_stamp = frame.stamp
-            self._record(frame, odom, pts)
+            self._record(frame, odom, first_pts)
             return Estimate(frame.stamp, odom.copy(), float(n), True)
 
         self._dt = max(frame.stamp - self._prev_stamp, 1e-3)
