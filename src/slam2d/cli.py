@@ -1,4 +1,4 @@
-"""Command-line interface: ``slam2d demo | run | simulate | evaluate | config``.
+"""Command-line interface: ``slam2d demo | run | simulate | evaluate | register | config``.
 
 Every :class:`slam2d.errors.Slam2dError` (and file-system error) becomes a one-line message on
 stderr with exit code 2; Ctrl-C during a run keeps what was done and exits with 130.
@@ -158,7 +158,10 @@ def run(
     config: ConfigOpt = None,
     set_: SetOpt = None,
     estimator: Annotated[
-        str | None, typer.Option(help="estimator: pf (seeds 001/002) or rbpf (GMapping-class, seed 003)")
+        str | None,
+        typer.Option(
+            help="estimator: pf (seeds 001/002), rbpf (GMapping-class, seed 003) or graph (seed 004)"
+        ),
     ] = None,
     relations: Annotated[
         Path | None, typer.Option(help="reference relations to score the run against")
@@ -329,7 +332,7 @@ def demo(
     config: ConfigOpt = None,
     set_: SetOpt = None,
 ) -> None:
-    """Simulate the office world, run PF SLAM on its CARMEN log, and score it against the truth."""
+    """Simulate a world (office by default), run SLAM on its CARMEN log, score it against the truth."""
     from slam2d.analysis.metrics import ate, map_error
     from slam2d.io.carmen import read_carmen
     from slam2d.io.maps import to_three_state
@@ -367,19 +370,83 @@ def demo(
     )
     write_run(out_dir, res, cfg, report)
     _print_table(
-        "slam2d demo (simulated office world)",
+        f"slam2d demo (simulated {cfg.sim.world} world)",
         [
             ("scans", str(outcome.processed)),
             ("scans/s", f"{outcome.scans_per_s:.1f}"),
             ("odometry ATE RMSE (m)", f"{odo_ate['trans_rmse_m']:.3f}"),
-            ("PF SLAM ATE RMSE (m)", f"{est_ate['trans_rmse_m']:.3f}"),
-            ("PF / odometry", f"{ratio:.3f}"),
+            (f"{cfg.estimator} ATE RMSE (m)", f"{est_ate['trans_rmse_m']:.3f}"),
+            (f"{cfg.estimator} / odometry", f"{ratio:.3f}"),
             ("map error (known cells)", f"{100 * merr.error_fraction:.2f} %"),
         ],
     )
     out.print(f"outputs in {out_dir}")
     if outcome.interrupted:
         raise typer.Exit(130)
+
+
+@app.command()
+@_clean_errors
+def register(
+    log: Annotated[Path, typer.Argument(help="log to read the two scans from (any format 'run' reads)")],
+    source: Annotated[int, typer.Argument(help="index of the scan to move (0-based)")],
+    target: Annotated[int, typer.Argument(help="index of the scan it is aligned to")],
+    config: ConfigOpt = None,
+    set_: SetOpt = None,
+    wide: Annotated[
+        bool,
+        typer.Option(help="correlative search (graph.loop_search_xy/deg) before ICP, for far-off guesses"),
+    ] = False,
+    laser: Annotated[str, typer.Option(help="CARMEN: front or rear laser")] = "front",
+) -> None:
+    """Register two scans of a log with Kd-ICP (point-to-line, normal + MAD rejection) and print
+    the result: T_target_source, its covariance, inliers, residual, iterations."""
+    from slam2d import geometry
+    from slam2d.errors import InputError
+    from slam2d.graph.local_maps import LocalMap
+    from slam2d.graph.loop_closure import correlative_search, register_maps
+    from slam2d.io.logs import read_log
+    from slam2d.sensors.preprocess import robot_hits
+
+    cfg = _config(config, set_)
+    data = read_log(log, laser=laser)
+    n = len(data.frames)
+    for what, idx in (("source", source), ("target", target)):
+        if not 0 <= idx < n:
+            raise InputError(str(log), f"{what} scan index {idx} is outside 0..{n - 1}")
+    g = cfg.graph
+    clouds = []
+    for idx in (source, target):
+        pts = robot_hits(data.frames[idx].scan, cfg.laser)
+        if pts.shape[0] < 10:
+            raise InputError(str(log), f"scan {idx} has only {pts.shape[0]} usable returns")
+        clouds.append(LocalMap.from_points(idx, pts, g.cell_size, g.map_radius))
+    src_map, tgt_map = clouds
+    guess = geometry.between(data.frames[target].odom, data.frames[source].odom)
+    start = guess
+    score = float("nan")
+    if wide:
+        start, score = correlative_search(
+            src_map.points, tgt_map.points, guess, g.loop_search_xy, np.deg2rad(g.loop_search_deg)
+        )
+        start = register_maps(src_map, tgt_map, start, g.loop_distance, g.icp_iterations).pose
+    res = register_maps(src_map, tgt_map, start, g.track_distance, g.icp_iterations)
+    std = np.sqrt(np.clip(np.diag(res.covariance), 0.0, None))
+    rows = [
+        ("scans", f"{source} -> {target} ({len(src_map)} / {len(tgt_map)} cells)"),
+        ("odometry guess", f"x {guess[0]:+.4f} m  y {guess[1]:+.4f} m  yaw {np.degrees(guess[2]):+.3f} deg"),
+        (
+            "T_target_source",
+            f"x {res.pose[0]:+.4f} m  y {res.pose[1]:+.4f} m  yaw {np.degrees(res.pose[2]):+.3f} deg",
+        ),
+        ("std", f"x {std[0]:.4f} m  y {std[1]:.4f} m  yaw {np.degrees(std[2]):.3f} deg"),
+        ("inlier ratio", f"{res.inlier_ratio:.3f}"),
+        ("residual RMS (m)", f"{res.residual:.4f}"),
+        ("iterations", f"{res.iterations} ({'converged' if res.converged else 'not converged'})"),
+    ]
+    if wide:
+        rows.insert(2, ("correlation score", f"{score:.3f}"))
+    _print_table("slam2d register", rows)
 
 
 def main() -> None:

@@ -159,6 +159,82 @@ class RBPFConfig(_Model):
     )
 
 
+class GraphConfig(_Model):
+    """Graph SLAM from local maps registered by Kd-ICP (seed 004). Distances in metres."""
+
+    node_distance: float = Field(0.25, gt=0.0, description="start a new local map after moving this far (m)")
+    node_angle_deg: float = Field(10.0, gt=0.0, description="... or after turning this much (deg)")
+    cell_size: float = Field(0.05, gt=0.0, description="hash-table cell of the local maps (m)")
+    map_radius: float = Field(8.0, gt=0.0, description="a local map keeps cells this close to its origin (m)")
+    min_hits: int = Field(1, ge=1, description="cells hit fewer times are left out of a local map's cloud")
+    register_radius: float = Field(
+        2.0, gt=0.0, description="a new local map is registered against stored ones this close (m)"
+    )
+    max_neighbours: int = Field(4, ge=1, description="at most this many recent maps to register against")
+    track_radius: float = Field(
+        4.0, gt=0.0, description="scans are tracked against recent maps this close (m)"
+    )
+    track_maps: int = Field(20, ge=1, description="... at most this many of them, nearest first")
+    track_gap: int = Field(60, ge=1, description="... made within this many nodes")
+    track_distance: float = Field(0.3, gt=0.0, description="ICP pair distance for scan tracking (m)")
+    track_cell: float = Field(0.05, gt=0.0, description="scan points are fused to one per cell this size (m)")
+    icp_iterations: int = Field(30, ge=1, le=500, description="ICP iteration cap")
+    min_inlier_ratio: float = Field(
+        0.5, ge=0.0, le=1.0, description="registrations with fewer paired points are rejected"
+    )
+    max_residual: float = Field(
+        0.05, gt=0.0, description="registrations with a larger RMS residual are rejected (m)"
+    )
+    max_correction: float = Field(
+        0.5, gt=0.0, description="scan tracking may correct the odometry by at most this much (m)"
+    )
+    max_correction_deg: float = Field(30.0, gt=0.0, description="... and at most this much (deg)")
+    local_max_correction: float = Field(
+        0.1, gt=0.0, description="a map registered against a recent one may move at most this far (m)"
+    )
+    local_max_correction_deg: float = Field(3.0, gt=0.0, description="... and turn at most this much (deg)")
+    loop_radius: float = Field(3.0, gt=0.0, description="loop-closure candidates lie this close (m)")
+    loop_gap: int = Field(
+        30, ge=1, description="a map at least this many nodes older than the new one is a loop candidate"
+    )
+    loop_candidates: int = Field(2, ge=0, description="loop-closure registrations tried per new map")
+    loop_min_inlier_ratio: float = Field(
+        0.35, ge=0.0, le=1.0, description="loop closures with fewer paired points are rejected"
+    )
+    loop_window: int = Field(
+        8, ge=0, description="loop closures register runs of 2 * this + 1 maps around the candidate"
+    )
+    loop_every: int = Field(3, ge=1, description="look for loop closures at every this-many-th new map")
+    loop_search_xy: float = Field(
+        1.5, gt=0.0, description="loop closures are searched this far (m) around the current estimate"
+    )
+    loop_search_deg: float = Field(20.0, gt=0.0, description="... and this many degrees")
+    loop_min_score: float = Field(
+        0.5, ge=0.0, le=1.0, description="fraction of points that must fall on the old map's surfaces"
+    )
+    loop_distance: float = Field(
+        0.5, gt=0.0, description="ICP pair distance of the first refinement pass (m)"
+    )
+    odometry_edges: bool = Field(
+        False,
+        description="odometry edges between all consecutive maps (default: only where registration fails)",
+    )
+    edge_min_std_xy: float = Field(0.01, gt=0.0, description="floor of a registration edge's x/y std (m)")
+    edge_min_std_theta_deg: float = Field(0.3, gt=0.0, description="floor of its yaw std (deg)")
+    edge_cov_scale: float = Field(
+        1.0, gt=0.0, description="scale on the ICP covariance (the inverse-Hessian is optimistic)"
+    )
+    kernel: Literal["none", "huber", "cauchy", "dcs", "geman_mcclure"] = Field(
+        "huber", description="robust kernel on loop-closure edges (and all edges with robust_all)"
+    )
+    kernel_k: float = Field(1.0, gt=0.0, description="robust kernel parameter (standard deviations)")
+    robust_all: bool = Field(
+        False, description="the kernel on odometry and local edges too (odometry glitches)"
+    )
+    final_batch: bool = Field(True, description="one batch Levenberg-Marquardt pass after the last map")
+    relocalize: bool = Field(True, description="polish every scan's output pose against the final map")
+
+
 class SimConfig(_Model):
     """Simulated world, robot and sensor for ``slam2d simulate`` and ``slam2d demo``."""
 
@@ -192,13 +268,14 @@ class SimConfig(_Model):
 class SlamConfig(_Model):
     """Root configuration of a run."""
 
-    estimator: Literal["pf", "rbpf"] = "pf"
+    estimator: Literal["pf", "rbpf", "graph"] = "pf"
     seed: int = Field(0, description="seed of every random draw of the run")
     grid: GridConfig = GridConfig()
     laser: LaserConfig = LaserConfig()
     motion: MotionConfig = MotionConfig()
     pf: PFConfig = PFConfig()
     rbpf: RBPFConfig = RBPFConfig()
+    graph: GraphConfig = GraphConfig()
     sim: SimConfig = SimConfig()
 
 

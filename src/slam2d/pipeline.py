@@ -47,6 +47,10 @@ def make_estimator(cfg: SlamConfig) -> Estimator:
         from slam2d.filters.rbpf import RaoBlackwellizedPF
 
         return RaoBlackwellizedPF(cfg)
+    if cfg.estimator == "graph":
+        from slam2d.graph.slam import GraphSlam
+
+        return GraphSlam(cfg)
     raise ValueError(f"unknown estimator {cfg.estimator!r}")  # pragma: no cover - config validates
 
 

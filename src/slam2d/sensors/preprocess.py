@@ -58,6 +58,13 @@ def prepare_scan(scan: LaserScan, cfg: LaserConfig) -> PreparedScan:
     return PreparedScan(hits=hits, free=free)
 
 
+def robot_hits(scan: LaserScan, cfg: LaserConfig) -> FloatArray:
+    """End points ``(M, 2)`` of the scan's real returns in the robot frame (m)."""
+    from slam2d.geometry import transform_points
+
+    return transform_points(scan.T_robot_laser, prepare_scan(scan, cfg).hits)
+
+
 def subsample(points: FloatArray, max_points: int) -> FloatArray:
     """Evenly subsample ``(N, 2)`` points to at most ``max_points`` rows, keeping order."""
     n = points.shape[0]

@@ -1,0 +1,178 @@
+"""Registration of local maps and loop-closure candidates with their verification (seed 004).
+
+A *registration* aligns a new local map (source) to a stored one (target) with point-to-line
+ICP (``matching.icp``), rejecting pairs by normal compatibility and by the MAD rule, the best
+variant of ``benchmarks/icp_registration.py``. A registration becomes a pose-graph edge only
+after it passes :func:`verify`: enough paired points (inlier ratio), a small RMS residual, a
+converged solution, and a correction from the current estimate no larger than the graph can
+explain. Loop-closure candidates (:func:`loop_candidates`) are old maps near the current
+estimate, one per earlier visit.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy import ndimage
+
+from slam2d.geometry import between, wrap_angle
+from slam2d.graph.local_maps import LocalMap, LocalMapStore
+from slam2d.matching.correlation import window_search
+from slam2d.matching.icp import IcpResult, MedianRejection, NormalRejection, icp
+
+FloatArray = NDArray[np.float64]
+
+__all__ = ["Verdict", "correlative_search", "loop_candidates", "register_maps", "score_field", "verify"]
+
+
+def score_field(
+    points: ArrayLike, resolution: float, margin: float, sigma_cells: float = 1.0
+) -> tuple[NDArray[np.float32], float, float]:
+    """A smoothed hit field of ``(N, 2)`` points (m) on a grid of ``resolution`` m.
+
+    Each point's cell gets 1 and the field is blurred by a Gaussian of ``sigma_cells`` cells,
+    rescaled so that an isolated hit keeps 1 at its centre and clipped to 1: the same kind of
+    evidence field the particle filter correlates against, built from a point cloud. Returns
+    the ``(H, W)`` float32 field and its origin (m) ``(origin_x, origin_y)``.
+    """
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    lo = pts.min(axis=0) - margin
+    hi = pts.max(axis=0) + margin
+    ox = float(np.floor(lo[0] / resolution) * resolution)
+    oy = float(np.floor(lo[1] / resolution) * resolution)
+    w = int(np.ceil((hi[0] - ox) / resolution)) + 1
+    h = int(np.ceil((hi[1] - oy) / resolution)) + 1
+    grid = np.zeros((h, w), dtype=np.float64)
+    ix = np.floor((pts[:, 0] - ox) / resolution).astype(np.int64)
+    iy = np.floor((pts[:, 1] - oy) / resolution).astype(np.int64)
+    grid[iy, ix] = 1.0
+    peak = 1.0 / (2.0 * np.pi * sigma_cells**2)
+    field = ndimage.gaussian_filter(grid, sigma_cells, mode="constant", truncate=3.0) / peak
+    return np.minimum(field, 1.0).astype(np.float32), ox, oy
+
+
+def correlative_search(
+    source: ArrayLike,
+    target: ArrayLike,
+    initial: ArrayLike,
+    search_xy: float,
+    search_yaw: float,
+    resolution: float = 0.1,
+    yaw_step: float = float(np.deg2rad(1.0)),
+    max_points: int = 200,
+) -> tuple[FloatArray, float]:
+    """Exhaustive correlative search of ``T_target_source`` around ``initial`` (a wide basin).
+
+    ``source`` ``(N, 2)`` and ``target`` ``(M, 2)`` are point clouds in their own frames (m).
+    Every yaw in ``initial.theta ± search_yaw`` (rad, step ``yaw_step``) and every x/y shift
+    within ``± search_xy`` (m) at ``resolution`` is scored by the mean smoothed evidence of the
+    (evenly subsampled) source points on the target's field (:func:`score_field`); the numba
+    kernel is :func:`slam2d.matching.correlation.window_search`. Returns the best pose and its
+    score in [0, 1] (the fraction of source points on the target's surfaces).
+    """
+    src = np.asarray(source, dtype=np.float64).reshape(-1, 2)
+    if src.shape[0] > max_points:
+        src = src[np.round(np.linspace(0, src.shape[0] - 1, max_points)).astype(np.int64)]
+    src = np.ascontiguousarray(src)
+    field, ox, oy = score_field(target, resolution, search_xy + 1.0)
+    half = int(np.ceil(search_xy / resolution))
+    n_yaw = int(np.floor(search_yaw / yaw_step))
+    yaws = np.arange(-n_yaw, n_yaw + 1) * yaw_step
+    start = np.asarray(initial, dtype=np.float64).reshape(1, 3)
+    best, corr = window_search(field, ox, oy, resolution, src, start, yaws, half, 0.0, 0.0)
+    return best[0], float(corr[0]) / max(src.shape[0], 1)
+
+
+def register_maps(
+    source: LocalMap,
+    target: LocalMap,
+    initial: ArrayLike,
+    pair_distance: float,
+    iterations: int,
+) -> IcpResult:
+    """ICP of ``source`` onto ``target`` from ``initial`` = first guess of ``T_target_source``.
+
+    Pairs farther than ``pair_distance`` (m) or with normals more than 60 deg apart are
+    rejected, then the MAD rule (k = 4) trims the rest.
+    """
+    rejection = [NormalRejection(np.deg2rad(60.0), pair_distance), MedianRejection(k=4.0, rule="mad")]
+    return icp(
+        source.points,
+        target.points,
+        initial,
+        method="point_to_line",
+        rejection=rejection,
+        max_iterations=iterations,
+        tolerance=(1e-4, 1e-4),
+        target_tree=target.tree,
+        target_normals=target.normals,
+        source_normals=source.normals,
+    )
+
+
+@dataclass(frozen=True)
+class Verdict:
+    """Outcome of :func:`verify`: ``ok`` and, when not, why (one word)."""
+
+    ok: bool
+    reason: str = ""
+
+
+def verify(
+    result: IcpResult,
+    initial: ArrayLike,
+    min_inlier_ratio: float,
+    max_residual: float,
+    max_correction: float,
+    max_correction_rad: float,
+    require_converged: bool = True,
+) -> Verdict:
+    """Accept a registration as an edge only if it is well supported and plausible.
+
+    Args:
+        result: the ICP outcome.
+        initial: the first guess it started from (the current estimate of ``T_target_source``).
+        min_inlier_ratio: minimum fraction of source points paired at the end.
+        max_residual: maximum RMS residual (m).
+        max_correction, max_correction_rad: the result may differ from ``initial`` by at most
+            this much translation (m) and rotation (rad).
+        require_converged: reject a result that hit the iteration cap (an ICP whose inlier set
+            keeps switching between two near-equal solutions never meets the tolerance, which
+            is harmless for tracking, not for a loop closure).
+    """
+    if not np.isfinite(result.residual) or result.inlier_ratio < min_inlier_ratio:
+        return Verdict(False, "overlap")
+    if result.residual > max_residual:
+        return Verdict(False, "residual")
+    if require_converged and not result.converged:
+        return Verdict(False, "diverged")
+    d = between(np.asarray(initial, dtype=np.float64), result.pose)
+    if float(np.hypot(d[0], d[1])) > max_correction or abs(float(wrap_angle(d[2]))) > max_correction_rad:
+        return Verdict(False, "inconsistent")
+    return Verdict(True)
+
+
+def loop_candidates(
+    store: LocalMapStore,
+    position: ArrayLike,
+    newest: int,
+    radius: float,
+    gap: int,
+    max_count: int,
+) -> NDArray[np.int64]:
+    """Old stored maps (index ``<= newest - gap``) within ``radius`` m of ``position`` (2,).
+
+    Nearest first, and at most one per earlier visit: a candidate within ``gap`` nodes of one
+    already chosen is skipped, so the closures tie the new map to different passes.
+    """
+    pos = np.asarray(position, dtype=np.float64)
+    near = store.near(pos, radius, exclude_after=newest - gap)
+    chosen: list[int] = []
+    for j in near:
+        if len(chosen) >= max_count:
+            break
+        if all(abs(int(j) - c) >= gap for c in chosen):
+            chosen.append(int(j))
+    return np.array(chosen, dtype=np.int64)

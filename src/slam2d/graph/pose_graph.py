@@ -1,0 +1,194 @@
+"""Pose graph over SE(2) nodes, optimised with GTSAM (maximum-likelihood relaxation, seed 004 §2.6).
+
+Nodes are poses ``(x, y, theta)`` (m, m, rad) in the world frame; an edge ``(i, j, z, cov)`` says
+``T_i_j = z`` with covariance ``cov`` ``(3, 3)`` in frame ``i`` (m², m·rad, rad²). Loop-closure
+edges can carry a robust kernel (Huber, Cauchy, DCS, Geman-McClure), so that a wrong closure that
+slipped through verification pulls with a bounded force. Optimisation is incremental
+(:meth:`PoseGraph.update`, iSAM2 with the new nodes and edges) or batch
+(:meth:`PoseGraph.optimize`, Levenberg-Marquardt on the whole graph).
+
+GTSAM orders a ``Pose2`` tangent vector ``(x, y, theta)`` like this module, so covariances pass
+through unchanged.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import gtsam
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from slam2d.errors import EstimatorError
+
+FloatArray = NDArray[np.float64]
+
+RobustKernel = Literal["none", "huber", "cauchy", "dcs", "geman_mcclure"]
+
+__all__ = ["Edge", "PoseGraph", "RobustKernel"]
+
+
+@dataclass(frozen=True)
+class Edge:
+    """A relative-pose measurement ``T_i_j`` (3,) with covariance ``(3, 3)`` in frame ``i``."""
+
+    i: int
+    j: int
+    measurement: FloatArray
+    covariance: FloatArray
+    kind: str = "odometry"
+    robust: bool = False
+
+
+def _pose2(p: ArrayLike) -> gtsam.Pose2:
+    a = np.asarray(p, dtype=np.float64)
+    return gtsam.Pose2(float(a[0]), float(a[1]), float(a[2]))
+
+
+class PoseGraph:
+    """An SE(2) pose graph with a GTSAM back end.
+
+    Args:
+        kernel: robust kernel applied to edges added with ``robust=True``.
+        kernel_k: the kernel's parameter, in units of the edge's standard deviations.
+        prior_sigma: ``(3,)`` std of the prior that anchors node 0 (m, m, rad).
+    """
+
+    def __init__(
+        self,
+        kernel: RobustKernel = "cauchy",
+        kernel_k: float = 1.0,
+        prior_sigma: ArrayLike = (1e-3, 1e-3, 1e-4),
+    ) -> None:
+        self.kernel = kernel
+        self.kernel_k = float(kernel_k)
+        self.prior_sigma = np.asarray(prior_sigma, dtype=np.float64)
+        self.edges: list[Edge] = []
+        self._poses = np.zeros((0, 3))
+        self._isam = self._new_isam()
+        self._new_factors = gtsam.NonlinearFactorGraph()
+        self._new_values = gtsam.Values()
+
+    @staticmethod
+    def _new_isam() -> gtsam.ISAM2:
+        params = gtsam.ISAM2Params()
+        params.setRelinearizeThreshold(0.01)
+        params.setFactorization("QR")  # slower than Cholesky, but robust to poor conditioning
+        return gtsam.ISAM2(params)
+
+    # -- building ------------------------------------------------------------------------
+    @property
+    def n_nodes(self) -> int:
+        return int(self._poses.shape[0])
+
+    @property
+    def poses(self) -> FloatArray:
+        """``(K, 3)`` current node estimates (the initial guesses until an optimisation)."""
+        return self._poses
+
+    def add_node(self, pose: ArrayLike) -> int:
+        """Append a node with initial estimate ``pose`` (3,); the first node gets the prior."""
+        k = self.n_nodes
+        p = np.asarray(pose, dtype=np.float64).reshape(1, 3)
+        self._poses = np.vstack([self._poses, p])
+        self._new_values.insert(k, _pose2(p[0]))
+        if k == 0:
+            noise = gtsam.noiseModel.Diagonal.Sigmas(self.prior_sigma)
+            self._new_factors.add(gtsam.PriorFactorPose2(0, _pose2(p[0]), noise))
+        return k
+
+    def set_estimate(self, k: int, pose: ArrayLike) -> None:
+        """Change the initial guess of a node not yet handed to the optimiser."""
+        p = np.asarray(pose, dtype=np.float64)
+        self._poses[k] = p
+        if self._new_values.exists(k):
+            self._new_values.update(k, _pose2(p))
+
+    def _noise(self, cov: FloatArray, robust: bool) -> gtsam.noiseModel.Base:
+        try:
+            base = gtsam.noiseModel.Gaussian.Covariance(np.asarray(cov, dtype=np.float64))
+        except RuntimeError as exc:  # not positive definite
+            raise EstimatorError(f"edge covariance is not positive definite: {exc}") from exc
+        if not robust or self.kernel == "none":
+            return base
+        m = gtsam.noiseModel.mEstimator
+        k = self.kernel_k
+        est = {
+            "huber": lambda: m.Huber.Create(k),
+            "cauchy": lambda: m.Cauchy.Create(k),
+            "dcs": lambda: m.DCS.Create(k),
+            "geman_mcclure": lambda: m.GemanMcClure.Create(k),
+        }[self.kernel]()
+        return gtsam.noiseModel.Robust.Create(est, base)
+
+    def add_edge(
+        self,
+        i: int,
+        j: int,
+        measurement: ArrayLike,
+        covariance: ArrayLike,
+        kind: str = "odometry",
+        robust: bool = False,
+    ) -> None:
+        """Add the measurement ``T_i_j`` with ``covariance`` (frame ``i``)."""
+        if not (0 <= i < self.n_nodes and 0 <= j < self.n_nodes) or i == j:
+            raise EstimatorError(f"edge ({i}, {j}) does not join two different nodes of {self.n_nodes}")
+        z = np.asarray(measurement, dtype=np.float64)
+        cov = np.asarray(covariance, dtype=np.float64)
+        self.edges.append(Edge(i, j, z.copy(), cov.copy(), kind, robust))
+        self._new_factors.add(gtsam.BetweenFactorPose2(i, j, _pose2(z), self._noise(cov, robust)))
+
+    # -- optimising ----------------------------------------------------------------------
+    def update(self, iterations: int = 1) -> FloatArray:
+        """Hand the new nodes and edges to iSAM2 and return the ``(K, 3)`` estimates."""
+        self._isam.update(self._new_factors, self._new_values)
+        for _ in range(max(iterations, 1) - 1):
+            self._isam.update()
+        self._new_factors = gtsam.NonlinearFactorGraph()
+        self._new_values = gtsam.Values()
+        self._poses = np.asarray(
+            gtsam.utilities.extractPose2(self._isam.calculateEstimate()), dtype=np.float64
+        )
+        return self._poses
+
+    def factor_graph(self) -> gtsam.NonlinearFactorGraph:
+        """All edges (and the prior) as one GTSAM factor graph."""
+        g = gtsam.NonlinearFactorGraph()
+        if self.n_nodes:
+            g.add(
+                gtsam.PriorFactorPose2(
+                    0, _pose2(self._poses[0]), gtsam.noiseModel.Diagonal.Sigmas(self.prior_sigma)
+                )
+            )
+        for e in self.edges:
+            g.add(
+                gtsam.BetweenFactorPose2(e.i, e.j, _pose2(e.measurement), self._noise(e.covariance, e.robust))
+            )
+        return g
+
+    def optimize(self, max_iterations: int = 100) -> FloatArray:
+        """Batch Levenberg-Marquardt on the whole graph from the current estimates; returns them.
+
+        The incremental state is rebuilt from the result, so :meth:`update` can go on after it.
+        """
+        values = gtsam.Values()
+        for k, p in enumerate(self._poses):
+            values.insert(k, _pose2(p))
+        params = gtsam.LevenbergMarquardtParams()
+        params.setMaxIterations(int(max_iterations))
+        graph = self.factor_graph()
+        result = gtsam.LevenbergMarquardtOptimizer(graph, values, params).optimize()
+        self._poses = np.asarray(gtsam.utilities.extractPose2(result), dtype=np.float64)
+        self._isam = self._new_isam()
+        self._isam.update(graph, result)
+        self._new_factors = gtsam.NonlinearFactorGraph()
+        self._new_values = gtsam.Values()
+        return self._poses
+
+    def chi2(self) -> float:
+        """Total weighted squared error of the graph at the current estimates (2x GTSAM's error)."""
+        values = gtsam.Values()
+        for k, p in enumerate(self._poses):
+            values.insert(k, _pose2(p))
+        return 2.0 * float(self.factor_graph().error(values))

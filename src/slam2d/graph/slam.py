@@ -1,0 +1,405 @@
+"""Graph SLAM from local maps (seed 004): Kd-ICP scan tracking, local-map registration, verified
+loop closures and pose-graph relaxation with GTSAM.
+
+Per frame:
+
+1. **Tracking.** The scan (fused to one point per ``graph.track_cell``) is registered by
+   point-to-line ICP against the stored local maps near the robot, starting from the previous
+   pose composed with the odometry increment; when the registration is poorly supported the
+   odometry prediction is kept. The result is held relative to the *active* local map's origin.
+2. **Local maps.** The scan's hits go into the active map's hash table (``CellHash``). When the
+   robot has moved more than ``graph.node_distance`` or turned more than ``graph.node_angle_deg``
+   from the active map's origin, that map is closed (its cloud, normals and kd-tree are built)
+   and a new active map starts at the current pose.
+3. **Registration.** A closed map is registered against the recent stored maps within
+   ``graph.register_radius``; every verified registration is an edge, and the map's position is
+   the information-weighted mean of what they say (the seed averages them). An odometry edge
+   with the error-propagated covariance (``motion.covariance``) joins it to the previous map.
+4. **Loop closure.** Older maps near the new one (one per earlier visit) are registered too, in
+   two passes (wide, then tight pair distance); a verified result becomes an edge with a robust
+   kernel (``graph.kernel``).
+5. **Relaxation.** iSAM2 takes the new node and edges after every map; the result ends with one
+   batch Levenberg-Marquardt pass (``graph.final_batch``).
+
+Output: a pose for every scan (its map's optimised pose composed with the tracked offset,
+optionally polished against the final map, ``graph.relocalize``) and the occupancy grid
+rendered from all scans at those poses.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.spatial import cKDTree
+
+from slam2d import geometry
+from slam2d.config import SlamConfig
+from slam2d.errors import EstimatorError
+from slam2d.estimator import Estimate, SlamResult
+from slam2d.graph.local_maps import CellHash, LocalMap, LocalMapStore, fuse_cells
+from slam2d.graph.loop_closure import Verdict, correlative_search, loop_candidates, register_maps, verify
+from slam2d.graph.pose_graph import PoseGraph
+from slam2d.maps.occupancy import OccupancyGrid
+from slam2d.matching.icp import DistanceRejection, IcpResult, MedianRejection, estimate_normals, icp
+from slam2d.motion.covariance import RelativePoseAccumulator
+from slam2d.sensors.preprocess import prepare_scan
+from slam2d.types import Frame, Trajectory
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass
+class _ActiveMap:
+    """The local map being filled: its node index, origin scan, offset from the previous node
+    ``T_prev_this`` (tracked) and the odometry edge from the previous node (pose, covariance)."""
+
+    index: int
+    scan_index: int
+    cells: CellHash
+    from_prev: FloatArray = field(default_factory=lambda: np.zeros(3))
+    odom_pose: FloatArray = field(default_factory=lambda: np.zeros(3))
+    odom_cov: FloatArray = field(default_factory=lambda: np.zeros((3, 3)))
+
+
+@dataclass
+class _Target:
+    """The tracking target: world points ``(P, 2)``, their normals and kd-tree."""
+
+    points: FloatArray
+    normals: FloatArray
+    tree: cKDTree
+
+
+class GraphSlam:
+    """Local-map graph SLAM with Kd-ICP registration and GTSAM relaxation (see the module doc)."""
+
+    def __init__(self, cfg: SlamConfig) -> None:
+        self.cfg = cfg
+        self.gc = cfg.graph
+        g = self.gc
+        self.graph = PoseGraph(kernel=g.kernel, kernel_k=g.kernel_k)
+        self.store = LocalMapStore()
+        m = cfg.motion
+        self._odom = RelativePoseAccumulator(m.alphas, (m.min_std_xy, m.min_std_theta))
+        self._active: _ActiveMap | None = None
+        self._active_world = np.zeros(3)
+        self._rel = np.zeros(3)  # T_activeorigin_robot
+        self._prev_odom: FloatArray | None = None
+        self._target: _Target | None = None
+        self._edge_floor = (
+            np.diag([g.edge_min_std_xy, g.edge_min_std_xy, np.deg2rad(g.edge_min_std_theta_deg)]) ** 2
+        )
+        # per scan
+        self._stamps: list[float] = []
+        self._scan_node: list[int] = []
+        self._scan_rel: list[FloatArray] = []
+        self._scan_beams: list[tuple[FloatArray, NDArray[np.bool_], FloatArray]] = []
+        self._scan_match: list[FloatArray] = []
+        self.n_track_fail = 0
+        self.n_local_edges = 0
+        self.n_local_rejected = 0
+        self.n_loop_tried = 0
+        self.n_loops = 0
+        self.loop_rejections: dict[str, int] = {}
+        self.track_rejections: dict[str, int] = {}
+
+    # -- pieces ---------------------------------------------------------------------------
+    def _scan_points(self, frame: Frame) -> FloatArray:
+        """Robot-frame hit points ``(M, 2)``; the beams are kept for rendering the map."""
+        scan = frame.scan
+        prepared = prepare_scan(scan, self.cfg.laser)
+        pts_all, hit_mask = prepared.all_points()
+        self._scan_beams.append((pts_all, hit_mask, scan.T_robot_laser))
+        return geometry.transform_points(scan.T_robot_laser, prepared.hits)
+
+    def _track(self, src: FloatArray, predicted: FloatArray) -> FloatArray:
+        """World pose of the scan ``src`` (robot frame): ICP on the target, else ``predicted``."""
+        t = self._target
+        g = self.gc
+        if t is None or t.points.shape[0] < 10 or src.shape[0] < 10:
+            self.n_track_fail += 1
+            return predicted
+
+        def run(start: FloatArray, distance: float) -> IcpResult:
+            assert t is not None
+            return icp(
+                src,
+                t.points,
+                start,
+                method="point_to_line",
+                rejection=[DistanceRejection(distance), MedianRejection(k=3.0, rule="mad")],
+                max_iterations=g.icp_iterations,
+                tolerance=(1e-4, 1e-4),
+                target_tree=t.tree,
+                target_normals=t.normals,
+            )
+
+        def check(res: IcpResult) -> Verdict:
+            return verify(
+                res,
+                predicted,
+                g.min_inlier_ratio,
+                g.max_residual,
+                g.max_correction,
+                np.deg2rad(g.max_correction_deg),
+                require_converged=False,
+            )
+
+        res = run(predicted, g.track_distance)
+        v = check(res)
+        if not v.ok:  # the odometry may be far off: a wide pass first, then the tight one
+            res = run(run(predicted, g.loop_distance).pose, g.track_distance)
+            v = check(res)
+        if not v.ok:
+            self.n_track_fail += 1
+            self.track_rejections[v.reason] = self.track_rejections.get(v.reason, 0) + 1
+            return predicted
+        return res.pose
+
+    def _build_target(self, position: FloatArray) -> None:
+        g = self.gc
+        # Only recent maps: older ones near the robot may not be aligned with it before the
+        # loop is closed, and a target with doubled walls pulls the scan half-way.
+        newest = len(self.store) - 1
+        idx = np.array([j for j in self.store.near(position, g.track_radius) if newest - j < g.track_gap])
+        idx = idx[: g.track_maps]
+        if idx.shape[0] == 0 and len(self.store):
+            idx = np.array([len(self.store) - 1])
+        pts, nrm = self.store.cloud(idx)
+        if self._active is not None and len(self._active.cells) and len(self.store) == 0:
+            cells, _ = self._active.cells.points()
+            p = geometry.transform_points(self._active_world, cells)
+            pts = np.vstack([pts, p])
+            nrm = np.vstack([nrm, estimate_normals(p, 8, viewpoint=self._active_world[:2])])
+        self._target = _Target(pts, nrm, cKDTree(pts)) if pts.shape[0] else None
+
+    def _edge_cov(self, res: IcpResult) -> FloatArray:
+        cov = self.gc.edge_cov_scale * res.covariance + self._edge_floor
+        return 0.5 * (cov + cov.T)
+
+    def _register_local(
+        self, lm: LocalMap, pose: FloatArray
+    ) -> tuple[FloatArray, list[tuple[int, IcpResult]]]:
+        """Register a closed map against recent stored ones; returns the combined world pose and
+        the accepted registrations ``(j, result)``."""
+        g = self.gc
+        i = lm.index
+        near = [int(j) for j in self.store.near(pose, g.register_radius) if i - int(j) < g.loop_gap]
+        if i - 1 not in near:
+            near.insert(0, i - 1)
+        accepted: list[tuple[int, IcpResult]] = []
+        for j in near[: g.max_neighbours]:
+            init = geometry.between(self.store.poses[j], pose)
+            res = register_maps(lm, self.store.maps[j], init, g.track_distance, g.icp_iterations)
+            v = verify(
+                res,
+                init,
+                g.min_inlier_ratio,
+                g.max_residual,
+                g.local_max_correction,
+                np.deg2rad(g.local_max_correction_deg),
+                require_converged=False,
+            )
+            if v.ok:
+                accepted.append((j, res))
+            else:
+                self.n_local_rejected += 1
+        if not accepted:
+            return pose, accepted
+        # Information-weighted mean of the implied world poses, in the tangent space at `pose`.
+        info_sum = np.zeros((3, 3))
+        vec = np.zeros(3)
+        for j, res in accepted:
+            pj = self.store.poses[j]
+            w = geometry.compose(pj, res.pose)
+            c, s = np.cos(pj[2]), np.sin(pj[2])
+            rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+            info = np.linalg.inv(rot @ self._edge_cov(res) @ rot.T)
+            d = w - pose
+            d[2] = geometry.wrap_angle(d[2])
+            info_sum += info
+            vec += info @ d
+        delta = np.linalg.solve(info_sum, vec)
+        out = pose + delta
+        out[2] = geometry.wrap_angle(out[2])
+        return out, accepted
+
+    def _close_loops(self, lm: LocalMap, pose: FloatArray) -> int:
+        g = self.gc
+        i = lm.index
+        added = 0
+        source = self.store.submap(i, np.arange(max(i - g.loop_window, 0), i + 1))
+        for j in loop_candidates(self.store, pose[:2], i, g.loop_radius, g.loop_gap, g.loop_candidates):
+            j = int(j)
+            self.n_loop_tried += 1
+            init = geometry.between(self.store.poses[j], pose)
+            n = len(self.store)
+            target = self.store.submap(j, np.arange(max(j - g.loop_window, 0), min(j + g.loop_window + 1, n)))
+            start, score = correlative_search(
+                source.points, target.points, init, g.loop_search_xy, np.deg2rad(g.loop_search_deg)
+            )
+            if score < g.loop_min_score:
+                self.loop_rejections["score"] = self.loop_rejections.get("score", 0) + 1
+                continue
+            coarse = register_maps(source, target, start, g.loop_distance, g.icp_iterations)
+            res = register_maps(source, target, coarse.pose, g.track_distance, g.icp_iterations)
+            v = verify(
+                res,
+                init,
+                g.loop_min_inlier_ratio,
+                g.max_residual,
+                g.loop_search_xy + g.loop_distance,
+                np.deg2rad(g.loop_search_deg + 2.0),
+            )
+            if not v.ok:
+                self.loop_rejections[v.reason] = self.loop_rejections.get(v.reason, 0) + 1
+                continue
+            self.graph.add_edge(j, i, res.pose, self._edge_cov(res), kind="loop", robust=True)
+            added += 1
+        self.n_loops += added
+        return added
+
+    def _close_active(self) -> None:
+        """Close the active map: build its cloud, register it, add it to the graph, relax."""
+        a = self._active
+        assert a is not None
+        g = self.gc
+        lm = LocalMap.from_cells(a.index, a.scan_index, a.cells, g.map_radius, g.min_hits)
+        pose = self._active_world.copy()
+        if a.index == 0 or len(lm) < 10:
+            accepted: list[tuple[int, IcpResult]] = []
+        else:
+            pose, accepted = self._register_local(lm, pose)
+        k = self.graph.add_node(pose)
+        assert k == a.index
+        self.store.add(lm, pose)
+        # Odometry joins a map to its predecessor only where registration failed (or always, with
+        # graph.odometry_edges): wheel odometry's error is systematic (Intel: about 0.7 deg of
+        # yaw per map), and even a weak edge that is biased bends every corridor a little.
+        if k > 0 and (g.odometry_edges or not accepted):
+            self.graph.add_edge(
+                k - 1, k, a.odom_pose, a.odom_cov + 1e-12 * np.eye(3), kind="odometry", robust=g.robust_all
+            )
+        for j, res in accepted:
+            self.graph.add_edge(j, k, res.pose, self._edge_cov(res), kind="local", robust=g.robust_all)
+        self.n_local_edges += len(accepted)
+        try_loops = k > 0 and k % g.loop_every == 0 and len(lm) >= 10 and g.loop_candidates > 0
+        loops = self._close_loops(lm, pose) if try_loops else 0
+        poses = self.graph.update(iterations=3 if loops else 1)
+        self.store.set_poses(poses)
+
+    def _start_active(self, scan_index: int, from_prev: FloatArray) -> None:
+        n = len(self.store)
+        self._active = _ActiveMap(
+            n,
+            scan_index,
+            CellHash(self.gc.cell_size),
+            from_prev.copy(),
+            self._odom.pose.copy(),
+            self._odom.cov.copy(),
+        )
+        self._odom.reset()
+        self._active_world = geometry.compose(self.store.poses[-1], from_prev) if n else from_prev.copy()
+        self._rel = np.zeros(3)
+
+    # -- the estimator face -------------------------------------------------------------
+    def update(self, frame: Frame) -> Estimate:
+        odom = np.asarray(frame.odom, dtype=np.float64)
+        hits = self._scan_points(frame)
+        src, _ = fuse_cells(hits, self.gc.track_cell)
+        k_scan = len(self._stamps)
+        if self._prev_odom is None:
+            if hits.shape[0] == 0:
+                raise EstimatorError(f"scan {frame.index} at t={frame.stamp:.6f} has no usable beams")
+            self._start_active(k_scan, odom)
+        else:
+            self._odom.add(self._prev_odom, odom)
+            step = geometry.between(self._prev_odom, odom)
+            predicted = geometry.compose(self._active_world, geometry.compose(self._rel, step))
+            world = self._track(src, predicted)
+            self._rel = geometry.between(self._active_world, world)
+            g = self.gc
+            if float(np.hypot(self._rel[0], self._rel[1])) > g.node_distance or abs(
+                float(self._rel[2])
+            ) > np.deg2rad(g.node_angle_deg):
+                rel = self._rel.copy()
+                self._close_active()
+                self._start_active(k_scan, rel)
+                self._build_target(self._active_world[:2])
+        assert self._active is not None
+        self._active.cells.add(geometry.transform_points(self._rel, hits))
+        if len(self.store) == 0:
+            self._build_target(self._active_world[:2])
+        self._prev_odom = odom.copy()
+        self._stamps.append(frame.stamp)
+        self._scan_node.append(self._active.index)
+        self._scan_rel.append(self._rel.copy())
+        if self.gc.relocalize:
+            self._scan_match.append(src)
+        pose = geometry.compose(self._active_world, self._rel)
+        return Estimate(frame.stamp, pose, float("nan"), True)
+
+    def _node_poses(self, poses: FloatArray) -> FloatArray:
+        """World poses of every node, the active one included ``(K + 1, 3)``."""
+        assert self._active is not None
+        active = geometry.compose(poses[-1], self._active.from_prev) if poses.shape[0] else self._active_world
+        return np.vstack([poses, active[None, :]])
+
+    def _render(self, poses: FloatArray) -> OccupancyGrid:
+        grid = OccupancyGrid(self.cfg.grid, center=(float(poses[0, 0]), float(poses[0, 1])))
+        for pose, (pts, mask, T_rl) in zip(poses, self._scan_beams, strict=True):
+            if pts.shape[0]:
+                grid.integrate_scan(pose, T_rl, pts, mask)
+        return grid
+
+    def _relocalize(self, grid: OccupancyGrid, poses: FloatArray) -> FloatArray:
+        from slam2d.matching.correlation import match_poses
+
+        score = grid.score
+        yaw = np.deg2rad(np.arange(-4, 5) * 0.25)
+        out = poses.copy()
+        for i, pts in enumerate(self._scan_match):
+            if pts.shape[0] >= 10:
+                cand, _ = match_poses(
+                    score,
+                    grid.spec,
+                    pts,
+                    poses[i : i + 1],
+                    yaw,
+                    2,
+                    0.03,
+                    np.deg2rad(1.0),
+                    self.cfg.pf.temperature,
+                )
+                out[i] = cand[0]
+        return out
+
+    def result(self) -> SlamResult:
+        """Every scan's pose from the optimised graph, and the map rendered at those poses."""
+        if self._active is None:
+            raise EstimatorError("no scans were processed")
+        node_poses = self.graph.poses
+        if self.gc.final_batch and self.graph.n_nodes > 1:
+            node_poses = self.graph.optimize()
+            self.store.set_poses(node_poses)
+        nodes = self._node_poses(node_poses)
+        idx = np.array(self._scan_node, dtype=np.int64)
+        rel = np.array(self._scan_rel, dtype=np.float64).reshape(-1, 3)
+        poses = geometry.compose(nodes[idx], rel)
+        grid = self._render(poses)
+        if self.gc.relocalize:
+            poses = self._relocalize(grid, poses)
+        stats = {
+            "scans": len(self._stamps),
+            "local_maps": len(self.store) + 1,
+            "local_edges": self.n_local_edges,
+            "local_rejected": self.n_local_rejected,
+            "loop_candidates_tried": self.n_loop_tried,
+            "loop_closures": self.n_loops,
+            "loop_rejections": dict(self.loop_rejections),
+            "tracking_fallbacks": self.n_track_fail,
+            "tracking_rejections": dict(self.track_rejections),
+        }
+        return SlamResult(Trajectory(np.array(self._stamps), poses), grid, stats)
