@@ -232,7 +232,10 @@ class GraphConfig(_Model):
         False, description="the kernel on odometry and local edges too (odometry glitches)"
     )
     final_batch: bool = Field(True, description="one batch Levenberg-Marquardt pass after the last map")
-    relocalize: bool = Field(True, description="polish every scan's output pose against the final map")
+    relocalize: bool = Field(
+        False,
+        description="polish every scan's pose against the final map (a correlative match; ICP is finer)",
+    )
 
 
 class SimConfig(_Model):

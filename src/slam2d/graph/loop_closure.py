@@ -20,7 +20,7 @@ from scipy import ndimage
 from slam2d.geometry import between, wrap_angle
 from slam2d.graph.local_maps import LocalMap, LocalMapStore
 from slam2d.matching.correlation import window_search
-from slam2d.matching.icp import IcpResult, MedianRejection, NormalRejection, icp
+from slam2d.matching.icp import IcpResult, icp_point_to_line
 
 FloatArray = NDArray[np.float64]
 
@@ -97,18 +97,17 @@ def register_maps(
     Pairs farther than ``pair_distance`` (m) or with normals more than 60 deg apart are
     rejected, then the MAD rule (k = 4) trims the rest.
     """
-    rejection = [NormalRejection(np.deg2rad(60.0), pair_distance), MedianRejection(k=4.0, rule="mad")]
-    return icp(
+    return icp_point_to_line(
         source.points,
         target.points,
+        target.normals,
+        target.tree,
         initial,
-        method="point_to_line",
-        rejection=rejection,
+        pair_distance,
+        mad_k=4.0,
         max_iterations=iterations,
-        tolerance=(1e-4, 1e-4),
-        target_tree=target.tree,
-        target_normals=target.normals,
         source_normals=source.normals,
+        max_angle=float(np.deg2rad(60.0)),
     )
 
 

@@ -108,7 +108,7 @@ class PoseGraph:
     def _noise(self, cov: FloatArray, robust: bool) -> gtsam.noiseModel.Base:
         try:
             base = gtsam.noiseModel.Gaussian.Covariance(np.asarray(cov, dtype=np.float64))
-        except RuntimeError as exc:  # not positive definite
+        except (RuntimeError, ValueError) as exc:  # not positive definite
             raise EstimatorError(f"edge covariance is not positive definite: {exc}") from exc
         if not robust or self.kernel == "none":
             return base

@@ -42,7 +42,7 @@ from slam2d.graph.local_maps import CellHash, LocalMap, LocalMapStore, fuse_cell
 from slam2d.graph.loop_closure import Verdict, correlative_search, loop_candidates, register_maps, verify
 from slam2d.graph.pose_graph import PoseGraph
 from slam2d.maps.occupancy import OccupancyGrid
-from slam2d.matching.icp import DistanceRejection, IcpResult, MedianRejection, estimate_normals, icp
+from slam2d.matching.icp import IcpResult, estimate_normals, icp_point_to_line
 from slam2d.motion.covariance import RelativePoseAccumulator
 from slam2d.sensors.preprocess import prepare_scan
 from slam2d.types import Frame, Trajectory
@@ -124,16 +124,8 @@ class GraphSlam:
 
         def run(start: FloatArray, distance: float) -> IcpResult:
             assert t is not None
-            return icp(
-                src,
-                t.points,
-                start,
-                method="point_to_line",
-                rejection=[DistanceRejection(distance), MedianRejection(k=3.0, rule="mad")],
-                max_iterations=g.icp_iterations,
-                tolerance=(1e-4, 1e-4),
-                target_tree=t.tree,
-                target_normals=t.normals,
+            return icp_point_to_line(
+                src, t.points, t.normals, t.tree, start, distance, max_iterations=g.icp_iterations
             )
 
         def check(res: IcpResult) -> Verdict:

@@ -28,11 +28,13 @@ to the survivors of the previous one):
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Literal, Protocol
 
 import numpy as np
+from numba import njit
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial import cKDTree
 
@@ -56,6 +58,7 @@ __all__ = [
     "augmented_coordinates",
     "estimate_normals",
     "icp",
+    "icp_point_to_line",
     "make_rejection",
 ]
 
@@ -570,6 +573,179 @@ def icp(
         pose=pose,
         covariance=cov,
         inlier_ratio=float(inl_idx.shape[0]) / max(n_src, 1),
+        residual=residual,
+        iterations=iterations,
+        converged=converged,
+        correspondences=corr,
+    )
+
+
+# --------------------------------------------------------------------------------------------
+# Compiled point-to-line ICP (the estimator's hot loop)
+# --------------------------------------------------------------------------------------------
+
+
+@njit(cache=True)
+def _transform(pose: FloatArray, pts: FloatArray) -> FloatArray:
+    c = math.cos(pose[2])
+    s = math.sin(pose[2])
+    out = np.empty_like(pts)
+    for i in range(pts.shape[0]):
+        out[i, 0] = pose[0] + c * pts[i, 0] - s * pts[i, 1]
+        out[i, 1] = pose[1] + s * pts[i, 0] + c * pts[i, 1]
+    return out
+
+
+@njit(cache=True)
+def _p2l_step(
+    p: FloatArray,
+    tgt: FloatArray,
+    tnrm: FloatArray,
+    idx: NDArray[np.int64],
+    dist: FloatArray,
+    snrm: FloatArray,
+    theta: float,
+    cos_min: float,
+    mad_k: float,
+    min_distance: float,
+) -> tuple[FloatArray, NDArray[np.bool_]]:
+    """Select pairs (finite distance, normals within ``acos(cos_min)``, MAD rule) and solve the
+    damped Gauss-Newton point-to-line increment about the inliers' centroid."""
+    n = p.shape[0]
+    m = tgt.shape[0]
+    ok = np.zeros(n, dtype=np.bool_)
+    c = math.cos(theta)
+    s = math.sin(theta)
+    use_normals = snrm.shape[0] == n
+    cnt = 0
+    for i in range(n):
+        j = idx[i]
+        if j >= m or not math.isfinite(dist[i]):
+            continue
+        if use_normals:
+            nx = c * snrm[i, 0] - s * snrm[i, 1]
+            ny = s * snrm[i, 0] + c * snrm[i, 1]
+            if nx * tnrm[j, 0] + ny * tnrm[j, 1] < cos_min:
+                continue
+        ok[i] = True
+        cnt += 1
+    delta = np.zeros(3)
+    if cnt < 3:
+        return delta, ok
+    d_ok = np.empty(cnt)
+    k = 0
+    for i in range(n):
+        if ok[i]:
+            d_ok[k] = dist[i]
+            k += 1
+    med = np.median(d_ok)
+    mad = np.median(np.abs(d_ok - med))
+    thr = max(med + mad_k * 1.4826 * mad, min_distance)
+    cx = 0.0
+    cy = 0.0
+    cnt = 0
+    for i in range(n):
+        if ok[i] and dist[i] > thr:
+            ok[i] = False
+        if ok[i]:
+            cx += p[i, 0]
+            cy += p[i, 1]
+            cnt += 1
+    if cnt < 3:
+        return delta, ok
+    cx /= cnt
+    cy /= cnt
+    h = np.zeros((3, 3))
+    g = np.zeros(3)
+    jac = np.empty(3)
+    for i in range(n):
+        if not ok[i]:
+            continue
+        j = idx[i]
+        nx = tnrm[j, 0]
+        ny = tnrm[j, 1]
+        r = nx * (p[i, 0] - tgt[j, 0]) + ny * (p[i, 1] - tgt[j, 1])
+        jac[0] = nx
+        jac[1] = ny
+        jac[2] = ny * (p[i, 0] - cx) - nx * (p[i, 1] - cy)
+        for a in range(3):
+            g[a] += jac[a] * r
+            for b in range(3):
+                h[a, b] += jac[a] * jac[b]
+    lam = 1e-6 * (h[0, 0] + h[1, 1] + h[2, 2]) / 3.0 + 1e-12
+    for a in range(3):
+        h[a, a] += lam
+    d = -np.linalg.solve(h, g)
+    co = math.cos(d[2])
+    si = math.sin(d[2])
+    delta[0] = cx - (co * cx - si * cy) + d[0]
+    delta[1] = cy - (si * cx + co * cy) + d[1]
+    delta[2] = d[2]
+    return delta, ok
+
+
+def icp_point_to_line(
+    source: FloatArray,
+    target: FloatArray,
+    target_normals: FloatArray,
+    target_tree: cKDTree,
+    initial: ArrayLike,
+    max_distance: float,
+    mad_k: float = 3.0,
+    min_distance: float = 0.02,
+    max_iterations: int = 30,
+    tolerance: tuple[float, float] = (1e-4, 1e-4),
+    source_normals: FloatArray | None = None,
+    max_angle: float = float(np.deg2rad(60.0)),
+) -> IcpResult:
+    """Point-to-line ICP with the inner loop compiled: the same algorithm as :func:`icp` with
+    ``rejection=[DistanceRejection(max_distance) or NormalRejection(max_angle, max_distance),
+    MedianRejection(mad_k, "mad", min_distance)]`` (normals are checked when ``source_normals``
+    are given), for a prebuilt target (points, PCA normals, kd-tree). Frames, units and the
+    result are as :func:`icp`.
+    """
+    src = np.ascontiguousarray(source, dtype=np.float64)
+    tgt = np.ascontiguousarray(target, dtype=np.float64)
+    tnrm = np.ascontiguousarray(target_normals, dtype=np.float64)
+    snrm = (
+        np.zeros((0, 2)) if source_normals is None else np.ascontiguousarray(source_normals, dtype=np.float64)
+    )
+    cos_min = float(np.cos(max_angle))
+    pose = np.asarray(initial, dtype=np.float64).copy()
+    n = src.shape[0]
+    converged = False
+    iterations = 0
+    ok = np.zeros(n, dtype=bool)
+    idx = np.zeros(n, dtype=np.int64)
+    for it in range(max_iterations):
+        iterations = it + 1
+        p = _transform(pose, src)
+        dist, idx = target_tree.query(p, k=1, distance_upper_bound=max_distance)
+        delta, ok = _p2l_step(
+            p, tgt, tnrm, idx.astype(np.int64), dist, snrm, float(pose[2]), cos_min, mad_k, min_distance
+        )
+        if int(ok.sum()) < 6:
+            break
+        pose = compose(delta, pose)
+        if math.hypot(delta[0], delta[1]) < tolerance[0] and abs(delta[2]) < tolerance[1]:
+            converged = True
+            break
+    corr = np.full(n, -1, dtype=np.intp)
+    inl = np.flatnonzero(ok)
+    if inl.shape[0] >= 3:
+        corr[inl] = idx[inl]
+        p = transform_points(pose, src[inl])
+        q = tgt[idx[inl]]
+        cov, r = _point_to_line_covariance(p, q, tnrm[idx[inl]], pose)
+        residual = float(np.sqrt(np.mean(r * r)))
+    else:
+        cov = np.diag([np.inf, np.inf, np.inf])
+        residual = np.inf
+        converged = False
+    return IcpResult(
+        pose=pose,
+        covariance=cov,
+        inlier_ratio=float(inl.shape[0]) / max(n, 1),
         residual=residual,
         iterations=iterations,
         converged=converged,
