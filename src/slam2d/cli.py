@@ -426,9 +426,10 @@ def register(
     start = guess
     score = float("nan")
     if wide:
-        start, score = correlative_search(
+        match = correlative_search(
             src_map.points, tgt_map.points, guess, g.loop_search_xy, np.deg2rad(g.loop_search_deg)
         )
+        start, score = match.pose, match.score
         start = register_maps(src_map, tgt_map, start, g.loop_distance, g.icp_iterations).pose
     res = register_maps(src_map, tgt_map, start, g.track_distance, g.icp_iterations)
     std = np.sqrt(np.clip(np.diag(res.covariance), 0.0, None))

@@ -178,6 +178,9 @@ class GraphConfig(_Model):
     track_gap: int = Field(60, ge=1, description="... made within this many nodes")
     track_distance: float = Field(0.3, gt=0.0, description="ICP pair distance for scan tracking (m)")
     track_cell: float = Field(0.05, gt=0.0, description="scan points are fused to one per cell this size (m)")
+    max_points: int = Field(
+        600, ge=10, description="map registrations use at most this many source points (loop closures twice)"
+    )
     icp_iterations: int = Field(30, ge=1, le=500, description="ICP iteration cap")
     min_inlier_ratio: float = Field(
         0.5, ge=0.0, le=1.0, description="registrations with fewer paired points are rejected"
@@ -209,8 +212,21 @@ class GraphConfig(_Model):
         1.5, gt=0.0, description="loop closures are searched this far (m) around the current estimate"
     )
     loop_search_deg: float = Field(20.0, gt=0.0, description="... and this many degrees")
+    loop_drift: float = Field(
+        0.02,
+        ge=0.0,
+        description="the window grows by this many metres per metre driven since the last closure",
+    )
+    loop_drift_deg: float = Field(0.2, ge=0.0, description="... and by this many degrees per metre")
+    loop_search_max: float = Field(4.0, gt=0.0, description="... up to this half-width (m)")
     loop_min_score: float = Field(
         0.5, ge=0.0, le=1.0, description="fraction of points that must fall on the old map's surfaces"
+    )
+    loop_max_ambiguity: float = Field(
+        0.9,
+        gt=0.0,
+        le=1.0,
+        description="reject a closure when an alignment 0.5 m / 5 deg away scores this fraction of the best",
     )
     loop_distance: float = Field(
         0.5, gt=0.0, description="ICP pair distance of the first refinement pass (m)"

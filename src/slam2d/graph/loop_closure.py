@@ -19,12 +19,20 @@ from scipy import ndimage
 
 from slam2d.geometry import between, wrap_angle
 from slam2d.graph.local_maps import LocalMap, LocalMapStore
-from slam2d.matching.correlation import window_search
+from slam2d.matching.correlation import score_volume
 from slam2d.matching.icp import IcpResult, icp_point_to_line
 
 FloatArray = NDArray[np.float64]
 
-__all__ = ["Verdict", "correlative_search", "loop_candidates", "register_maps", "score_field", "verify"]
+__all__ = [
+    "CorrelativeMatch",
+    "Verdict",
+    "correlative_search",
+    "loop_candidates",
+    "register_maps",
+    "score_field",
+    "verify",
+]
 
 
 def score_field(
@@ -53,6 +61,23 @@ def score_field(
     return np.minimum(field, 1.0).astype(np.float32), ox, oy
 
 
+@dataclass(frozen=True)
+class CorrelativeMatch:
+    """Outcome of :func:`correlative_search`.
+
+    Attributes:
+        pose: ``(3,)`` best ``T_target_source`` (m, m, rad).
+        score: its mean evidence in [0, 1] (the fraction of source points on target surfaces).
+        ambiguity: best score elsewhere (farther than ``distinct_xy`` m or ``distinct_yaw`` rad
+            from the optimum) over the optimum's score; near 1 means another alignment explains
+            the clouds as well (a corridor's axis, a repeated room), so the match is not unique.
+    """
+
+    pose: FloatArray
+    score: float
+    ambiguity: float
+
+
 def correlative_search(
     source: ArrayLike,
     target: ArrayLike,
@@ -61,16 +86,17 @@ def correlative_search(
     search_yaw: float,
     resolution: float = 0.1,
     yaw_step: float = float(np.deg2rad(1.0)),
-    max_points: int = 200,
-) -> tuple[FloatArray, float]:
+    max_points: int = 150,
+    distinct_xy: float = 0.5,
+    distinct_yaw: float = float(np.deg2rad(5.0)),
+) -> CorrelativeMatch:
     """Exhaustive correlative search of ``T_target_source`` around ``initial`` (a wide basin).
 
     ``source`` ``(N, 2)`` and ``target`` ``(M, 2)`` are point clouds in their own frames (m).
     Every yaw in ``initial.theta ± search_yaw`` (rad, step ``yaw_step``) and every x/y shift
     within ``± search_xy`` (m) at ``resolution`` is scored by the mean smoothed evidence of the
-    (evenly subsampled) source points on the target's field (:func:`score_field`); the numba
-    kernel is :func:`slam2d.matching.correlation.window_search`. Returns the best pose and its
-    score in [0, 1] (the fraction of source points on the target's surfaces).
+    (evenly subsampled) source points on the target's field (:func:`score_field`), with the
+    numba kernel :func:`slam2d.matching.correlation.score_volume`.
     """
     src = np.asarray(source, dtype=np.float64).reshape(-1, 2)
     if src.shape[0] > max_points:
@@ -80,9 +106,17 @@ def correlative_search(
     half = int(np.ceil(search_xy / resolution))
     n_yaw = int(np.floor(search_yaw / yaw_step))
     yaws = np.arange(-n_yaw, n_yaw + 1) * yaw_step
-    start = np.asarray(initial, dtype=np.float64).reshape(1, 3)
-    best, corr = window_search(field, ox, oy, resolution, src, start, yaws, half, 0.0, 0.0)
-    return best[0], float(corr[0]) / max(src.shape[0], 1)
+    start = np.asarray(initial, dtype=np.float64)
+    vol = score_volume(field, ox, oy, resolution, src, start, yaws, half) / max(src.shape[0], 1)
+    a, jy, jx = np.unravel_index(int(np.argmax(vol)), vol.shape)
+    best = float(vol[a, jy, jx])
+    shift = (np.arange(2 * half + 1) - half) * resolution
+    far_xy = np.hypot(shift[:, None] - shift[jy], shift[None, :] - shift[jx]) > distinct_xy
+    far_yaw = np.abs(yaws - yaws[a]) > distinct_yaw
+    distinct = far_yaw[:, None, None] | far_xy[None, :, :]
+    second = float(vol[distinct].max()) if distinct.any() else 0.0
+    pose = np.array([start[0] + shift[jx], start[1] + shift[jy], wrap_angle(start[2] + yaws[a])])
+    return CorrelativeMatch(pose, best, second / best if best > 0 else 1.0)
 
 
 def register_maps(
@@ -91,11 +125,13 @@ def register_maps(
     initial: ArrayLike,
     pair_distance: float,
     iterations: int,
+    max_points: int | None = None,
 ) -> IcpResult:
     """ICP of ``source`` onto ``target`` from ``initial`` = first guess of ``T_target_source``.
 
     Pairs farther than ``pair_distance`` (m) or with normals more than 60 deg apart are
-    rejected, then the MAD rule (k = 4) trims the rest.
+    rejected, then the MAD rule (k = 4) trims the rest. ``max_points`` caps the source points
+    (evenly spaced subset).
     """
     return icp_point_to_line(
         source.points,
@@ -108,6 +144,7 @@ def register_maps(
         max_iterations=iterations,
         source_normals=source.normals,
         max_angle=float(np.deg2rad(60.0)),
+        max_points=max_points,
     )
 
 

@@ -66,15 +66,16 @@ class PoseGraph:
         self.prior_sigma = np.asarray(prior_sigma, dtype=np.float64)
         self.edges: list[Edge] = []
         self._poses = np.zeros((0, 3))
+        self._factorization = "CHOLESKY"
         self._isam = self._new_isam()
         self._new_factors = gtsam.NonlinearFactorGraph()
         self._new_values = gtsam.Values()
+        self.n_fallbacks = 0
 
-    @staticmethod
-    def _new_isam() -> gtsam.ISAM2:
+    def _new_isam(self) -> gtsam.ISAM2:
         params = gtsam.ISAM2Params()
         params.setRelinearizeThreshold(0.01)
-        params.setFactorization("QR")  # slower than Cholesky, but robust to poor conditioning
+        params.setFactorization(self._factorization)
         return gtsam.ISAM2(params)
 
     # -- building ------------------------------------------------------------------------
@@ -142,9 +143,16 @@ class PoseGraph:
     # -- optimising ----------------------------------------------------------------------
     def update(self, iterations: int = 1) -> FloatArray:
         """Hand the new nodes and edges to iSAM2 and return the ``(K, 3)`` estimates."""
-        self._isam.update(self._new_factors, self._new_values)
-        for _ in range(max(iterations, 1) - 1):
-            self._isam.update()
+        try:
+            self._isam.update(self._new_factors, self._new_values)
+            for _ in range(max(iterations, 1) - 1):
+                self._isam.update()
+        except RuntimeError:
+            # Cholesky met an (almost) indeterminate system: solve the whole graph in batch
+            # and go on with the slower, more robust QR factorisation.
+            self.n_fallbacks += 1
+            self._factorization = "QR"
+            return self.optimize()
         self._new_factors = gtsam.NonlinearFactorGraph()
         self._new_values = gtsam.Values()
         self._poses = np.asarray(

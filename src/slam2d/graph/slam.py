@@ -104,6 +104,7 @@ class GraphSlam:
         self.n_loops = 0
         self.loop_rejections: dict[str, int] = {}
         self.track_rejections: dict[str, int] = {}
+        self._since_loop = 0.0  # metres driven since the last accepted loop closure
 
     # -- pieces ---------------------------------------------------------------------------
     def _scan_points(self, frame: Frame) -> FloatArray:
@@ -184,7 +185,9 @@ class GraphSlam:
         accepted: list[tuple[int, IcpResult]] = []
         for j in near[: g.max_neighbours]:
             init = geometry.between(self.store.poses[j], pose)
-            res = register_maps(lm, self.store.maps[j], init, g.track_distance, g.icp_iterations)
+            res = register_maps(
+                lm, self.store.maps[j], init, g.track_distance, g.icp_iterations, g.max_points
+            )
             v = verify(
                 res,
                 init,
@@ -223,27 +226,39 @@ class GraphSlam:
         i = lm.index
         added = 0
         source = self.store.submap(i, np.arange(max(i - g.loop_window, 0), i + 1))
-        for j in loop_candidates(self.store, pose[:2], i, g.loop_radius, g.loop_gap, g.loop_candidates):
+        # The search window grows with the distance driven since the last closure (the drift
+        # the tracking may have accumulated), up to graph.loop_search_max.
+        search_xy = min(g.loop_search_xy + g.loop_drift * self._since_loop, g.loop_search_max)
+        search_deg = min(g.loop_search_deg + g.loop_drift_deg * self._since_loop, 45.0)
+        radius = g.loop_radius + search_xy - g.loop_search_xy
+        resolution = max(0.1, search_xy / 15.0)
+        for j in loop_candidates(self.store, pose[:2], i, radius, g.loop_gap, g.loop_candidates):
             j = int(j)
             self.n_loop_tried += 1
             init = geometry.between(self.store.poses[j], pose)
             n = len(self.store)
             target = self.store.submap(j, np.arange(max(j - g.loop_window, 0), min(j + g.loop_window + 1, n)))
-            start, score = correlative_search(
-                source.points, target.points, init, g.loop_search_xy, np.deg2rad(g.loop_search_deg)
+            match = correlative_search(
+                source.points, target.points, init, search_xy, np.deg2rad(search_deg), resolution
             )
-            if score < g.loop_min_score:
+            if match.score < g.loop_min_score:
                 self.loop_rejections["score"] = self.loop_rejections.get("score", 0) + 1
                 continue
-            coarse = register_maps(source, target, start, g.loop_distance, g.icp_iterations)
-            res = register_maps(source, target, coarse.pose, g.track_distance, g.icp_iterations)
+            if match.ambiguity > g.loop_max_ambiguity:
+                self.loop_rejections["ambiguous"] = self.loop_rejections.get("ambiguous", 0) + 1
+                continue
+            start = match.pose
+            coarse = register_maps(source, target, start, g.loop_distance, g.icp_iterations, g.max_points)
+            res = register_maps(
+                source, target, coarse.pose, g.track_distance, g.icp_iterations, 2 * g.max_points
+            )
             v = verify(
                 res,
                 init,
                 g.loop_min_inlier_ratio,
                 g.max_residual,
-                g.loop_search_xy + g.loop_distance,
-                np.deg2rad(g.loop_search_deg + 2.0),
+                search_xy + g.loop_distance,
+                np.deg2rad(search_deg + 2.0),
             )
             if not v.ok:
                 self.loop_rejections[v.reason] = self.loop_rejections.get(v.reason, 0) + 1
@@ -251,6 +266,8 @@ class GraphSlam:
             self.graph.add_edge(j, i, res.pose, self._edge_cov(res), kind="loop", robust=True)
             added += 1
         self.n_loops += added
+        if added:
+            self._since_loop = 0.0
         return added
 
     def _close_active(self) -> None:
@@ -259,6 +276,7 @@ class GraphSlam:
         assert a is not None
         g = self.gc
         lm = LocalMap.from_cells(a.index, a.scan_index, a.cells, g.map_radius, g.min_hits)
+        self._since_loop += float(np.hypot(a.from_prev[0], a.from_prev[1])) if a.index else 0.0
         pose = self._active_world.copy()
         if a.index == 0 or len(lm) < 10:
             accepted: list[tuple[int, IcpResult]] = []
@@ -279,7 +297,7 @@ class GraphSlam:
         self.n_local_edges += len(accepted)
         try_loops = k > 0 and k % g.loop_every == 0 and len(lm) >= 10 and g.loop_candidates > 0
         loops = self._close_loops(lm, pose) if try_loops else 0
-        poses = self.graph.update(iterations=3 if loops else 1)
+        poses = self.graph.update(iterations=2 if loops else 1)
         self.store.set_poses(poses)
 
     def _start_active(self, scan_index: int, from_prev: FloatArray) -> None:

@@ -91,6 +91,45 @@ def window_search(
     return best_pose, best_score
 
 
+@njit(cache=True)
+def score_volume(
+    score: NDArray[np.float32],
+    origin_x: float,
+    origin_y: float,
+    resolution: float,
+    pts: FloatArray,
+    pose: FloatArray,
+    yaw_offsets: FloatArray,
+    half_cells: int,
+) -> FloatArray:
+    """Correlation of ``pts`` (``(N, 2)``, robot frame) at every pose of a window around
+    ``pose`` (3,): ``out[a, jy, jx]`` for yaw ``pose.theta + yaw_offsets[a]`` and the cell shift
+    ``(jx - half_cells, jy - half_cells)``; the whole volume, so that a caller can tell a
+    unique optimum from an ambiguous one (:func:`window_search` keeps only the best)."""
+    inv_res = 1.0 / resolution
+    n = pts.shape[0]
+    w = 2 * half_cells + 1
+    out = np.zeros((yaw_offsets.shape[0], w, w))
+    ix = np.empty(n, dtype=np.int64)
+    iy = np.empty(n, dtype=np.int64)
+    for a in range(yaw_offsets.shape[0]):
+        th = pose[2] + yaw_offsets[a]
+        c = math.cos(th)
+        s = math.sin(th)
+        for i in range(n):
+            wx = pose[0] + c * pts[i, 0] - s * pts[i, 1]
+            wy = pose[1] + s * pts[i, 0] + c * pts[i, 1]
+            ix[i] = int(math.floor((wx - origin_x) * inv_res))
+            iy[i] = int(math.floor((wy - origin_y) * inv_res))
+        for jy in range(w):
+            for jx in range(w):
+                acc = 0.0
+                for i in range(n):
+                    acc += _evidence(score, ix[i] + jx - half_cells, iy[i] + jy - half_cells)
+                out[a, jy, jx] = acc
+    return out
+
+
 @njit(cache=True, inline="always")
 def _bilinear(score: NDArray[np.float32], u: float, v: float) -> tuple[float, float, float]:
     """Evidence and its gradient (per cell) at continuous cell coordinates (u, v); centres at .5."""

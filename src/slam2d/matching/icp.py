@@ -597,6 +597,17 @@ def _transform(pose: FloatArray, pts: FloatArray) -> FloatArray:
 
 
 @njit(cache=True)
+def _compose(a: FloatArray, b: FloatArray) -> FloatArray:
+    """``a ⊕ b`` for two ``(3,)`` poses, yaw wrapped."""
+    c = math.cos(a[2])
+    s = math.sin(a[2])
+    th = a[2] + b[2]
+    return np.array(
+        [a[0] + c * b[0] - s * b[1], a[1] + s * b[0] + c * b[1], math.atan2(math.sin(th), math.cos(th))]
+    )
+
+
+@njit(cache=True)
 def _p2l_step(
     p: FloatArray,
     tgt: FloatArray,
@@ -697,14 +708,21 @@ def icp_point_to_line(
     tolerance: tuple[float, float] = (1e-4, 1e-4),
     source_normals: FloatArray | None = None,
     max_angle: float = float(np.deg2rad(60.0)),
+    max_points: int | None = None,
 ) -> IcpResult:
     """Point-to-line ICP with the inner loop compiled: the same algorithm as :func:`icp` with
     ``rejection=[DistanceRejection(max_distance) or NormalRejection(max_angle, max_distance),
     MedianRejection(mad_k, "mad", min_distance)]`` (normals are checked when ``source_normals``
     are given), for a prebuilt target (points, PCA normals, kd-tree). Frames, units and the
-    result are as :func:`icp`.
+    result are as :func:`icp`. ``max_points``: an evenly spaced subset of at most this many
+    source points is registered (the inlier ratio then refers to the subset).
     """
     src = np.ascontiguousarray(source, dtype=np.float64)
+    if max_points is not None and src.shape[0] > max_points:
+        keep = np.round(np.linspace(0, src.shape[0] - 1, max_points)).astype(np.int64)
+        src = np.ascontiguousarray(src[keep])
+        if source_normals is not None:
+            source_normals = np.asarray(source_normals)[keep]
     tgt = np.ascontiguousarray(target, dtype=np.float64)
     tnrm = np.ascontiguousarray(target_normals, dtype=np.float64)
     snrm = (
@@ -726,7 +744,7 @@ def icp_point_to_line(
         )
         if int(ok.sum()) < 6:
             break
-        pose = compose(delta, pose)
+        pose = _compose(delta, pose)
         if math.hypot(delta[0], delta[1]) < tolerance[0] and abs(delta[2]) < tolerance[1]:
             converged = True
             break
