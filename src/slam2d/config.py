@@ -223,10 +223,11 @@ class GraphConfig(_Model):
         0.5, ge=0.0, le=1.0, description="fraction of points that must fall on the old map's surfaces"
     )
     loop_max_ambiguity: float = Field(
-        0.9,
+        1.0,
         gt=0.0,
         le=1.0,
-        description="reject a closure when an alignment 0.5 m / 5 deg away scores this fraction of the best",
+        description="reject a closure when an alignment 0.5 m / 5 deg away scores this fraction of the best "
+        "(1: off; 0.9 rejects most closures in long corridors, and MIT then ends at 0.10 m instead of 0.034 m)",
     )
     loop_distance: float = Field(
         0.5, gt=0.0, description="ICP pair distance of the first refinement pass (m)"
@@ -248,6 +249,9 @@ class GraphConfig(_Model):
         False, description="the kernel on odometry and local edges too (odometry glitches)"
     )
     final_batch: bool = Field(True, description="one batch Levenberg-Marquardt pass after the last map")
+    final_loops: bool = Field(
+        True, description="then one more ICP loop-closure pass over the relaxed graph, and relax again"
+    )
     relocalize: bool = Field(
         False,
         description="polish every scan's pose against the final map (a correlative match; ICP is finer)",

@@ -105,6 +105,8 @@ class GraphSlam:
         self.loop_rejections: dict[str, int] = {}
         self.track_rejections: dict[str, int] = {}
         self._since_loop = 0.0  # metres driven since the last accepted loop closure
+        self._swept: set[int] = set()
+        self.n_final_loops = 0
 
     # -- pieces ---------------------------------------------------------------------------
     def _scan_points(self, frame: Frame) -> FloatArray:
@@ -270,6 +272,46 @@ class GraphSlam:
             self._since_loop = 0.0
         return added
 
+    def _final_loops(self) -> int:
+        """One more pass of loop closures over the relaxed graph: every ``loop_every``-th map
+        against older maps near it that no edge joins yet, by ICP alone (the graph is consistent
+        now, so the tight local correction limits apply). Returns the edges added."""
+        g = self.gc
+        n = len(self.store)
+        joined = {(e.i, e.j) for e in self.graph.edges}
+        added = 0
+        for i in range(g.loop_gap, n, g.loop_every):
+            if i in self._swept:
+                continue
+            self._swept.add(i)
+            pose = self.store.poses[i]
+            cands = [int(j) for j in loop_candidates(self.store, pose[:2], i, g.loop_radius, g.loop_gap, 2)]
+            cands = [j for j in cands if (j, i) not in joined]
+            if not cands:
+                continue
+            source = self.store.submap(i, np.arange(max(i - g.loop_window, 0), i + 1))
+            for j in cands:
+                target = self.store.submap(
+                    j, np.arange(max(j - g.loop_window, 0), min(j + g.loop_window + 1, n))
+                )
+                init = geometry.between(self.store.poses[j], pose)
+                res = register_maps(
+                    source, target, init, g.track_distance, g.icp_iterations, 2 * g.max_points
+                )
+                v = verify(
+                    res,
+                    init,
+                    g.loop_min_inlier_ratio,
+                    g.max_residual,
+                    g.local_max_correction,
+                    np.deg2rad(g.local_max_correction_deg),
+                )
+                if v.ok:
+                    self.graph.add_edge(j, i, res.pose, self._edge_cov(res), kind="loop", robust=True)
+                    added += 1
+        self.n_final_loops += added
+        return added
+
     def _close_active(self) -> None:
         """Close the active map: build its cloud, register it, add it to the graph, relax."""
         a = self._active
@@ -394,6 +436,9 @@ class GraphSlam:
         if self.gc.final_batch and self.graph.n_nodes > 1:
             node_poses = self.graph.optimize()
             self.store.set_poses(node_poses)
+            if self.gc.final_loops and self._final_loops():
+                node_poses = self.graph.optimize()
+                self.store.set_poses(node_poses)
         nodes = self._node_poses(node_poses)
         idx = np.array(self._scan_node, dtype=np.int64)
         rel = np.array(self._scan_rel, dtype=np.float64).reshape(-1, 3)
@@ -408,6 +453,7 @@ class GraphSlam:
             "local_rejected": self.n_local_rejected,
             "loop_candidates_tried": self.n_loop_tried,
             "loop_closures": self.n_loops,
+            "final_loop_closures": self.n_final_loops,
             "loop_rejections": dict(self.loop_rejections),
             "tracking_fallbacks": self.n_track_fail,
             "tracking_rejections": dict(self.track_rejections),
