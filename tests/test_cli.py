@@ -145,7 +145,7 @@ def test_nan_ranges_are_masked_not_fatal(sim_dir: Path, tmp_path: Path) -> None:
 def test_demo_command_reports_ratio_and_map_error(tmp_path: Path) -> None:
     res = runner.invoke(app, ["demo", "--out", str(tmp_path), "--set", "sim.steps=600"])
     assert res.exit_code == 0, res.output
-    assert "PF / odometry" in res.stdout
+    assert "pf / odometry" in res.stdout
     report = json.loads((tmp_path / "report.json").read_text())
     m = report["metrics"]
     assert m["ate_ratio"] <= 0.4
@@ -179,3 +179,35 @@ def test_real_sigint_stops_cleanly(tmp_path: Path) -> None:
     report = json.loads((out / "report.json").read_text())
     assert report["interrupted"] is True and 0 < report["processed_scans"] < 6000
     assert len(read_tum(out / "trajectory.tum")) == report["processed_scans"]
+
+
+def test_register_prints_the_icp_result(sim_dir: Path) -> None:
+    res = runner.invoke(app, ["register", str(sim_dir / "log.clf"), "12", "10"])
+    assert res.exit_code == 0, res.output
+    for key in ("T_target_source", "inlier ratio", "residual RMS", "iterations"):
+        assert key in res.stdout
+    wide = runner.invoke(app, ["register", str(sim_dir / "log.clf"), "40", "10", "--wide"])
+    assert wide.exit_code == 0, wide.output
+    assert "correlation score" in wide.stdout
+
+
+def test_register_against_truth(sim_dir: Path) -> None:
+    """The printed T_target_source matches the simulator's truth between the two scans."""
+    import numpy as np
+
+    from slam2d import geometry
+
+    truth = read_tum(sim_dir / "truth.tum").poses
+    res = runner.invoke(app, ["register", str(sim_dir / "log.clf"), "25", "15", "--wide"])
+    assert res.exit_code == 0, res.output
+    line = next(ln for ln in res.stdout.splitlines() if "T_target_source" in ln)
+    nums = [float(t) for t in line.replace("│", " ").split() if t.lstrip("+-").replace(".", "", 1).isdigit()]
+    x, y, yaw = nums[0], nums[1], np.deg2rad(nums[2])
+    ref = geometry.between(truth[15], truth[25])
+    assert np.hypot(x - ref[0], y - ref[1]) < 0.03
+    assert abs(geometry.wrap_angle(yaw - ref[2])) < np.deg2rad(0.5)
+
+
+def test_register_bad_index_is_one_line(sim_dir: Path) -> None:
+    line = _one_line_error(runner.invoke(app, ["register", str(sim_dir / "log.clf"), "0", "5000"]))
+    assert "target scan index 5000" in line

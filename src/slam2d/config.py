@@ -227,7 +227,7 @@ class GraphConfig(_Model):
         gt=0.0,
         le=1.0,
         description="reject a closure when an alignment 0.5 m / 5 deg away scores this fraction of the best "
-        "(1: off; 0.9 rejects most closures in long corridors, and MIT then ends at 0.10 m instead of 0.034 m)",
+        "(1: off; 0.9 rejects most closures in long corridors: MIT then ends at 0.10 m, not 0.034 m)",
     )
     loop_distance: float = Field(
         0.5, gt=0.0, description="ICP pair distance of the first refinement pass (m)"

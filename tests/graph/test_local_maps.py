@@ -27,7 +27,7 @@ def test_cell_hash_fuses_repeated_hits() -> None:
 def test_cell_hash_handles_negative_coordinates() -> None:
     table = CellHash(0.1)
     table.add(np.array([[-0.05, -0.05], [0.05, 0.05], [-0.04, -0.06]]))
-    pts, counts = table.points()
+    _, counts = table.points()
     assert sorted(counts.tolist()) == [1, 2]
 
 

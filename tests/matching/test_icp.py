@@ -215,3 +215,54 @@ def test_reduced_seed_environment_best_variant() -> None:
     rate = float(np.mean(ok))
     print(f"reduced environment success: {rate:.3f} of {len(ok)}")
     assert rate >= 0.95
+
+
+def test_compiled_point_to_line_equals_the_reference_icp() -> None:
+    """icp_point_to_line is icp(point_to_line, [normal|distance, MAD]) with its loop compiled."""
+    from scipy.spatial import cKDTree
+
+    from slam2d import geometry
+    from slam2d.matching.icp import (
+        DistanceRejection,
+        MedianRejection,
+        NormalRejection,
+        estimate_normals,
+        icp,
+        icp_point_to_line,
+    )
+
+    rng = np.random.default_rng(5)
+    walls = [
+        np.column_stack([np.linspace(-3, 3, 300), np.full(300, 2.0)]),
+        np.column_stack([np.full(200, 3.0), np.linspace(-2, 2, 200)]),
+        np.column_stack([np.linspace(-3, 1, 200), np.full(200, -2.0)]),
+    ]
+    tgt = np.vstack(walls) + rng.normal(0.0, 0.005, (700, 2))
+    true = np.array([0.12, -0.05, np.deg2rad(4.0)])
+    src = geometry.transform_points(geometry.inverse(true), tgt[::2]) + rng.normal(0.0, 0.01, (350, 2))
+    tree = cKDTree(tgt)
+    tn = estimate_normals(tgt, 8, tree)
+    sn = estimate_normals(src, 8)
+    for rej, kwargs in (
+        ([DistanceRejection(0.3), MedianRejection(k=3.0, rule="mad")], {}),
+        (
+            [NormalRejection(np.deg2rad(60.0), 0.3), MedianRejection(k=4.0, rule="mad")],
+            {"source_normals": sn},
+        ),
+    ):
+        ref = icp(
+            src,
+            tgt,
+            np.zeros(3),
+            rejection=rej,
+            target_tree=tree,
+            target_normals=tn,
+            max_iterations=30,
+            tolerance=(1e-4, 1e-4),
+            **kwargs,
+        )
+        fast = icp_point_to_line(src, tgt, tn, tree, np.zeros(3), 0.3, mad_k=rej[1].k, **kwargs)
+        np.testing.assert_allclose(fast.pose, ref.pose, atol=1e-10)
+        assert fast.iterations == ref.iterations and fast.inlier_ratio == ref.inlier_ratio
+        np.testing.assert_allclose(fast.covariance, ref.covariance, rtol=1e-9)
+        assert np.hypot(*(fast.pose[:2] - true[:2])) < 0.01

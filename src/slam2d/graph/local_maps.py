@@ -174,7 +174,8 @@ class LocalMapStore:
         n = len(self.maps) if exclude_after is None else min(len(self.maps), exclude_after + 1)
         if n <= 0:
             return np.zeros(0, dtype=np.int64)
-        d = np.hypot(self._poses[:n, 0] - position[0], self._poses[:n, 1] - position[1])  # type: ignore[index]
+        pos = np.asarray(position, dtype=np.float64).reshape(-1)
+        d = np.hypot(self._poses[:n, 0] - pos[0], self._poses[:n, 1] - pos[1])
         idx = np.flatnonzero(d <= radius)
         return idx[np.argsort(d[idx], kind="stable")].astype(np.int64)
 

@@ -105,7 +105,7 @@ def correlative_search(
     field, ox, oy = score_field(target, resolution, search_xy + 1.0)
     half = int(np.ceil(search_xy / resolution))
     n_yaw = int(np.floor(search_yaw / yaw_step))
-    yaws = np.arange(-n_yaw, n_yaw + 1) * yaw_step
+    yaws = np.arange(-n_yaw, n_yaw + 1, dtype=np.float64) * yaw_step
     start = np.asarray(initial, dtype=np.float64)
     vol = score_volume(field, ox, oy, resolution, src, start, yaws, half) / max(src.shape[0], 1)
     a, jy, jx = np.unravel_index(int(np.argmax(vol)), vol.shape)

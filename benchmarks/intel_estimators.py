@@ -1,9 +1,11 @@
-"""Benchmark: GMapping-class RBPF vs the trunk's PF on the whole Intel log, 30 particles each.
+"""Benchmark: the estimators on the whole Intel log, the trunk's PF (30 particles) as baseline.
 
-Run by hand:  python benchmarks/rbpf_intel.py [--scans N] [--set key=value ...]
+Run by hand:  python benchmarks/intel_estimators.py [--estimators pf rbpf graph] [--scans N]
+              [--set key=value ...]
 
 Each estimator runs in its own child process so that its peak memory (max RSS) is its own.
-Prints wall time, scans/s, ms per processed scan, peak RSS, the RBPF's tile-map storage and the
+Prints wall time, scans/s, ms per processed scan (graph: per local map), peak RSS, the RBPF's
+tile-map storage and the
 relations error, with the PF as the baseline measured in the same run.
 """
 
@@ -45,7 +47,7 @@ def _child(estimator: str, scans: int | None, sets: list[str], q: Any) -> None:
     keep = (rel.t1 <= t_end) & (rel.t2 <= t_end)
     err = relations_error(out.result.trajectory, type(rel)(rel.t1[keep], rel.t2[keep], rel.delta[keep]))
     stats = out.result.stats
-    processed = stats.get("processed", stats.get("matched", len(frames)))
+    processed = stats.get("processed", stats.get("local_maps", stats.get("matched", len(frames))))
     q.put(
         {
             "estimator": estimator,
@@ -65,10 +67,13 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--scans", type=int, default=None)
     ap.add_argument("--set", dest="sets", action="append", default=[])
+    ap.add_argument(
+        "--estimators", nargs="+", default=["pf", "rbpf", "graph"], help="the first is the baseline"
+    )
     args = ap.parse_args()
     ctx = mp.get_context("spawn")
     rows = []
-    for est in ("pf", "rbpf"):
+    for est in args.estimators:
         q = ctx.Queue()
         p = ctx.Process(target=_child, args=(est, args.scans, args.sets, q))
         p.start()
@@ -77,7 +82,7 @@ def main() -> None:
     base = rows[0]
     print(
         f"{'estimator':>9} {'wall s':>7} {'scans/s':>8} {'processed':>9} {'ms/proc':>8} "
-        f"{'RSS MB':>7} {'maps MB':>7} {'trans m':>8} {'rot deg':>8} {'wall/PF':>7}"
+        f"{'RSS MB':>7} {'maps MB':>7} {'trans m':>8} {'rot deg':>8} {'x base':>7}"
     )
     for r in rows:
         print(

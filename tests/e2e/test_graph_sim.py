@@ -1,0 +1,36 @@
+"""Graph SLAM on simulated worlds with known poses, through the CARMEN writer and reader."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from slam2d.analysis.metrics import ate
+from slam2d.config import build_config
+from slam2d.io.carmen import read_carmen
+from slam2d.pipeline import make_estimator, run_estimator
+from slam2d.sim.simulate import simulate, write_simulation
+
+
+def test_graph_office_world(tmp_path: Path) -> None:
+    cfg = build_config(None, ["estimator=graph", "sim.odom_alpha1=0.1", "sim.odom_alpha3=0.1"])
+    sim = simulate(cfg.sim)
+    log = read_carmen(write_simulation(sim, tmp_path)["log"])
+    res = run_estimator(make_estimator(cfg), log.frames).result
+    assert len(res.trajectory) == len(log.frames)
+    err = ate(res.trajectory, sim.truth, align=False)["trans_rmse_m"]
+    odo = ate(log.odometry_trajectory(), sim.truth, align=False)["trans_rmse_m"]
+    assert err <= 0.05 * odo, (err, odo)
+    assert err < 0.1
+    s = res.stats
+    assert s["loop_closures"] > 0  # the office loop is closed
+    assert s["local_maps"] > 100 and s["local_edges"] > s["local_maps"]
+
+
+def test_graph_is_deterministic() -> None:
+    cfg = build_config(None, ["estimator=graph", "sim.steps=400", "seed=2"])
+    sim = simulate(cfg.sim)
+    a = run_estimator(make_estimator(cfg), sim.frames).result.trajectory.poses
+    b = run_estimator(make_estimator(cfg), sim.frames).result.trajectory.poses
+    np.testing.assert_array_equal(a, b)
