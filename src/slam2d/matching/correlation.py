@@ -32,66 +32,6 @@ def _evidence(score: NDArray[np.float32], ix: int, iy: int) -> float:
 
 
 @njit(cache=True)
-def window_search(
-    score: NDArray[np.float32],
-    origin_x: float,
-    origin_y: float,
-    resolution: float,
-    pts: FloatArray,
-    poses: FloatArray,
-    yaw_offsets: FloatArray,
-    half_cells: int,
-    penalty_xy: float,
-    penalty_yaw: float,
-) -> tuple[FloatArray, FloatArray]:
-    """Exhaustive correlation search around each pose.
-
-    For each pose ``(K, 3)`` tries every yaw in ``theta + yaw_offsets`` and, for each yaw, every
-    integer cell shift in ``[-half_cells, half_cells]^2`` of the projected scan (so an x/y step
-    equals the grid resolution) and keeps the one maximising
-    ``corr - penalty_xy * (dx^2 + dy^2) - penalty_yaw * dyaw^2`` (dx, dy in metres, dyaw in
-    radians): the penalty keeps a particle where the scan does not constrain it (a corridor's
-    long axis) instead of letting it slide. Returns the best poses ``(K, 3)`` and their
-    (unpenalised) correlations ``(K,)``.
-    """
-    inv_res = 1.0 / resolution
-    n = pts.shape[0]
-    k_count = poses.shape[0]
-    best_pose = poses.copy()
-    best_score = np.full(k_count, -1.0)
-    ix = np.empty(n, dtype=np.int64)
-    iy = np.empty(n, dtype=np.int64)
-    w = 2 * half_cells + 1
-    for k in range(k_count):
-        best_obj = -1e300
-        for a in range(yaw_offsets.shape[0]):
-            th = poses[k, 2] + yaw_offsets[a]
-            c = math.cos(th)
-            s = math.sin(th)
-            for i in range(n):
-                wx = poses[k, 0] + c * pts[i, 0] - s * pts[i, 1]
-                wy = poses[k, 1] + s * pts[i, 0] + c * pts[i, 1]
-                ix[i] = int(math.floor((wx - origin_x) * inv_res))
-                iy[i] = int(math.floor((wy - origin_y) * inv_res))
-            for jy in range(w):
-                dy = jy - half_cells
-                for jx in range(w):
-                    dx = jx - half_cells
-                    acc = 0.0
-                    for i in range(n):
-                        acc += _evidence(score, ix[i] + dx, iy[i] + dy)
-                    d2 = (dx * dx + dy * dy) * resolution * resolution
-                    obj = acc - penalty_xy * d2 - penalty_yaw * yaw_offsets[a] ** 2
-                    if obj > best_obj:
-                        best_obj = obj
-                        best_score[k] = acc
-                        best_pose[k, 0] = poses[k, 0] + dx * resolution
-                        best_pose[k, 1] = poses[k, 1] + dy * resolution
-                        best_pose[k, 2] = th
-    return best_pose, best_score
-
-
-@njit(cache=True)
 def score_volume(
     score: NDArray[np.float32],
     origin_x: float,
@@ -128,6 +68,52 @@ def score_volume(
                     acc += _evidence(score, ix[i] + jx - half_cells, iy[i] + jy - half_cells)
                 out[a, jy, jx] = acc
     return out
+
+
+@njit(cache=True)
+def window_search(
+    score: NDArray[np.float32],
+    origin_x: float,
+    origin_y: float,
+    resolution: float,
+    pts: FloatArray,
+    poses: FloatArray,
+    yaw_offsets: FloatArray,
+    half_cells: int,
+    penalty_xy: float,
+    penalty_yaw: float,
+) -> tuple[FloatArray, FloatArray]:
+    """Exhaustive correlation search around each pose.
+
+    For each pose ``(K, 3)`` tries every yaw in ``theta + yaw_offsets`` and, for each yaw, every
+    integer cell shift in ``[-half_cells, half_cells]^2`` of the projected scan (so an x/y step
+    equals the grid resolution) and keeps the one maximising
+    ``corr - penalty_xy * (dx^2 + dy^2) - penalty_yaw * dyaw^2`` (dx, dy in metres, dyaw in
+    radians): the penalty keeps a particle where the scan does not constrain it (a corridor's
+    long axis) instead of letting it slide. Returns the best poses ``(K, 3)`` and their
+    (unpenalised) correlations ``(K,)``.
+    """
+    k_count = poses.shape[0]
+    best_pose = poses.copy()
+    best_score = np.full(k_count, -1.0)
+    w = 2 * half_cells + 1
+    for k in range(k_count):
+        vol = score_volume(score, origin_x, origin_y, resolution, pts, poses[k], yaw_offsets, half_cells)
+        best_obj = -1e300
+        for a in range(yaw_offsets.shape[0]):
+            for jy in range(w):
+                dy = jy - half_cells
+                for jx in range(w):
+                    dx = jx - half_cells
+                    d2 = (dx * dx + dy * dy) * resolution * resolution
+                    obj = vol[a, jy, jx] - penalty_xy * d2 - penalty_yaw * yaw_offsets[a] ** 2
+                    if obj > best_obj:
+                        best_obj = obj
+                        best_score[k] = vol[a, jy, jx]
+                        best_pose[k, 0] = poses[k, 0] + dx * resolution
+                        best_pose[k, 1] = poses[k, 1] + dy * resolution
+                        best_pose[k, 2] = poses[k, 2] + yaw_offsets[a]
+    return best_pose, best_score
 
 
 @njit(cache=True, inline="always")

@@ -555,15 +555,33 @@ def icp(
             converged = True
             break
 
+    if inl_idx.shape[0] >= 3 and t_nrm is None:
+        t_nrm = estimate_normals(tgt, normal_neighbours, cKDTree(tgt))
+    return _result(pose, src, tgt, t_nrm, inl_idx, matches, iterations, converged, method == "point_to_point")
+
+
+def _result(
+    pose: FloatArray,
+    src: FloatArray,
+    tgt: FloatArray,
+    t_nrm: FloatArray | None,
+    inliers: IntArray,
+    matches: IntArray,
+    iterations: int,
+    converged: bool,
+    point_to_point: bool,
+) -> IcpResult:
+    """Assemble an :class:`IcpResult` from the final pose and inlier pairs ``src[inliers]`` ->
+    ``tgt[matches[inliers]]``: covariance and point-to-line residuals at the inliers (the RMS is
+    of point-to-point distances for ``point_to_point``)."""
+    n_src = src.shape[0]
     corr = np.full(n_src, -1, dtype=np.intp)
-    if inl_idx.shape[0] >= 3:
-        corr[inl_idx] = matches[inl_idx]
-        p = transform_points(pose, src[inl_idx])
-        q = tgt[matches[inl_idx]]
-        if t_nrm is None:
-            t_nrm = estimate_normals(tgt, normal_neighbours, cKDTree(tgt))
-        cov, r_line = _point_to_line_covariance(p, q, t_nrm[matches[inl_idx]], pose)
-        r = r_line if method == "point_to_line" else np.linalg.norm(p - q, axis=1)
+    if inliers.shape[0] >= 3 and t_nrm is not None:
+        corr[inliers] = matches[inliers]
+        p = transform_points(pose, src[inliers])
+        q = tgt[matches[inliers]]
+        cov, r_line = _point_to_line_covariance(p, q, t_nrm[matches[inliers]], pose)
+        r = np.linalg.norm(p - q, axis=1) if point_to_point else r_line
         residual = float(np.sqrt(np.mean(r * r)))
     else:
         cov = np.diag([np.inf, np.inf, np.inf])
@@ -572,7 +590,7 @@ def icp(
     return IcpResult(
         pose=pose,
         covariance=cov,
-        inlier_ratio=float(inl_idx.shape[0]) / max(n_src, 1),
+        inlier_ratio=float(inliers.shape[0]) / max(n_src, 1),
         residual=residual,
         iterations=iterations,
         converged=converged,
@@ -748,24 +766,4 @@ def icp_point_to_line(
         if math.hypot(delta[0], delta[1]) < tolerance[0] and abs(delta[2]) < tolerance[1]:
             converged = True
             break
-    corr = np.full(n, -1, dtype=np.intp)
-    inl = np.flatnonzero(ok)
-    if inl.shape[0] >= 3:
-        corr[inl] = idx[inl]
-        p = transform_points(pose, src[inl])
-        q = tgt[idx[inl]]
-        cov, r = _point_to_line_covariance(p, q, tnrm[idx[inl]], pose)
-        residual = float(np.sqrt(np.mean(r * r)))
-    else:
-        cov = np.diag([np.inf, np.inf, np.inf])
-        residual = np.inf
-        converged = False
-    return IcpResult(
-        pose=pose,
-        covariance=cov,
-        inlier_ratio=float(inl.shape[0]) / max(n, 1),
-        residual=residual,
-        iterations=iterations,
-        converged=converged,
-        correspondences=corr,
-    )
+    return _result(pose, src, tgt, tnrm, np.flatnonzero(ok), idx, iterations, converged, False)
