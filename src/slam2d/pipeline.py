@@ -85,8 +85,10 @@ def run_estimator(
 
     ``on_progress(i, estimate)`` is called after every frame; ``on_checkpoint(result, i)`` every
     ``checkpoint_s`` seconds of wall time (if > 0) so that a long run that dies still leaves
-    outputs. Ctrl-C (or a KeyboardInterrupt raised by a callback) ends the loop cleanly after the
-    current frame and the outcome is marked interrupted.
+    outputs; the result comes from the estimator's ``snapshot()`` where it has one (a cheaper
+    result that must not change the run), else ``result()``. Ctrl-C (or a KeyboardInterrupt
+    raised by a callback) ends the loop cleanly after the current frame and the outcome is
+    marked interrupted.
     """
     t0 = time.perf_counter()
     last_ckpt = t0
@@ -107,7 +109,8 @@ def run_estimator(
                 if on_checkpoint is not None and checkpoint_s > 0:
                     now = time.perf_counter()
                     if now - last_ckpt >= checkpoint_s:
-                        on_checkpoint(estimator.result(), n)
+                        snapshot = getattr(estimator, "snapshot", estimator.result)
+                        on_checkpoint(snapshot(), n)
                         last_ckpt = now
     except KeyboardInterrupt:
         interrupted = True

@@ -34,3 +34,19 @@ def test_graph_is_deterministic() -> None:
     a = run_estimator(make_estimator(cfg), sim.frames).result.trajectory.poses
     b = run_estimator(make_estimator(cfg), sim.frames).result.trajectory.poses
     np.testing.assert_array_equal(a, b)
+
+
+def test_checkpoints_do_not_change_the_run() -> None:
+    """The CLI asks for a snapshot every 30 s of wall time; what it gets must not depend on when
+    (a result() that changed the graph made the whole Intel run depend on the machine's speed)."""
+    cfg = build_config(None, ["estimator=graph", "sim.steps=300"])
+    sim = simulate(cfg.sim)
+    est = make_estimator(cfg)
+    a = run_estimator(est, sim.frames).result.trajectory.poses
+    np.testing.assert_array_equal(est.result().trajectory.poses, a)  # result() is idempotent
+    calls: list[int] = []
+    b = run_estimator(
+        make_estimator(cfg), sim.frames, on_checkpoint=lambda r, n: calls.append(n), checkpoint_s=1e-9
+    ).result.trajectory.poses
+    assert len(calls) == 300
+    np.testing.assert_array_equal(a, b)

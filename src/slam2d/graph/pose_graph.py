@@ -194,6 +194,22 @@ class PoseGraph:
         self._new_values = gtsam.Values()
         return self._poses
 
+    def solve(self, extra: list[Edge] | None = None, max_iterations: int = 100) -> FloatArray:
+        """Batch Levenberg-Marquardt on the whole graph (plus ``extra`` edges) from the current
+        estimates, returning the ``(K, 3)`` poses without changing the graph or its state."""
+        values = gtsam.Values()
+        for k, p in enumerate(self._poses):
+            values.insert(k, _pose2(p))
+        graph = self.factor_graph()
+        for e in extra or []:
+            graph.add(
+                gtsam.BetweenFactorPose2(e.i, e.j, _pose2(e.measurement), self._noise(e.covariance, e.robust))
+            )
+        params = gtsam.LevenbergMarquardtParams()
+        params.setMaxIterations(int(max_iterations))
+        result = gtsam.LevenbergMarquardtOptimizer(graph, values, params).optimize()
+        return np.asarray(gtsam.utilities.extractPose2(result), dtype=np.float64)
+
     def chi2(self) -> float:
         """Total weighted squared error of the graph at the current estimates (2x GTSAM's error)."""
         values = gtsam.Values()

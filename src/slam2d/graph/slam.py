@@ -40,7 +40,7 @@ from slam2d.errors import EstimatorError
 from slam2d.estimator import Estimate, SlamResult
 from slam2d.graph.local_maps import CellHash, LocalMap, LocalMapStore, fuse_cells
 from slam2d.graph.loop_closure import Verdict, correlative_search, loop_candidates, register_maps, verify
-from slam2d.graph.pose_graph import PoseGraph
+from slam2d.graph.pose_graph import Edge, PoseGraph
 from slam2d.maps.occupancy import OccupancyGrid
 from slam2d.matching.icp import IcpResult, estimate_normals, icp_point_to_line
 from slam2d.motion.covariance import RelativePoseAccumulator
@@ -105,8 +105,6 @@ class GraphSlam:
         self.loop_rejections: dict[str, int] = {}
         self.track_rejections: dict[str, int] = {}
         self._since_loop = 0.0  # metres driven since the last accepted loop closure
-        self._swept: set[int] = set()
-        self.n_final_loops = 0
 
     # -- pieces ---------------------------------------------------------------------------
     def _scan_points(self, frame: Frame) -> FloatArray:
@@ -272,45 +270,46 @@ class GraphSlam:
             self._since_loop = 0.0
         return added
 
-    def _final_loops(self) -> int:
-        """One more pass of loop closures over the relaxed graph: every ``loop_every``-th map
-        against older maps near it that no edge joins yet, by ICP alone (the graph is consistent
-        now, so the tight local correction limits apply). Returns the edges added."""
+    def _final_loop_edges(self, poses: FloatArray) -> list[Edge]:
+        """One more pass of loop closures over the relaxed graph ``poses`` ``(K, 3)``: every
+        ``loop_every``-th map against older maps near it that no edge joins yet, by ICP alone
+        (the graph is consistent now, so the tight local correction limits apply). Returns the
+        edges; nothing in the estimator changes (the store's poses are restored)."""
         g = self.gc
         n = len(self.store)
         joined = {(e.i, e.j) for e in self.graph.edges}
-        added = 0
-        for i in range(g.loop_gap, n, g.loop_every):
-            if i in self._swept:
-                continue
-            self._swept.add(i)
-            pose = self.store.poses[i]
-            cands = [int(j) for j in loop_candidates(self.store, pose[:2], i, g.loop_radius, g.loop_gap, 2)]
-            cands = [j for j in cands if (j, i) not in joined]
-            if not cands:
-                continue
-            source = self.store.submap(i, np.arange(max(i - g.loop_window, 0), i + 1))
-            for j in cands:
-                target = self.store.submap(
-                    j, np.arange(max(j - g.loop_window, 0), min(j + g.loop_window + 1, n))
-                )
-                init = geometry.between(self.store.poses[j], pose)
-                res = register_maps(
-                    source, target, init, g.track_distance, g.icp_iterations, 2 * g.max_points
-                )
-                v = verify(
-                    res,
-                    init,
-                    g.loop_min_inlier_ratio,
-                    g.max_residual,
-                    g.local_max_correction,
-                    np.deg2rad(g.local_max_correction_deg),
-                )
-                if v.ok:
-                    self.graph.add_edge(j, i, res.pose, self._edge_cov(res), kind="loop", robust=True)
-                    added += 1
-        self.n_final_loops += added
-        return added
+        saved = self.store.poses.copy()
+        self.store.set_poses(poses)
+        edges: list[Edge] = []
+        try:
+            for i in range(g.loop_gap, n, g.loop_every):
+                pose = poses[i]
+                near = loop_candidates(self.store, pose[:2], i, g.loop_radius, g.loop_gap, 2)
+                cands = [int(j) for j in near if (int(j), i) not in joined]
+                if not cands:
+                    continue
+                source = self.store.submap(i, np.arange(max(i - g.loop_window, 0), i + 1))
+                for j in cands:
+                    target = self.store.submap(
+                        j, np.arange(max(j - g.loop_window, 0), min(j + g.loop_window + 1, n))
+                    )
+                    init = geometry.between(poses[j], pose)
+                    res = register_maps(
+                        source, target, init, g.track_distance, g.icp_iterations, 2 * g.max_points
+                    )
+                    v = verify(
+                        res,
+                        init,
+                        g.loop_min_inlier_ratio,
+                        g.max_residual,
+                        g.local_max_correction,
+                        np.deg2rad(g.local_max_correction_deg),
+                    )
+                    if v.ok:
+                        edges.append(Edge(j, i, res.pose, self._edge_cov(res), "loop", True))
+        finally:
+            self.store.set_poses(saved)
+        return edges
 
     def _close_active(self) -> None:
         """Close the active map: build its cloud, register it, add it to the graph, relax."""
@@ -432,13 +431,24 @@ class GraphSlam:
         """Every scan's pose from the optimised graph, and the map rendered at those poses."""
         if self._active is None:
             raise EstimatorError("no scans were processed")
+        return self._result(final=True)
+
+    def snapshot(self) -> SlamResult:
+        """The result so far for a checkpoint: the incremental estimate, without the final batch
+        passes (which :meth:`result` runs on a copy, so neither call changes the run)."""
+        if self._active is None:
+            raise EstimatorError("no scans were processed")
+        return self._result(final=False)
+
+    def _result(self, final: bool) -> SlamResult:
         node_poses = self.graph.poses
-        if self.gc.final_batch and self.graph.n_nodes > 1:
-            node_poses = self.graph.optimize()
-            self.store.set_poses(node_poses)
-            if self.gc.final_loops and self._final_loops():
-                node_poses = self.graph.optimize()
-                self.store.set_poses(node_poses)
+        final_loops = 0
+        if final and self.gc.final_batch and self.graph.n_nodes > 1:
+            node_poses = self.graph.solve()
+            extra = self._final_loop_edges(node_poses) if self.gc.final_loops else []
+            final_loops = len(extra)
+            if extra:
+                node_poses = self.graph.solve(extra)
         nodes = self._node_poses(node_poses)
         idx = np.array(self._scan_node, dtype=np.int64)
         rel = np.array(self._scan_rel, dtype=np.float64).reshape(-1, 3)
@@ -453,7 +463,7 @@ class GraphSlam:
             "local_rejected": self.n_local_rejected,
             "loop_candidates_tried": self.n_loop_tried,
             "loop_closures": self.n_loops,
-            "final_loop_closures": self.n_final_loops,
+            "final_loop_closures": final_loops,
             "loop_rejections": dict(self.loop_rejections),
             "tracking_fallbacks": self.n_track_fail,
             "tracking_rejections": dict(self.track_rejections),
