@@ -31,6 +31,26 @@ def _evidence(score: NDArray[np.float32], ix: int, iy: int) -> float:
     return float(score[iy, ix])
 
 
+@njit(cache=True, inline="always")
+def _project_cells(
+    pts: FloatArray,
+    x: float,
+    y: float,
+    th: float,
+    origin_x: float,
+    origin_y: float,
+    inv_res: float,
+    ix: NDArray[np.int64],
+    iy: NDArray[np.int64],
+) -> None:
+    """Cells ``(ix, iy)`` of the points ``(N, 2)`` placed at pose ``(x, y, th)``."""
+    c = math.cos(th)
+    s = math.sin(th)
+    for i in range(pts.shape[0]):
+        ix[i] = int(math.floor((x + c * pts[i, 0] - s * pts[i, 1] - origin_x) * inv_res))
+        iy[i] = int(math.floor((y + s * pts[i, 0] + c * pts[i, 1] - origin_y) * inv_res))
+
+
 @njit(cache=True)
 def score_volume(
     score: NDArray[np.float32],
@@ -53,14 +73,7 @@ def score_volume(
     ix = np.empty(n, dtype=np.int64)
     iy = np.empty(n, dtype=np.int64)
     for a in range(yaw_offsets.shape[0]):
-        th = pose[2] + yaw_offsets[a]
-        c = math.cos(th)
-        s = math.sin(th)
-        for i in range(n):
-            wx = pose[0] + c * pts[i, 0] - s * pts[i, 1]
-            wy = pose[1] + s * pts[i, 0] + c * pts[i, 1]
-            ix[i] = int(math.floor((wx - origin_x) * inv_res))
-            iy[i] = int(math.floor((wy - origin_y) * inv_res))
+        _project_cells(pts, pose[0], pose[1], pose[2] + yaw_offsets[a], origin_x, origin_y, inv_res, ix, iy)
         for jy in range(w):
             for jx in range(w):
                 acc = 0.0
@@ -93,26 +106,34 @@ def window_search(
     long axis) instead of letting it slide. Returns the best poses ``(K, 3)`` and their
     (unpenalised) correlations ``(K,)``.
     """
+    inv_res = 1.0 / resolution
+    n = pts.shape[0]
     k_count = poses.shape[0]
     best_pose = poses.copy()
     best_score = np.full(k_count, -1.0)
+    ix = np.empty(n, dtype=np.int64)
+    iy = np.empty(n, dtype=np.int64)
     w = 2 * half_cells + 1
     for k in range(k_count):
-        vol = score_volume(score, origin_x, origin_y, resolution, pts, poses[k], yaw_offsets, half_cells)
         best_obj = -1e300
         for a in range(yaw_offsets.shape[0]):
+            th = poses[k, 2] + yaw_offsets[a]
+            _project_cells(pts, poses[k, 0], poses[k, 1], th, origin_x, origin_y, inv_res, ix, iy)
             for jy in range(w):
                 dy = jy - half_cells
                 for jx in range(w):
                     dx = jx - half_cells
+                    acc = 0.0
+                    for i in range(n):
+                        acc += _evidence(score, ix[i] + dx, iy[i] + dy)
                     d2 = (dx * dx + dy * dy) * resolution * resolution
-                    obj = vol[a, jy, jx] - penalty_xy * d2 - penalty_yaw * yaw_offsets[a] ** 2
+                    obj = acc - penalty_xy * d2 - penalty_yaw * yaw_offsets[a] ** 2
                     if obj > best_obj:
                         best_obj = obj
-                        best_score[k] = vol[a, jy, jx]
+                        best_score[k] = acc
                         best_pose[k, 0] = poses[k, 0] + dx * resolution
                         best_pose[k, 1] = poses[k, 1] + dy * resolution
-                        best_pose[k, 2] = poses[k, 2] + yaw_offsets[a]
+                        best_pose[k, 2] = th
     return best_pose, best_score
 
 
