@@ -15,7 +15,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 from numpy.typing import NDArray
 
 from slam2d.maps.grid import GridSpec
@@ -51,7 +51,7 @@ def _project_cells(
         iy[i] = int(math.floor((y + s * pts[i, 0] + c * pts[i, 1] - origin_y) * inv_res))
 
 
-@njit(cache=True)
+@njit(cache=True, parallel=True)
 def score_volume(
     score: NDArray[np.float32],
     origin_x: float,
@@ -70,9 +70,9 @@ def score_volume(
     n = pts.shape[0]
     w = 2 * half_cells + 1
     out = np.zeros((yaw_offsets.shape[0], w, w))
-    ix = np.empty(n, dtype=np.int64)
-    iy = np.empty(n, dtype=np.int64)
-    for a in range(yaw_offsets.shape[0]):
+    for a in prange(yaw_offsets.shape[0]):  # yaws are independent: threads, same result
+        ix = np.empty(n, dtype=np.int64)
+        iy = np.empty(n, dtype=np.int64)
         _project_cells(pts, pose[0], pose[1], pose[2] + yaw_offsets[a], origin_x, origin_y, inv_res, ix, iy)
         for jy in range(w):
             for jx in range(w):
