@@ -28,6 +28,7 @@ rendered from all scans at those poses.
 
 from __future__ import annotations
 
+from collections import Counter
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -102,8 +103,8 @@ class GraphSlam:
         self.n_local_rejected = 0
         self.n_loop_tried = 0
         self.n_loops = 0
-        self.loop_rejections: dict[str, int] = {}
-        self.track_rejections: dict[str, int] = {}
+        self.loop_rejections: Counter[str] = Counter()
+        self.track_rejections: Counter[str] = Counter()
         self._since_loop = 0.0  # metres driven since the last accepted loop closure
 
     # -- pieces ---------------------------------------------------------------------------
@@ -147,7 +148,7 @@ class GraphSlam:
             v = check(res)
         if not v.ok:
             self.n_track_fail += 1
-            self.track_rejections[v.reason] = self.track_rejections.get(v.reason, 0) + 1
+            self.track_rejections[v.reason] += 1
             return predicted
         return res.pose
 
@@ -242,10 +243,10 @@ class GraphSlam:
                 source.points, target.points, init, search_xy, np.deg2rad(search_deg), resolution
             )
             if match.score < g.loop_min_score:
-                self.loop_rejections["score"] = self.loop_rejections.get("score", 0) + 1
+                self.loop_rejections["score"] += 1
                 continue
             if match.ambiguity > g.loop_max_ambiguity:
-                self.loop_rejections["ambiguous"] = self.loop_rejections.get("ambiguous", 0) + 1
+                self.loop_rejections["ambiguous"] += 1
                 continue
             start = match.pose
             coarse = register_maps(source, target, start, g.loop_distance, g.icp_iterations, g.max_points)
@@ -261,7 +262,7 @@ class GraphSlam:
                 np.deg2rad(search_deg + 2.0),
             )
             if not v.ok:
-                self.loop_rejections[v.reason] = self.loop_rejections.get(v.reason, 0) + 1
+                self.loop_rejections[v.reason] += 1
                 continue
             self.graph.add_edge(j, i, res.pose, self._edge_cov(res), kind="loop", robust=True)
             added += 1
