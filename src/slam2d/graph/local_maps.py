@@ -203,3 +203,10 @@ class LocalMapStore:
         m = self.maps[center]
         counts = np.ones(pts.shape[0], dtype=np.int64)
         return LocalMap(m.index, m.scan_index, pts, counts, nrm, cKDTree(pts))
+
+    def run_around(self, center: int, before: int, after: int) -> LocalMap:
+        """:meth:`submap` of the consecutive maps ``center - before .. center + after`` (clipped
+        to the stored ones), in the frame of map ``center``."""
+        return self.submap(
+            center, np.arange(max(center - before, 0), min(center + after + 1, len(self.maps)))
+        )

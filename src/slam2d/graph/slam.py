@@ -226,7 +226,7 @@ class GraphSlam:
         g = self.gc
         i = lm.index
         added = 0
-        source = self.store.submap(i, np.arange(max(i - g.loop_window, 0), i + 1))
+        source = self.store.run_around(i, g.loop_window, 0)
         # The search window grows with the distance driven since the last closure (the drift
         # the tracking may have accumulated), up to graph.loop_search_max.
         search_xy = min(g.loop_search_xy + g.loop_drift * self._since_loop, g.loop_search_max)
@@ -237,8 +237,7 @@ class GraphSlam:
             j = int(j)
             self.n_loop_tried += 1
             init = geometry.between(self.store.poses[j], pose)
-            n = len(self.store)
-            target = self.store.submap(j, np.arange(max(j - g.loop_window, 0), min(j + g.loop_window + 1, n)))
+            target = self.store.run_around(j, g.loop_window, g.loop_window)
             match = correlative_search(
                 source.points, target.points, init, search_xy, np.deg2rad(search_deg), resolution
             )
@@ -289,11 +288,9 @@ class GraphSlam:
                 cands = [int(j) for j in near if (int(j), i) not in joined]
                 if not cands:
                     continue
-                source = self.store.submap(i, np.arange(max(i - g.loop_window, 0), i + 1))
+                source = self.store.run_around(i, g.loop_window, 0)
                 for j in cands:
-                    target = self.store.submap(
-                        j, np.arange(max(j - g.loop_window, 0), min(j + g.loop_window + 1, n))
-                    )
+                    target = self.store.run_around(j, g.loop_window, g.loop_window)
                     init = geometry.between(poses[j], pose)
                     res = register_maps(
                         source, target, init, g.track_distance, g.icp_iterations, 2 * g.max_points
