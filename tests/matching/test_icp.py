@@ -230,6 +230,7 @@ def test_compiled_point_to_line_equals_the_reference_icp() -> None:
         icp,
         icp_point_to_line,
     )
+    from slam2d.matching.nearest import PointGrid
 
     rng = np.random.default_rng(5)
     walls = [
@@ -261,8 +262,9 @@ def test_compiled_point_to_line_equals_the_reference_icp() -> None:
             tolerance=(1e-4, 1e-4),
             **kwargs,
         )
-        fast = icp_point_to_line(src, tgt, tn, tree, np.zeros(3), 0.3, mad_k=rej[1].k, **kwargs)
-        np.testing.assert_allclose(fast.pose, ref.pose, atol=1e-10)
-        assert fast.iterations == ref.iterations and fast.inlier_ratio == ref.inlier_ratio
-        np.testing.assert_allclose(fast.covariance, ref.covariance, rtol=1e-9)
-        assert np.hypot(*(fast.pose[:2] - true[:2])) < 0.01
+        for index in (tree, PointGrid(tgt)):  # kd-tree queries, or the whole loop compiled
+            fast = icp_point_to_line(src, tgt, tn, index, np.zeros(3), 0.3, mad_k=rej[1].k, **kwargs)
+            np.testing.assert_allclose(fast.pose, ref.pose, atol=1e-10)
+            assert fast.iterations == ref.iterations and fast.inlier_ratio == ref.inlier_ratio
+            np.testing.assert_allclose(fast.covariance, ref.covariance, rtol=1e-9)
+            assert np.hypot(*(fast.pose[:2] - true[:2])) < 0.01

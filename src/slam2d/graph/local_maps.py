@@ -15,6 +15,7 @@ Frames: cells and points are in the local map's frame (m); poses ``(x, y, theta)
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -22,6 +23,7 @@ from scipy.spatial import cKDTree
 
 from slam2d.geometry import between, transform_points
 from slam2d.matching.icp import estimate_normals
+from slam2d.matching.nearest import PointGrid
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -99,7 +101,9 @@ class LocalMap:
         points: ``(K, 2)`` fused cell points, map frame (m).
         counts: ``(K,)`` hits fused into each point.
         normals: ``(K, 2)`` unit PCA normals facing the map origin.
-        tree: :class:`cKDTree` over ``points``.
+        grid: exact nearest-neighbour index over ``points`` for registration
+            (:class:`~slam2d.matching.nearest.PointGrid`: the same neighbours as a kd-tree, and
+            the compiled ICP searches it without leaving numba); :attr:`tree` is the kd-tree.
     """
 
     index: int
@@ -107,7 +111,12 @@ class LocalMap:
     points: FloatArray
     counts: IntArray
     normals: FloatArray
-    tree: cKDTree = field(repr=False)
+    grid: PointGrid = field(repr=False)
+
+    @cached_property
+    def tree(self) -> cKDTree:
+        """:class:`cKDTree` over ``points`` (built on first use)."""
+        return cKDTree(self.points)
 
     @classmethod
     def from_cells(
@@ -124,9 +133,8 @@ class LocalMap:
         pts, counts = cells.points()
         keep = (np.hypot(pts[:, 0], pts[:, 1]) <= radius) & (counts >= min_hits)
         pts, counts = pts[keep], counts[keep]
-        tree = cKDTree(pts)
-        normals = estimate_normals(pts, normal_neighbours, tree) if pts.shape[0] else np.zeros((0, 2))
-        return cls(index, scan_index, pts, counts, normals, tree)
+        normals = estimate_normals(pts, normal_neighbours) if pts.shape[0] else np.zeros((0, 2))
+        return cls(index, scan_index, pts, counts, normals, PointGrid(pts))
 
     @classmethod
     def from_points(cls, index: int, points: ArrayLike, cell_size: float, radius: float) -> LocalMap:
@@ -202,7 +210,7 @@ class LocalMapStore:
         pts, nrm = self.cloud(indices, self._poses[center])
         m = self.maps[center]
         counts = np.ones(pts.shape[0], dtype=np.int64)
-        return LocalMap(m.index, m.scan_index, pts, counts, nrm, cKDTree(pts))
+        return LocalMap(m.index, m.scan_index, pts, counts, nrm, PointGrid(pts))
 
     def run_around(self, center: int, before: int, after: int) -> LocalMap:
         """:meth:`submap` of the consecutive maps ``center - before .. center + after`` (clipped

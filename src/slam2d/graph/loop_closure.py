@@ -137,7 +137,7 @@ def register_maps(
         source.points,
         target.points,
         target.normals,
-        target.tree,
+        target.grid,
         initial,
         pair_distance,
         mad_k=4.0,

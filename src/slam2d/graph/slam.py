@@ -33,7 +33,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.spatial import cKDTree
 
 from slam2d import geometry
 from slam2d.config import SlamConfig
@@ -44,6 +43,7 @@ from slam2d.graph.loop_closure import Verdict, correlative_search, loop_candidat
 from slam2d.graph.pose_graph import Edge, PoseGraph
 from slam2d.maps.occupancy import OccupancyGrid
 from slam2d.matching.icp import IcpResult, estimate_normals, icp_point_to_line
+from slam2d.matching.nearest import PointGrid
 from slam2d.motion.covariance import RelativePoseAccumulator
 from slam2d.sensors.preprocess import prepare_scan
 from slam2d.types import Frame, Trajectory
@@ -66,11 +66,11 @@ class _ActiveMap:
 
 @dataclass
 class _Target:
-    """The tracking target: world points ``(P, 2)``, their normals and kd-tree."""
+    """The tracking target: world points ``(P, 2)``, their normals and nearest-neighbour grid."""
 
     points: FloatArray
     normals: FloatArray
-    tree: cKDTree
+    grid: PointGrid
 
 
 class GraphSlam:
@@ -127,7 +127,7 @@ class GraphSlam:
         def run(start: FloatArray, distance: float) -> IcpResult:
             assert t is not None
             return icp_point_to_line(
-                src, t.points, t.normals, t.tree, start, distance, max_iterations=g.icp_iterations
+                src, t.points, t.normals, t.grid, start, distance, max_iterations=g.icp_iterations
             )
 
         def check(res: IcpResult) -> Verdict:
@@ -167,7 +167,7 @@ class GraphSlam:
             p = geometry.transform_points(self._active_world, cells)
             pts = np.vstack([pts, p])
             nrm = np.vstack([nrm, estimate_normals(p, 8, viewpoint=self._active_world[:2])])
-        self._target = _Target(pts, nrm, cKDTree(pts)) if pts.shape[0] else None
+        self._target = _Target(pts, nrm, PointGrid(pts)) if pts.shape[0] else None
 
     def _edge_cov(self, res: IcpResult) -> FloatArray:
         cov = self.gc.edge_cov_scale * res.covariance + self._edge_floor

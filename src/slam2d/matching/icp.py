@@ -39,6 +39,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.spatial import cKDTree
 
 from slam2d.geometry import compose, transform_points, wrap_angle
+from slam2d.matching.nearest import PointGrid, grid_query
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -713,11 +714,50 @@ def _p2l_step(
     return delta, ok
 
 
+@njit(cache=True)
+def _p2l_loop(
+    src: FloatArray,
+    tgt: FloatArray,
+    tnrm: FloatArray,
+    snrm: FloatArray,
+    grid: tuple[FloatArray, NDArray[np.int64], NDArray[np.int64], float, float, int, int, float],
+    initial: FloatArray,
+    max_distance: float,
+    cos_min: float,
+    mad_k: float,
+    min_distance: float,
+    max_iterations: int,
+    tol_xy: float,
+    tol_theta: float,
+) -> tuple[FloatArray, NDArray[np.bool_], NDArray[np.int64], int, bool]:
+    """The whole point-to-line ICP loop on a :class:`PointGrid` target: pose, inlier mask,
+    matches, iterations and the converged flag (the same steps as the Python loop below)."""
+    sorted_pts, order, start, xmin, ymin, nx, ny, bucket = grid
+    pose = initial.copy()
+    n = src.shape[0]
+    ok = np.zeros(n, dtype=np.bool_)
+    idx = np.zeros(n, dtype=np.int64)
+    converged = False
+    iterations = 0
+    for it in range(max_iterations):
+        iterations = it + 1
+        p = _transform(pose, src)
+        dist, idx = grid_query(p, sorted_pts, order, start, xmin, ymin, nx, ny, bucket, max_distance)
+        delta, ok = _p2l_step(p, tgt, tnrm, idx, dist, snrm, pose[2], cos_min, mad_k, min_distance)
+        if ok.sum() < 6:
+            break
+        pose = _compose(delta, pose)
+        if math.hypot(delta[0], delta[1]) < tol_xy and abs(delta[2]) < tol_theta:
+            converged = True
+            break
+    return pose, ok, idx, iterations, converged
+
+
 def icp_point_to_line(
     source: FloatArray,
     target: FloatArray,
     target_normals: FloatArray,
-    target_tree: cKDTree,
+    target_tree: cKDTree | PointGrid,
     initial: ArrayLike,
     max_distance: float,
     mad_k: float = 3.0,
@@ -731,7 +771,9 @@ def icp_point_to_line(
     """Point-to-line ICP with the inner loop compiled: the same algorithm as :func:`icp` with
     ``rejection=[DistanceRejection(max_distance) or NormalRejection(max_angle, max_distance),
     MedianRejection(mad_k, "mad", min_distance)]`` (normals are checked when ``source_normals``
-    are given), for a prebuilt target (points, PCA normals, kd-tree). Frames, units and the
+    are given), for a prebuilt target (points, PCA normals, and a kd-tree or, faster, a
+    :class:`~slam2d.matching.nearest.PointGrid`: with a grid the whole loop runs compiled and
+    gives the same result as with the kd-tree). Frames, units and the
     result are as :func:`icp`. ``max_points``: an evenly spaced subset of at most this many
     source points is registered (the inlier ratio then refers to the subset).
     """
@@ -748,6 +790,23 @@ def icp_point_to_line(
     )
     cos_min = float(np.cos(max_angle))
     pose = np.asarray(initial, dtype=np.float64).copy()
+    if isinstance(target_tree, PointGrid):
+        pose, ok, idx, iterations, converged = _p2l_loop(
+            src,
+            tgt,
+            tnrm,
+            snrm,
+            target_tree.arrays,
+            pose,
+            float(max_distance),
+            cos_min,
+            float(mad_k),
+            float(min_distance),
+            int(max_iterations),
+            float(tolerance[0]),
+            float(tolerance[1]),
+        )
+        return _result(pose, src, tgt, tnrm, np.flatnonzero(ok), idx, iterations, converged, False)
     n = src.shape[0]
     converged = False
     iterations = 0

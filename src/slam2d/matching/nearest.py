@@ -1,0 +1,142 @@
+"""Exact nearest-neighbour search in 2D through a uniform bucket grid, compiled with numba.
+
+ICP asks for one nearest target point per source point, within a pair distance of a few
+decimetres, for hundreds of points at a time and tens of thousands of times per log. A kd-tree
+answers that well, but every query crosses from Python into scipy; :class:`PointGrid` holds the
+target sorted into square buckets so a numba loop (the compiled ICP in
+:mod:`slam2d.matching.icp`) can search it without leaving compiled code. The search visits the
+query's bucket, then rings of buckets outwards, and stops as soon as a ring cannot hold anything
+nearer than the best point found, so it returns the *exact* nearest neighbour, the same as
+``cKDTree.query(points, k=1, distance_upper_bound=bound)`` (distances ``inf`` and index ``N``
+where no point lies within the bound).
+
+Units: metres; points ``(N, 2)`` float64 in whatever frame the caller uses.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+from numpy.typing import ArrayLike, NDArray
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+__all__ = ["PointGrid"]
+
+DEFAULT_BUCKET = 0.1
+"""Bucket side (m): a few ICP pair distances' worth of buckets per query, a handful of points in each."""
+
+
+@njit(cache=True)
+def _bucket_sort(
+    pts: FloatArray, xmin: float, ymin: float, nx: int, ny: int, bucket: float
+) -> tuple[FloatArray, IntArray, IntArray]:
+    """Points sorted by bucket (stable), their original indices and the bucket start offsets
+    ``(nx * ny + 1,)`` (bucket ``c = ix * ny + iy`` holds ``sorted[start[c]:start[c + 1]]``)."""
+    n = pts.shape[0]
+    key = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        ix = min(int((pts[i, 0] - xmin) / bucket), nx - 1)
+        iy = min(int((pts[i, 1] - ymin) / bucket), ny - 1)
+        key[i] = ix * ny + iy
+    order = np.argsort(key, kind="mergesort")
+    start = np.zeros(nx * ny + 1, dtype=np.int64)
+    for i in range(n):
+        start[key[i] + 1] += 1
+    for c in range(nx * ny):
+        start[c + 1] += start[c]
+    return pts[order].copy(), order.astype(np.int64), start
+
+
+@njit(cache=True)
+def grid_query(
+    q: FloatArray,
+    sorted_pts: FloatArray,
+    order: IntArray,
+    start: IntArray,
+    xmin: float,
+    ymin: float,
+    nx: int,
+    ny: int,
+    bucket: float,
+    bound: float,
+) -> tuple[FloatArray, IntArray]:
+    """Nearest point of the grid to each query ``q`` ``(M, 2)`` strictly within ``bound`` (m):
+    distances ``(M,)`` (``inf`` if none) and original indices ``(M,)`` (``N`` if none)."""
+    m = q.shape[0]
+    n = sorted_pts.shape[0]
+    dist = np.full(m, np.inf)
+    idx = np.full(m, n, dtype=np.int64)
+    rmax = int(math.ceil(bound / bucket))
+    for i in range(m):
+        qx = q[i, 0]
+        qy = q[i, 1]
+        cx = int(math.floor((qx - xmin) / bucket))
+        cy = int(math.floor((qy - ymin) / bucket))
+        best = bound * bound
+        bj = -1
+        for r in range(rmax + 1):
+            if r > 1:
+                lo = (r - 1) * bucket - 1e-9  # nothing in ring r is nearer than this
+                if lo * lo >= best:
+                    break
+            for ix in range(max(cx - r, 0), min(cx + r, nx - 1) + 1):
+                edge_x = ix == cx - r or ix == cx + r
+                step = 1 if edge_x else 2 * r
+                iy = cy - r
+                while iy <= cy + r:
+                    if 0 <= iy < ny:
+                        c = ix * ny + iy
+                        for k in range(start[c], start[c + 1]):
+                            dx = qx - sorted_pts[k, 0]
+                            dy = qy - sorted_pts[k, 1]
+                            d2 = dx * dx + dy * dy
+                            if d2 < best:
+                                best = d2
+                                bj = k
+                    iy += step
+        if bj >= 0:
+            dist[i] = math.sqrt(best)
+            idx[i] = order[bj]
+    return dist, idx
+
+
+class PointGrid:
+    """Points ``(N, 2)`` (m) in square buckets of ``bucket`` metres, for exact nearest-neighbour
+    queries (:meth:`query`, or :func:`grid_query` on :attr:`arrays` inside numba code).
+
+    Attributes:
+        n: number of points.
+        arrays: the tuple ``(sorted_points, order, start, xmin, ymin, nx, ny, bucket)`` that
+            :func:`grid_query` takes after the query points.
+    """
+
+    def __init__(self, points: ArrayLike, bucket: float = DEFAULT_BUCKET) -> None:
+        pts = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 2)
+        if not bucket > 0.0:
+            raise ValueError(f"bucket must be positive, got {bucket}")
+        self.n = int(pts.shape[0])
+        if self.n:
+            xmin, ymin = float(pts[:, 0].min()), float(pts[:, 1].min())
+            nx = int((float(pts[:, 0].max()) - xmin) / bucket) + 1
+            ny = int((float(pts[:, 1].max()) - ymin) / bucket) + 1
+        else:
+            xmin = ymin = 0.0
+            nx = ny = 1
+        sorted_pts, order, start = _bucket_sort(pts, xmin, ymin, nx, ny, float(bucket))
+        self.arrays = (sorted_pts, order, start, xmin, ymin, nx, ny, float(bucket))
+
+    def query(self, points: ArrayLike, distance_upper_bound: float = np.inf) -> tuple[FloatArray, IntArray]:
+        """Nearest grid point to each of ``points`` ``(M, 2)`` strictly within the bound (m):
+        ``(dist (M,), index (M,))`` with ``inf`` / ``N`` where there is none, as ``cKDTree``."""
+        q = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 2)
+        bound = float(distance_upper_bound)
+        if not math.isfinite(bound) and q.shape[0]:  # farther than the farthest grid corner
+            _, _, _, xmin, ymin, nx, ny, b = self.arrays
+            far_x = np.maximum(np.abs(q[:, 0] - xmin), np.abs(q[:, 0] - (xmin + nx * b)))
+            far_y = np.maximum(np.abs(q[:, 1] - ymin), np.abs(q[:, 1] - (ymin + ny * b)))
+            bound = float(np.hypot(far_x, far_y).max()) + b
+        return grid_query(q, *self.arrays[:7], self.arrays[7], bound)
