@@ -156,3 +156,20 @@ def test_vectorised_equals_per_row(a: np.ndarray, b: np.ndarray, alpha: np.ndarr
     np.testing.assert_allclose(tp, np.stack([g.transform_points(a[i], pts) for i in range(6)]), atol=1e-12)
     # broadcasting one pose against many
     np.testing.assert_allclose(g.compose(a[0], b), np.stack([g.compose(a[0], b[i]) for i in range(6)]))
+
+
+def test_single_pose_fast_paths_match_the_vectorised_code_to_the_bit() -> None:
+    """compose / between / transform_points of one (3,) pose take a scalar path; it must give
+    exactly what the batched code gives (estimators' decisions depend on the last bits)."""
+    rng = np.random.default_rng(11)
+    for k in range(3000):
+        a = rng.normal(size=3) * [5.0, 5.0, 4.0]
+        b = rng.normal(size=3) * [5.0, 5.0, 4.0]
+        if k % 50 == 0:
+            a[2] = np.nextafter(-np.pi, 0.0)
+            b[2] = -np.pi
+        np.testing.assert_array_equal(g.compose(a, b), g.compose(a[None], b[None])[0])
+        np.testing.assert_array_equal(g.between(a, b), g.between(a[None], b[None])[0])
+        pts = rng.normal(size=(4, 2))
+        np.testing.assert_array_equal(g.transform_points(a, pts), g.transform_points(a[None], pts[None])[0])
+        assert -np.pi <= g.compose(a, b)[2] < np.pi

@@ -7,10 +7,25 @@ broadcasts like numpy. Units: metres and radians. ``T_a_b`` maps b-coordinates i
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 FloatArray = NDArray[np.float64]
+
+_TWO_PI = 2.0 * math.pi
+
+
+def _wrap1(t: float) -> float:
+    """:func:`wrap_angle` of one float (the same arithmetic, so the same result to the bit)."""
+    r = (t + math.pi) % _TWO_PI - math.pi
+    return r - _TWO_PI if r >= math.pi else r
+
+
+def _single(a: ArrayLike) -> bool:
+    """True for one pose as a ``(3,)`` float64 array (the scalar fast paths take those)."""
+    return isinstance(a, np.ndarray) and a.shape == (3,) and a.dtype == np.float64
 
 
 def wrap_angle(theta: ArrayLike) -> FloatArray:
@@ -30,6 +45,11 @@ def _as_poses(p: ArrayLike) -> FloatArray:
 
 def compose(a: ArrayLike, b: ArrayLike) -> FloatArray:
     """Return ``a ⊕ b``: the pose b (expressed in a's frame) expressed in a's parent frame."""
+    if _single(a) and _single(b):
+        a0, a1, a2 = a.tolist()  # type: ignore[union-attr]
+        b0, b1, b2 = b.tolist()  # type: ignore[union-attr]
+        co, si = math.cos(a2), math.sin(a2)
+        return np.array([a0 + co * b0 - si * b1, a1 + si * b0 + co * b1, _wrap1(a2 + b2)])
     a = _as_poses(a)
     b = _as_poses(b)
     c = np.cos(a[..., 2])
@@ -52,6 +72,12 @@ def inverse(a: ArrayLike) -> FloatArray:
 
 def between(a: ArrayLike, b: ArrayLike) -> FloatArray:
     """Return ``a⁻¹ ⊕ b``: pose b expressed in the frame of pose a."""
+    if _single(a) and _single(b):
+        a0, a1, a2 = a.tolist()  # type: ignore[union-attr]
+        b0, b1, b2 = b.tolist()  # type: ignore[union-attr]
+        co, si = math.cos(a2), math.sin(a2)
+        ex, ey = b0 - a0, b1 - a1
+        return np.array([co * ex + si * ey, -si * ex + co * ey, _wrap1(b2 - a2)])
     a = _as_poses(a)
     b = _as_poses(b)
     c = np.cos(a[..., 2])
@@ -66,6 +92,15 @@ def between(a: ArrayLike, b: ArrayLike) -> FloatArray:
 
 def transform_points(pose: ArrayLike, points: ArrayLike) -> FloatArray:
     """Map ``(N, 2)`` points from the frame of ``pose`` (3,) into its parent frame."""
+    if _single(pose):
+        pts = np.asarray(points, dtype=np.float64)
+        if pts.ndim == 2 and pts.shape[1] == 2:
+            p0, p1, p2 = pose.tolist()  # type: ignore[union-attr]
+            co, si = math.cos(p2), math.sin(p2)
+            out = np.empty_like(pts)
+            out[:, 0] = p0 + co * pts[:, 0] - si * pts[:, 1]
+            out[:, 1] = p1 + si * pts[:, 0] + co * pts[:, 1]
+            return out
     p = _as_poses(pose)
     pts = np.asarray(points, dtype=np.float64)
     c = np.cos(p[..., 2])
