@@ -141,8 +141,14 @@ class PoseGraph:
         self._new_factors.add(gtsam.BetweenFactorPose2(i, j, _pose2(z), self._noise(cov, robust)))
 
     # -- optimising ----------------------------------------------------------------------
-    def update(self, iterations: int = 1) -> FloatArray:
-        """Hand the new nodes and edges to iSAM2 and return the ``(K, 3)`` estimates."""
+    def update(self, iterations: int = 1, recent: int | None = None) -> FloatArray:
+        """Hand the new nodes and edges to iSAM2 and return the ``(K, 3)`` estimates.
+
+        With ``recent``, only the estimates of the newest ``recent`` nodes are read back from
+        iSAM2 (the others keep the values of the last full read): reading every node costs time
+        in proportion to the graph's size at every call, and a caller that only looks at the
+        newest nodes between full reads need not pay it.
+        """
         try:
             self._isam.update(self._new_factors, self._new_values)
             for _ in range(max(iterations, 1) - 1):
@@ -155,10 +161,23 @@ class PoseGraph:
             return self.optimize()
         self._new_factors = gtsam.NonlinearFactorGraph()
         self._new_values = gtsam.Values()
-        self._poses = np.asarray(
-            gtsam.utilities.extractPose2(self._isam.calculateEstimate()), dtype=np.float64
-        )
+        n = self.n_nodes
+        if recent is None or recent >= n:
+            self._poses = self.estimate()
+        else:
+            for k in range(n - recent, n):
+                p = self._isam.calculateEstimatePose2(k)
+                self._poses[k] = (p.x(), p.y(), p.theta())
         return self._poses
+
+    def estimate(self) -> FloatArray:
+        """Every node's current iSAM2 estimate ``(K, 3)``, read afresh (nodes added since the
+        last :meth:`update` keep their initial guesses); changes nothing."""
+        out = self._poses.copy()
+        if self._isam.size():
+            est = np.asarray(gtsam.utilities.extractPose2(self._isam.calculateEstimate()), dtype=np.float64)
+            out[: est.shape[0]] = est
+        return out
 
     def factor_graph(self) -> gtsam.NonlinearFactorGraph:
         """All edges (and the prior) as one GTSAM factor graph."""

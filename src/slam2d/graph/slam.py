@@ -336,7 +336,12 @@ class GraphSlam:
         self.n_local_edges += len(accepted)
         try_loops = k > 0 and k % g.loop_every == 0 and len(lm) >= 10 and g.loop_candidates > 0
         loops = self._close_loops(lm, pose) if try_loops else 0
-        poses = self.graph.update(iterations=2 if loops else 1)
+        # Between loop-closure attempts only the recent maps' poses are read (tracking and
+        # local registration look no further back); every pose is read afresh after a closure
+        # and before the next attempt.
+        full = loops > 0 or (k + 1) % g.loop_every == 0
+        window = max(g.track_gap, g.loop_gap) + 1
+        poses = self.graph.update(iterations=2 if loops else 1, recent=None if full else window)
         self.store.set_poses(poses)
 
     def _start_active(self, scan_index: int, from_prev: FloatArray) -> None:
@@ -439,7 +444,7 @@ class GraphSlam:
         return self._result(final=False)
 
     def _result(self, final: bool) -> SlamResult:
-        node_poses = self.graph.poses
+        node_poses = self.graph.estimate()
         final_loops = 0
         if final and self.gc.final_batch and self.graph.n_nodes > 1:
             node_poses = self.graph.solve()
