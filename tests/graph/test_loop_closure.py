@@ -58,3 +58,52 @@ def test_unrelated_clouds_are_rejected() -> None:
     noise = LocalMap.from_points(1, pts, 0.05, 10.0)
     res = register_maps(noise, room, np.zeros(3), 0.3, 30)
     assert not verify(res, np.zeros(3), 0.5, 0.05, 1.5, np.deg2rad(20.0)).ok
+
+
+def _exhaustive(
+    source: np.ndarray,
+    target: np.ndarray,
+    start: np.ndarray,
+    search_xy: float,
+    search_yaw: float,
+    res: float,
+) -> tuple[np.ndarray, float, float]:
+    """correlative_search's answer from the whole correlation volume (the reference)."""
+    from slam2d.graph.loop_closure import score_field
+    from slam2d.matching.correlation import score_volume
+
+    step = np.deg2rad(1.0)
+    src = source[np.round(np.linspace(0, source.shape[0] - 1, 150)).astype(np.int64)]
+    field, ox, oy = score_field(target, res, search_xy + 1.0)
+    half = int(np.ceil(search_xy / res))
+    n_yaw = int(np.floor(search_yaw / step))
+    yaws = np.arange(-n_yaw, n_yaw + 1, dtype=np.float64) * step
+    vol = score_volume(field, ox, oy, res, np.ascontiguousarray(src), start, yaws, half) / 150
+    a, jy, jx = np.unravel_index(int(np.argmax(vol)), vol.shape)
+    shift = (np.arange(2 * half + 1) - half) * res
+    far_xy = np.hypot(shift[:, None] - shift[jy], shift[None, :] - shift[jx]) > 0.5
+    far_yaw = np.abs(yaws - yaws[a]) > np.deg2rad(5.0)
+    distinct = far_yaw[:, None, None] | far_xy[None, :, :]
+    pose = np.array([start[0] + shift[jx], start[1] + shift[jy], geometry.wrap_angle(start[2] + yaws[a])])
+    return pose, float(vol[a, jy, jx]), float(vol[distinct].max())
+
+
+def test_branch_and_bound_gives_exactly_the_exhaustive_optimum() -> None:
+    """Pose, score and ambiguity equal those of the whole volume, to the bit, on rooms,
+    corridors (many equal optima) and unrelated clouds, with windows not a multiple of the block."""
+    rng = np.random.default_rng(3)
+    corridor = np.vstack([np.column_stack([np.linspace(-6, 6, 600), np.full(600, y)]) for y in (-1.0, 1.0)])
+    for trial in range(12):
+        kind = trial % 3
+        target = _room(rng) if kind == 0 else corridor if kind == 1 else rng.uniform(-4, 4, (600, 2))
+        true = np.array([rng.uniform(-1, 1), rng.uniform(-1, 1), rng.uniform(-0.3, 0.3)])
+        source = geometry.transform_points(geometry.inverse(true), target + rng.normal(0, 0.01, target.shape))
+        initial = np.array([rng.uniform(-0.3, 0.3), rng.uniform(-0.3, 0.3), rng.uniform(-0.1, 0.1)])
+        search_xy = [1.5, 1.1, 2.9, 0.5][trial % 4]
+        search_yaw = np.deg2rad([20.0, 7.0, 12.0][trial % 3])
+        res = [0.1, 0.2][trial % 2]
+        match = correlative_search(source, target, initial, search_xy, search_yaw, resolution=res)
+        pose, best, second = _exhaustive(source, target, initial, search_xy, search_yaw, res)
+        np.testing.assert_array_equal(match.pose, pose)
+        assert match.score == best
+        assert match.ambiguity == (second / best if best > 0 else 1.0)

@@ -19,7 +19,7 @@ from scipy import ndimage
 
 from slam2d.geometry import between, wrap_angle
 from slam2d.graph.local_maps import LocalMap, LocalMapStore
-from slam2d.matching.correlation import score_volume
+from slam2d.matching.correlation import block_bounds, bnb_best, bnb_second, project_yaws
 from slam2d.matching.icp import IcpResult, icp_point_to_line
 
 FloatArray = NDArray[np.float64]
@@ -96,7 +96,9 @@ def correlative_search(
     Every yaw in ``initial.theta ± search_yaw`` (rad, step ``yaw_step``) and every x/y shift
     within ``± search_xy`` (m) at ``resolution`` is scored by the mean smoothed evidence of the
     (evenly subsampled) source points on the target's field (:func:`score_field`), with the
-    numba kernel :func:`slam2d.matching.correlation.score_volume`.
+    numba kernel :func:`slam2d.matching.correlation.score_volume`'s correlation, its optimum
+    found by branch and bound (:func:`~slam2d.matching.correlation.bnb_best`: the same pose,
+    score and ambiguity as the whole volume gives, several times faster).
     """
     src = np.asarray(source, dtype=np.float64).reshape(-1, 2)
     if src.shape[0] > max_points:
@@ -107,14 +109,14 @@ def correlative_search(
     n_yaw = int(np.floor(search_yaw / yaw_step))
     yaws = np.arange(-n_yaw, n_yaw + 1, dtype=np.float64) * yaw_step
     start = np.asarray(initial, dtype=np.float64)
-    vol = score_volume(field, ox, oy, resolution, src, start, yaws, half) / max(src.shape[0], 1)
-    a, jy, jx = np.unravel_index(int(np.argmax(vol)), vol.shape)
-    best = float(vol[a, jy, jx])
+    norm = float(max(src.shape[0], 1))
+    cells_x, cells_y = project_yaws(src, start, yaws, ox, oy, resolution)
+    bounds = block_bounds(field, cells_x, cells_y, half) / norm
+    a, jy, jx, best = bnb_best(field, cells_x, cells_y, half, bounds, norm)
     shift = (np.arange(2 * half + 1) - half) * resolution
     far_xy = np.hypot(shift[:, None] - shift[jy], shift[None, :] - shift[jx]) > distinct_xy
     far_yaw = np.abs(yaws - yaws[a]) > distinct_yaw
-    distinct = far_yaw[:, None, None] | far_xy[None, :, :]
-    second = float(vol[distinct].max()) if distinct.any() else 0.0
+    second = bnb_second(field, cells_x, cells_y, half, bounds, norm, far_yaw, far_xy)
     pose = np.array([start[0] + shift[jx], start[1] + shift[jy], wrap_angle(start[2] + yaws[a])])
     return CorrelativeMatch(pose, best, second / best if best > 0 else 1.0)
 

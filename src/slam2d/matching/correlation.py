@@ -311,3 +311,178 @@ def match_poses(
     if refine:
         out, corr = refine_poses(*args, out, 10, 2.0 * spec.resolution)
     return out, corr
+
+
+# --------------------------------------------------------------------------------------------
+# Branch and bound over the same volume
+# --------------------------------------------------------------------------------------------
+
+BLOCK = 4
+"""Side (shifts) of the blocks :func:`search_volume` bounds before it scores any shift."""
+
+
+@njit(cache=True)
+def _block_max(score: NDArray[np.float32], b: int) -> NDArray[np.float32]:
+    """``out[y + b - 1, x + b - 1] = max(score[y : y + b, x : x + b])`` for every window that
+    overlaps the field (``y`` from ``1 - b``), cells outside the field counting 0."""
+    rows, cols = score.shape
+    pad = b - 1
+    horiz = np.zeros((rows, cols + pad), dtype=np.float32)
+    for y in range(rows):
+        for x in range(-pad, cols):
+            m = np.float32(0.0)
+            for d in range(b):
+                xx = x + d
+                if 0 <= xx < cols and score[y, xx] > m:
+                    m = score[y, xx]
+            horiz[y, x + pad] = m
+    out = np.zeros((rows + pad, cols + pad), dtype=np.float32)
+    for y in range(-pad, rows):
+        for x in range(cols + pad):
+            m = np.float32(0.0)
+            for d in range(b):
+                yy = y + d
+                if 0 <= yy < rows and horiz[yy, x] > m:
+                    m = horiz[yy, x]
+            out[y + pad, x] = m
+    return out
+
+
+@njit(cache=True)
+def _shift_sum(
+    score: NDArray[np.float32], ix: NDArray[np.int64], iy: NDArray[np.int64], dx: int, dy: int
+) -> float:
+    acc = 0.0
+    for i in range(ix.shape[0]):
+        acc += _evidence(score, ix[i] + dx, iy[i] + dy)
+    return acc
+
+
+@njit(cache=True, parallel=True)
+def _block_bounds(
+    pooled: NDArray[np.float32], b: int, cells_x: NDArray[np.int64], cells_y: NDArray[np.int64], half: int
+) -> FloatArray:
+    """Upper bound of the correlation sum over each ``b x b`` block of shifts, per yaw."""
+    n_yaw = cells_x.shape[0]
+    w = 2 * half + 1
+    nb = (w + b - 1) // b
+    out = np.zeros((n_yaw, nb, nb))
+    for a in prange(n_yaw):
+        for by in range(nb):
+            for bx in range(nb):
+                # the block's first shift is (bx * b - half, by * b - half); pooled is offset by b - 1
+                out[a, by, bx] = _shift_sum(
+                    pooled, cells_x[a], cells_y[a], bx * b - half + b - 1, by * b - half + b - 1
+                )
+    return out
+
+
+@njit(cache=True)
+def project_yaws(
+    pts: FloatArray,
+    pose: FloatArray,
+    yaw_offsets: FloatArray,
+    origin_x: float,
+    origin_y: float,
+    resolution: float,
+) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """Cells ``(A, N)`` x and y of ``pts`` ``(N, 2)`` placed at ``pose`` with each yaw offset
+    (the projection :func:`score_volume` makes)."""
+    n = pts.shape[0]
+    n_yaw = yaw_offsets.shape[0]
+    cells_x = np.empty((n_yaw, n), dtype=np.int64)
+    cells_y = np.empty((n_yaw, n), dtype=np.int64)
+    inv_res = 1.0 / resolution
+    for a in range(n_yaw):
+        _project_cells(
+            pts,
+            pose[0],
+            pose[1],
+            pose[2] + yaw_offsets[a],
+            origin_x,
+            origin_y,
+            inv_res,
+            cells_x[a],
+            cells_y[a],
+        )
+    return cells_x, cells_y
+
+
+@njit(cache=True)
+def block_bounds(
+    score: NDArray[np.float32], cells_x: NDArray[np.int64], cells_y: NDArray[np.int64], half: int
+) -> FloatArray:
+    """Upper bounds ``(A, nb, nb)`` of the correlation *sum* over each ``BLOCK x BLOCK`` block of
+    the shift window ``[-half, half]^2`` (block ``(by, bx)`` starts at shift index
+    ``(by * BLOCK, bx * BLOCK)``): per point, the field's maximum over the cells the block's
+    shifts can reach. Floating-point addition is monotone, so the bound holds to the bit."""
+    b = BLOCK
+    return _block_bounds(_block_max(score, b), b, cells_x, cells_y, half)
+
+
+@njit(cache=True)
+def bnb_best(
+    score: NDArray[np.float32],
+    cells_x: NDArray[np.int64],
+    cells_y: NDArray[np.int64],
+    half: int,
+    bounds: FloatArray,
+    norm: float,
+) -> tuple[int, int, int, float]:
+    """The maximum of :func:`score_volume`'s volume divided by ``norm``, by branch and bound:
+    blocks are scored shift by shift in descending order of ``bounds`` (``block_bounds / norm``)
+    until a bound falls below the best value. Returns ``(a, jy, jx, best)``, the first maximum in
+    C order (as ``np.argmax`` on the whole volume)."""
+    w = 2 * half + 1
+    b = BLOCK
+    nb = bounds.shape[1]
+    flat = bounds.ravel()
+    best = -1.0
+    best_flat = 0
+    for o in np.argsort(-flat):
+        if flat[o] < best:
+            break
+        a = o // (nb * nb)
+        by = (o // nb) % nb
+        bx = o % nb
+        for jy in range(by * b, min(by * b + b, w)):
+            for jx in range(bx * b, min(bx * b + b, w)):
+                v = _shift_sum(score, cells_x[a], cells_y[a], jx - half, jy - half) / norm
+                k = (a * w + jy) * w + jx
+                if v > best or (v == best and k < best_flat):
+                    best = v
+                    best_flat = k
+    return best_flat // (w * w), (best_flat // w) % w, best_flat % w, best
+
+
+@njit(cache=True)
+def bnb_second(
+    score: NDArray[np.float32],
+    cells_x: NDArray[np.int64],
+    cells_y: NDArray[np.int64],
+    half: int,
+    bounds: FloatArray,
+    norm: float,
+    far_yaw: NDArray[np.bool_],
+    far_xy: NDArray[np.bool_],
+) -> float:
+    """The largest value of the volume (divided by ``norm``) over the shifts marked distinct,
+    ``far_yaw[a] or far_xy[jy, jx]`` (0 if there is none), by the same branch and bound."""
+    w = 2 * half + 1
+    b = BLOCK
+    nb = bounds.shape[1]
+    flat = bounds.ravel()
+    second = 0.0
+    for o in np.argsort(-flat):
+        if flat[o] <= second:
+            break
+        a = o // (nb * nb)
+        by = (o // nb) % nb
+        bx = o % nb
+        for jy in range(by * b, min(by * b + b, w)):
+            for jx in range(bx * b, min(bx * b + b, w)):
+                if far_yaw[a] or far_xy[jy, jx]:
+                    v = _shift_sum(score, cells_x[a], cells_y[a], jx - half, jy - half) / norm
+                    if v > second:
+                        second = v
+    return second
