@@ -288,6 +288,46 @@ class SimConfig(_Model):
         return (self.odom_alpha1, self.odom_alpha2, self.odom_alpha3, self.odom_alpha4)
 
 
+class MapsConfig(_Model):
+    """Map representations beside the log-odds grid (seed 003 §3.3, §4.3): TSDF, MAP grid, hit counts.
+
+    ``map_type: tsdf`` makes the rbpf and graph estimators also build a TSDF from their final
+    trajectory (written as map_tsdf.*); their scan matching and map.* stay on the occupancy grid.
+    The ``map_*`` fields are the forward sensor model of the MAP grid (ranges in metres).
+    """
+
+    map_type: Literal["occupancy", "tsdf"] = Field(
+        "occupancy", description="occupancy: the log-odds map only; tsdf: also a TSDF from the trajectory"
+    )
+    tsdf_truncation: float = Field(0.1, gt=0.0, description="TSDF truncation distance t (m)")
+    tsdf_max_weight: float = Field(
+        1000.0, gt=0.0, description="cap on a TSDF cell's accumulated weight (observations)"
+    )
+    tsdf_min_weight: float = Field(
+        1.0, gt=0.0, description="TSDF cells with less weight are unknown (no surface, no free space)"
+    )
+    map_sigma: float = Field(0.05, gt=0.0, description="MAP grid: std of a return around the expected range")
+    map_w_hit: float = Field(0.8, gt=0.0, le=1.0, description="MAP grid: weight of the Gaussian hit term")
+    map_w_short: float = Field(0.05, ge=0.0, le=1.0, description="MAP grid: weight of short (unexpected) returns")
+    map_lambda_short: float = Field(0.2, gt=0.0, description="MAP grid: decay (1/m) of short returns")
+    map_w_rand: float = Field(0.1, gt=0.0, le=1.0, description="MAP grid: weight of uniform random returns")
+    map_w_max: float = Field(
+        0.05, gt=0.0, lt=1.0, description="MAP grid: probability of no return although an obstacle is in range"
+    )
+    map_prior: float = Field(0.3, gt=0.0, lt=1.0, description="MAP grid: prior occupancy p(m_i) (l0 = logit)")
+    map_max_sweeps: int = Field(30, ge=1, le=1000, description="MAP grid: hill-climbing sweeps at most")
+    map_max_incidences: int = Field(
+        60_000_000, ge=1000, description="MAP grid: refuse more beam-cell incidences than this (memory)"
+    )
+    counts_threshold: float = Field(
+        0.3, gt=0.0, lt=1.0, description="hit/miss map: a cell hit in this fraction of its visits is occupied"
+    )
+    keyframe_distance: float = Field(
+        0.1, ge=0.0, description="remap uses a scan after the robot moved this far (m) since the last used"
+    )
+    keyframe_angle_deg: float = Field(5.0, ge=0.0, description="... or turned this much (deg)")
+
+
 class SlamConfig(_Model):
     """Root configuration of a run."""
 
@@ -300,6 +340,7 @@ class SlamConfig(_Model):
     rbpf: RBPFConfig = RBPFConfig()
     graph: GraphConfig = GraphConfig()
     sim: SimConfig = SimConfig()
+    maps: MapsConfig = MapsConfig()
 
 
 def _first_error(exc: ValidationError) -> ConfigError:

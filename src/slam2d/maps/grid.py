@@ -97,3 +97,39 @@ class GridSpec:
         dx = int(round((self.origin_x - other.origin_x) / self.resolution))
         dy = int(round((self.origin_y - other.origin_y) / self.resolution))
         return dx, dy
+
+
+def grid_around(points: ArrayLike, resolution: float, margin: float = 0.0) -> GridSpec:
+    """The grid on the lattice of multiples of ``resolution`` that covers ``(N, 2)`` points (m) plus
+    ``margin`` metres on every side."""
+    p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    if p.shape[0] == 0:
+        raise ValueError("grid_around needs at least one point")
+    lo = np.floor((p.min(axis=0) - margin) / resolution).astype(np.int64)
+    hi = np.floor((p.max(axis=0) + margin) / resolution).astype(np.int64)
+    w, h = (hi - lo + 1).tolist()
+    return GridSpec(resolution, float(lo[0] * resolution), float(lo[1] * resolution), int(w), int(h))
+
+
+def grow_to_cover(
+    spec: GridSpec, layers: list[NDArray[np.generic]], points: ArrayLike, margin: float, chunk: int
+) -> tuple[GridSpec, list[NDArray[np.generic]]]:
+    """Grow ``spec`` (in blocks of ``chunk`` cells) and the ``(H, W)`` arrays ``layers`` on it so that
+    ``(N, 2)`` world points (m) plus ``margin`` lie inside; new cells are zero. Returns the (possibly
+    unchanged) spec and layers."""
+    p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    if p.shape[0] == 0:
+        return spec, layers
+    xmin, ymin = p.min(axis=0) - margin
+    xmax, ymax = p.max(axis=0) + margin
+    corners = np.array([[xmin, ymin], [xmax, ymax]])
+    if bool(np.all(spec.contains(spec.world_to_cell(corners)))):
+        return spec, layers
+    new = spec.covering(float(xmin), float(xmax), float(ymin), float(ymax), chunk)
+    dx, dy = spec.offset_in(new)
+    out = []
+    for a in layers:
+        g = np.zeros(new.shape, dtype=a.dtype)
+        g[dy : dy + spec.height, dx : dx + spec.width] = a
+        out.append(g)
+    return new, out
