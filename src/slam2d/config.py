@@ -315,7 +315,10 @@ class MapsConfig(_Model):
         0.05, gt=0.0, lt=1.0, description="MAP grid: probability of no return although an obstacle is in range"
     )
     map_prior: float = Field(0.3, gt=0.0, lt=1.0, description="MAP grid: prior occupancy p(m_i) (l0 = logit)")
-    map_max_sweeps: int = Field(30, ge=1, le=1000, description="MAP grid: hill-climbing sweeps at most")
+    map_min_support: int = Field(
+        2, ge=1, description="MAP grid: cells fewer beams depend on are reported unknown"
+    )
+    map_max_sweeps: int = Field(60, ge=1, le=1000, description="MAP grid: hill-climbing sweeps at most")
     map_max_incidences: int = Field(
         60_000_000, ge=1000, description="MAP grid: refuse more beam-cell incidences than this (memory)"
     )
