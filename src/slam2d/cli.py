@@ -192,6 +192,8 @@ def run(
         console.print(f"[yellow]note:[/yellow] skipped unknown messages: {data.unknown}", highlight=False)
     report: dict[str, Any] = {
         "log": str(log),
+        "log_path": str(log.resolve()),
+        "reader": {"laser": laser, "scan_topic": scan_topic, "odom_topic": odom_topic},
         "scans_in_log": len(data.frames),
         "reader_notes": data.notes,
         "unknown_messages": data.unknown,
@@ -346,7 +348,12 @@ def demo(
     paths = write_simulation(sim, out_dir / "sim")
     log = read_carmen(paths["log"])
     truth = read_tum(paths["truth"])
-    report: dict[str, Any] = {"log": str(paths["log"]), "scans_in_log": len(log.frames), "demo": True}
+    report: dict[str, Any] = {
+        "log": str(paths["log"]),
+        "log_path": str(paths["log"].resolve()),
+        "scans_in_log": len(log.frames),
+        "demo": True,
+    }
     outcome = _run_frames(cfg, log.frames, out_dir, report, f"{cfg.estimator} simulated {cfg.sim.world}")
     res = outcome.result
     odom = log.odometry_trajectory()
@@ -448,6 +455,41 @@ def register(
     if wide:
         rows.insert(2, ("correlation score", f"{score:.3f}"))
     _print_table("slam2d register", rows)
+
+
+@app.command()
+@_clean_errors
+def remap(
+    run_dir: Annotated[Path, typer.Argument(help="output folder of a 'run' or 'demo' (trajectory.tum, ...)")],
+    method: Annotated[str, typer.Option(help="map method: map (MAP grid), logodds, tsdf or counts")] = "map",
+    log: Annotated[
+        Path | None, typer.Option(help="the run's log, if it moved since (default: the one in report.json)")
+    ] = None,
+    out_dir: Annotated[
+        Path | None, typer.Option("--out", "-o", help="where map_<method>.* go (default: RUN_DIR)")
+    ] = None,
+    world: Annotated[
+        Path | None, typer.Option(help="simulator world.npz to score the map against (demo: found itself)")
+    ] = None,
+    set_: SetOpt = None,
+) -> None:
+    """Rebuild a run's map from its trajectory and its log's scans with another method; writes
+    map_<method>.png, .pgm, .yaml and .json (stats, and the error against a simulated world)."""
+    from slam2d.remap import remap_run
+
+    summary = remap_run(run_dir, method, log=log, out_dir=out_dir, world=world, overrides=set_ or [])
+    rows = [
+        ("scans used", f"{summary['scans_used']} of {summary['scans_on_trajectory']} on the trajectory"),
+        ("build time", f"{summary['seconds']:.2f} s"),
+        ("grid", f"{summary['grid']['width']} x {summary['grid']['height']} cells"),
+    ]
+    if "map_error" in summary:
+        rows.append(("map error (known cells)", f"{100 * summary['map_error']['error_fraction']:.3f} %"))
+    if "surface" in summary:
+        s = summary["surface"]
+        rows.append(("surface within 1 cell", f"{100 * s['completeness']:.1f} % of walls, {100 * s['accuracy']:.1f} % of points"))
+    _print_table(f"slam2d remap {method}", rows)
+    out.print(f"outputs in {summary['out_dir']}")
 
 
 def main() -> None:

@@ -9,6 +9,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from slam2d.maps.occupancy import OccupancyGrid
+from slam2d.maps.tsdf import TsdfGrid
 from slam2d.types import Frame, Trajectory
 
 
@@ -25,11 +26,13 @@ class Estimate:
 
 @dataclass
 class SlamResult:
-    """Outcome of a run: one pose per processed scan, the map, and run statistics."""
+    """Outcome of a run: one pose per processed scan, the map, and run statistics (and, with
+    ``maps.map_type: tsdf``, the TSDF built from the trajectory)."""
 
     trajectory: Trajectory
     grid: OccupancyGrid
     stats: dict[str, Any] = field(default_factory=dict)
+    tsdf: TsdfGrid | None = None
 
 
 class Estimator(Protocol):

@@ -38,7 +38,17 @@ class RunOutcome:
 
 
 def make_estimator(cfg: SlamConfig) -> Estimator:
-    """The estimator named by ``cfg.estimator``."""
+    """The estimator named by ``cfg.estimator`` (with ``maps.map_type: tsdf``, wrapped so that its
+    result also carries the TSDF of its trajectory)."""
+    est = _make_estimator(cfg)
+    if cfg.maps.map_type == "tsdf":
+        from slam2d.maps.rebuild import TsdfMapping
+
+        return TsdfMapping(est, cfg)
+    return est
+
+
+def _make_estimator(cfg: SlamConfig) -> Estimator:
     if cfg.estimator == "pf":
         from slam2d.filters.pf_slam import ParticleFilterSlam
 

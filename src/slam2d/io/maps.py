@@ -28,6 +28,7 @@ __all__ = [
     "to_three_state",
     "write_png",
     "write_ros_map",
+    "write_tsdf_png",
 ]
 
 PGM_FREE = 254
@@ -186,3 +187,37 @@ def read_ros_map(yaml_path: str | os.PathLike[str]) -> tuple[NDArray[np.int8], G
     state = np.ascontiguousarray(state[::-1])
     h, w = int(state.shape[0]), int(state.shape[1])
     return state, GridSpec(resolution=resolution, origin_x=origin[0], origin_y=origin[1], width=w, height=h)
+
+
+TSDF_FRONT = (40.0, 110.0, 230.0)
+TSDF_BEHIND = (220.0, 50.0, 30.0)
+
+
+def write_tsdf_png(
+    path: str | os.PathLike[str],
+    values: ArrayLike,
+    observed: ArrayLike,
+    spec: GridSpec,
+    surface: ArrayLike | None = None,
+) -> None:
+    """Atomically write an RGB PNG of a TSDF, one pixel per cell, +y up.
+
+    ``values`` ``(H, W)`` in [-1, 1] (> 0 in front of a surface) fade from white at 0 to blue at +1
+    and to red at -1; cells not ``observed`` (``(H, W)`` bool) are grey 128; the ``(H, W)`` bool
+    ``surface`` cells (the zero crossings) are drawn black.
+    """
+    v = np.clip(np.asarray(values, dtype=np.float64), -1.0, 1.0)
+    obs = np.asarray(observed, dtype=bool)
+    _check_shape(v, spec)
+    _check_shape(obs, spec)
+    a = np.abs(v)[..., None]
+    col = np.where(v[..., None] >= 0.0, np.array(TSDF_FRONT), np.array(TSDF_BEHIND))
+    rgb = 255.0 * (1.0 - a) + col * a
+    rgb[~obs] = 128.0
+    if surface is not None:
+        s = np.asarray(surface, dtype=bool)
+        _check_shape(s, spec)
+        rgb[s] = 0.0
+    img = Image.fromarray(np.ascontiguousarray(np.round(rgb[::-1]).astype(np.uint8)), mode="RGB")
+    with atomic_path(path) as tmp:
+        img.save(tmp, format="PNG")

@@ -35,6 +35,10 @@ def write_run(
     write_tum(d / "trajectory.tum", result.trajectory)
     write_png(d / "map.png", prob, grid.spec, result.trajectory.poses[:, :2])
     write_ros_map(d / "map", prob, grid.spec)
+    if result.tsdf is not None:  # maps.map_type: tsdf
+        from slam2d.io.map_files import write_tsdf_files
+
+        write_tsdf_files(d, result.tsdf)
     atomic_write_text(d / "config.yaml", dump_config(cfg))
     full = {**report, "estimator_stats": result.stats, "versions": versions()}
     write_report(d / "report.json", full)

@@ -204,8 +204,9 @@ class TsdfGrid:
 
     def three_state(self) -> NDArray[np.int8]:
         """``(H, W)`` int8 occupancy read from the TSDF: 1 on the surface cells, 0 on the other
-        observed cells in front of a surface (value > 0), -1 elsewhere (unobserved or behind)."""
+        observed cells whose centre lies more than one cell in front of a surface, -1 elsewhere
+        (unobserved, behind a surface, or too close to tell)."""
         out = np.full(self.spec.shape, -1, dtype=np.int8)
-        out[self.observed() & (self.values > 0.0)] = 0
+        out[self.observed() & (self.values * self.truncation > self.spec.resolution)] = 0
         out[self.surface_cells()] = 1
         return out
