@@ -487,7 +487,12 @@ def remap(
         rows.append(("map error (known cells)", f"{100 * summary['map_error']['error_fraction']:.3f} %"))
     if "surface" in summary:
         s = summary["surface"]
-        rows.append(("surface within 1 cell", f"{100 * s['completeness']:.1f} % of walls, {100 * s['accuracy']:.1f} % of points"))
+        rows.append(
+            (
+                "surface within 1 cell",
+                f"{100 * s['completeness']:.1f} % of walls, {100 * s['accuracy']:.1f} % of points",
+            )
+        )
     _print_table(f"slam2d remap {method}", rows)
     out.print(f"outputs in {summary['out_dir']}")
 

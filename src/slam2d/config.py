@@ -308,11 +308,16 @@ class MapsConfig(_Model):
     )
     map_sigma: float = Field(0.05, gt=0.0, description="MAP grid: std of a return around the expected range")
     map_w_hit: float = Field(0.8, gt=0.0, le=1.0, description="MAP grid: weight of the Gaussian hit term")
-    map_w_short: float = Field(0.05, ge=0.0, le=1.0, description="MAP grid: weight of short (unexpected) returns")
+    map_w_short: float = Field(
+        0.05, ge=0.0, le=1.0, description="MAP grid: weight of short (unexpected) returns"
+    )
     map_lambda_short: float = Field(0.2, gt=0.0, description="MAP grid: decay (1/m) of short returns")
     map_w_rand: float = Field(0.1, gt=0.0, le=1.0, description="MAP grid: weight of uniform random returns")
     map_w_max: float = Field(
-        0.05, gt=0.0, lt=1.0, description="MAP grid: probability of no return although an obstacle is in range"
+        0.05,
+        gt=0.0,
+        lt=1.0,
+        description="MAP grid: probability of no return although an obstacle is in range",
     )
     map_prior: float = Field(0.3, gt=0.0, lt=1.0, description="MAP grid: prior occupancy p(m_i) (l0 = logit)")
     map_min_support: int = Field(

@@ -108,7 +108,12 @@ def remap_run(
         "scans_on_trajectory": len(frames),
         "scans_used": len(used),
         "seconds": built.seconds,
-        "grid": {"resolution": s.resolution, "origin": [s.origin_x, s.origin_y], "width": s.width, "height": s.height},
+        "grid": {
+            "resolution": s.resolution,
+            "origin": [s.origin_x, s.origin_y],
+            "width": s.width,
+            "height": s.height,
+        },
         "stats": built.stats,
         "files": [str(f) for f in files],
     }

@@ -27,6 +27,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numba import njit
@@ -55,7 +56,9 @@ class ForwardModel:
 
     @classmethod
     def from_config(cls, cfg: MapsConfig) -> ForwardModel:
-        return cls(cfg.map_sigma, cfg.map_w_hit, cfg.map_w_short, cfg.map_lambda_short, cfg.map_w_rand, cfg.map_w_max)
+        return cls(
+            cfg.map_sigma, cfg.map_w_hit, cfg.map_w_short, cfg.map_lambda_short, cfg.map_w_rand, cfg.map_w_max
+        )
 
 
 @dataclass(frozen=True, eq=False)
@@ -163,15 +166,7 @@ def _loglik(
 def _flip(
     c: int,
     apply: bool,
-    ptr: NDArray[np.int64],
-    inc_cell: NDArray[np.int64],
-    inc_dist: NDArray[np.float32],
-    inc_beam: NDArray[np.int64],
-    cell_ptr: NDArray[np.int64],
-    cell_inc: NDArray[np.int64],
-    z: FloatArray,
-    hit: NDArray[np.bool_],
-    zmax: FloatArray,
+    beams: tuple[Any, ...],
     model: FloatArray,
     l0: float,
     occ: NDArray[np.bool_],
@@ -179,7 +174,9 @@ def _flip(
     cur: FloatArray,
 ) -> float:
     """The exact change of the log posterior if compact cell ``c`` flips; with ``apply`` the flip is
-    made (``occ``, ``first``, ``cur`` updated). Flipping twice restores the state exactly."""
+    made (``occ``, ``first``, ``cur`` updated). Flipping twice restores the state exactly.
+    ``beams`` is ``(ptr, inc_cell, inc_dist, inc_beam, cell_ptr, cell_inc, z, hit, zmax)``."""
+    ptr, inc_cell, inc_dist, inc_beam, cell_ptr, cell_inc, z, hit, zmax = beams
     sig, wh, ws, lam, wr, wm = model[0], model[1], model[2], model[3], model[4], model[5]
     to_occ = not occ[c]
     gain = l0 if to_occ else -l0
@@ -242,19 +239,21 @@ def _hill_climb(
     nb = ptr.shape[0] - 1
     for b in range(nb):
         first[b] = ptr[b + 1] - ptr[b]
-        cur[b] = _loglik(z[b], hit[b], zmax[b], math.inf, model[0], model[1], model[2], model[3], model[4], model[5])
+        m = model
+        cur[b] = _loglik(z[b], hit[b], zmax[b], math.inf, m[0], m[1], m[2], m[3], m[4], m[5])
     ncell = cell_ptr.shape[0] - 1
     total = 0
     sweeps = 0
     converged = False
     eps = 1e-9
+    beams = (ptr, inc_cell, inc_dist, inc_beam, cell_ptr, cell_inc, z, hit, zmax)
     while sweeps < max_sweeps:
         sweeps += 1
         changed = 0
         for c in range(ncell):
-            g = _flip(c, False, ptr, inc_cell, inc_dist, inc_beam, cell_ptr, cell_inc, z, hit, zmax, model, l0, occ, first, cur)
+            g = _flip(c, False, beams, model, l0, occ, first, cur)
             if g > eps:
-                _flip(c, True, ptr, inc_cell, inc_dist, inc_beam, cell_ptr, cell_inc, z, hit, zmax, model, l0, occ, first, cur)
+                _flip(c, True, beams, model, l0, occ, first, cur)
                 changed += 1
         for c in range(ncell):
             if not occ[c]:
@@ -272,13 +271,13 @@ def _hill_climb(
                     n = dense[ny * width + nx]
                     if n < 0 or occ[n]:
                         continue
-                    g1 = _flip(c, True, ptr, inc_cell, inc_dist, inc_beam, cell_ptr, cell_inc, z, hit, zmax, model, l0, occ, first, cur)
-                    g2 = _flip(n, False, ptr, inc_cell, inc_dist, inc_beam, cell_ptr, cell_inc, z, hit, zmax, model, l0, occ, first, cur)
+                    g1 = _flip(c, True, beams, model, l0, occ, first, cur)
+                    g2 = _flip(n, False, beams, model, l0, occ, first, cur)
                     if g1 + g2 > eps:
-                        _flip(n, True, ptr, inc_cell, inc_dist, inc_beam, cell_ptr, cell_inc, z, hit, zmax, model, l0, occ, first, cur)
+                        _flip(n, True, beams, model, l0, occ, first, cur)
                         changed += 1
                     else:
-                        _flip(c, True, ptr, inc_cell, inc_dist, inc_beam, cell_ptr, cell_inc, z, hit, zmax, model, l0, occ, first, cur)
+                        _flip(c, True, beams, model, l0, occ, first, cur)
         total += changed
         if changed == 0:
             converged = True
@@ -389,7 +388,8 @@ def map_occupancy_grid(scans: Sequence[WorldScan], resolution: float, cfg: MapsC
     bc = trace_beams(scans, resolution, cfg)
     model = ForwardModel.from_config(cfg)
     params = np.array(
-        [model.sigma, model.w_hit, model.w_short, model.lambda_short, model.w_rand, model.w_max], dtype=np.float64
+        [model.sigma, model.w_hit, model.w_short, model.lambda_short, model.w_rand, model.w_max],
+        dtype=np.float64,
     )
     l0 = math.log(cfg.map_prior / (1.0 - cfg.map_prior))
     ncell = bc.flat.shape[0]
@@ -400,8 +400,24 @@ def map_occupancy_grid(scans: Sequence[WorldScan], resolution: float, cfg: MapsC
     dense = np.full(bc.spec.width * bc.spec.height, -1, dtype=np.int64)
     dense[bc.flat] = np.arange(ncell, dtype=np.int64)
     sweeps, flips, converged = _hill_climb(
-        bc.ptr, bc.cell, bc.dist, bc.beam, bc.cell_ptr, bc.cell_inc, bc.flat, dense, bc.spec.width,
-        bc.z, bc.hit, bc.zmax, params, l0, cfg.map_max_sweeps, occ, first, cur,
+        bc.ptr,
+        bc.cell,
+        bc.dist,
+        bc.beam,
+        bc.cell_ptr,
+        bc.cell_inc,
+        bc.flat,
+        dense,
+        bc.spec.width,
+        bc.z,
+        bc.hit,
+        bc.zmax,
+        params,
+        l0,
+        cfg.map_max_sweeps,
+        occ,
+        first,
+        cur,
     )
     decided = _support(bc.ptr, bc.cell, first, ncell) >= cfg.map_min_support
     spec = bc.spec

@@ -93,17 +93,22 @@ def build_map(method: str, scans: Sequence[WorldScan], cfg: SlamConfig) -> Built
         t = build_tsdf(scans, cfg)
         state = t.three_state()
         img = np.where(state < 0, np.nan, state.astype(np.float64))
-        stats = {"surface_points": int(t.surface_points().shape[0])}
-        return BuiltMap(method, t.spec, state, img, t, time.perf_counter() - t0, stats)
+        tstats = {"surface_points": int(t.surface_points().shape[0])}
+        return BuiltMap(method, t.spec, state, img, t, time.perf_counter() - t0, tstats)
     est = map_occupancy_grid(scans, res, cfg.maps)
-    stats = {
+    stats: dict[str, Any] = {
         "sweeps": est.sweeps,
         "changes": est.flips,
         "converged": est.converged,
         "log_posterior": est.log_posterior,
     }
     return BuiltMap(
-        method, est.spec, est.state, est.probability_with_unknown(), seconds=time.perf_counter() - t0, stats=stats
+        method,
+        est.spec,
+        est.state,
+        est.probability_with_unknown(),
+        seconds=time.perf_counter() - t0,
+        stats=stats,
     )
 
 
@@ -145,11 +150,13 @@ def frames_on_trajectory(
     if st.shape[0] == 0 or not frames:
         return [], np.zeros((0, 3))
     fs = np.array([f.stamp for f in frames])
-    idx = np.clip(np.searchsorted(st, fs), 1, max(st.shape[0] - 1, 1)) if st.shape[0] > 1 else np.zeros(
-        fs.shape[0], dtype=np.int64
+    idx = (
+        np.clip(np.searchsorted(st, fs), 1, max(st.shape[0] - 1, 1))
+        if st.shape[0] > 1
+        else np.zeros(fs.shape[0], dtype=np.int64)
     )
     left = np.clip(idx - 1, 0, st.shape[0] - 1)
     pick = np.where(np.abs(st[left] - fs) <= np.abs(st[idx] - fs), left, idx)
     ok = np.abs(st[pick] - fs) <= tol
     keep = np.flatnonzero(ok)
-    return [frames[i] for i in keep], np.asarray(poses, dtype=np.float64)[pick[keep]]
+    return [frames[int(i)] for i in keep], np.asarray(poses, dtype=np.float64)[pick[keep]]

@@ -47,7 +47,9 @@ def world_scans(frames: Sequence[Frame], poses: FloatArray, laser: LaserConfig) 
     for f, pose in zip(frames, p, strict=True):
         pts, mask = prepare_scan(f.scan, laser).all_points()
         T_wl = geometry.compose(pose, f.scan.T_robot_laser)
-        out.append(WorldScan(T_wl[:2].copy(), geometry.transform_points(T_wl, pts), mask, float(f.scan.range_max)))
+        out.append(
+            WorldScan(T_wl[:2].copy(), geometry.transform_points(T_wl, pts), mask, float(f.scan.range_max))
+        )
     return out
 
 
