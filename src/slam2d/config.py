@@ -323,7 +323,7 @@ class MapsConfig(_Model):
     map_min_support: int = Field(
         2, ge=1, description="MAP grid: cells fewer beams depend on are reported unknown"
     )
-    map_max_sweeps: int = Field(60, ge=1, le=1000, description="MAP grid: hill-climbing sweeps at most")
+    map_max_sweeps: int = Field(200, ge=1, le=1000, description="MAP grid: hill-climbing sweeps at most")
     map_max_incidences: int = Field(
         60_000_000, ge=1000, description="MAP grid: refuse more beam-cell incidences than this (memory)"
     )

@@ -172,9 +172,11 @@ def _flip(
     occ: NDArray[np.bool_],
     first: NDArray[np.int64],
     cur: FloatArray,
+    dirty: NDArray[np.bool_],
 ) -> float:
     """The exact change of the log posterior if compact cell ``c`` flips; with ``apply`` the flip is
-    made (``occ``, ``first``, ``cur`` updated). Flipping twice restores the state exactly.
+    made (``occ``, ``first``, ``cur`` updated, and every cell of a beam whose state changed marked
+    in ``dirty``: their gains changed). Flipping twice restores the state exactly.
     ``beams`` is ``(ptr, inc_cell, inc_dist, inc_beam, cell_ptr, cell_inc, z, hit, zmax)``."""
     ptr, inc_cell, inc_dist, inc_beam, cell_ptr, cell_inc, z, hit, zmax = beams
     sig, wh, ws, lam, wr, wm = model[0], model[1], model[2], model[3], model[4], model[5]
@@ -193,6 +195,8 @@ def _flip(
                 if apply:
                     first[b] = j
                     cur[b] = ll
+                    for r in range(ptr[b], ptr[b + 1]):
+                        dirty[inc_cell[r]] = True
         elif j == first[b]:
             nxt = ptr[b + 1] - ptr[b]
             zs = math.inf
@@ -206,7 +210,26 @@ def _flip(
             if apply:
                 first[b] = nxt
                 cur[b] = ll
+                for r in range(ptr[b], ptr[b + 1]):
+                    dirty[inc_cell[r]] = True
     return gain
+
+
+@njit(cache=True)
+def _mark_beams(
+    c: int,
+    ptr: NDArray[np.int64],
+    inc_cell: NDArray[np.int64],
+    inc_beam: NDArray[np.int64],
+    cell_ptr: NDArray[np.int64],
+    cell_inc: NDArray[np.int64],
+    dirty: NDArray[np.bool_],
+) -> None:
+    """Mark every cell of every beam through compact cell ``c``."""
+    for k in range(cell_ptr[c], cell_ptr[c + 1]):
+        b = inc_beam[cell_inc[k]]
+        for r in range(ptr[b], ptr[b + 1]):
+            dirty[inc_cell[r]] = True
 
 
 @njit(cache=True)
@@ -235,7 +258,8 @@ def _hill_climb(
     one of its 8 neighbours (free the cell, occupy the neighbour; kept if the pair raises the log
     posterior): single flips alone get stuck when a cell in front of a wall was set occupied before
     the wall cell was visited. ``dense`` maps a flat cell index to its compact id (-1: none).
-    Returns (sweeps, changes, converged)."""
+    After the first sweep only cells on beams that changed are revisited, until a full sweep
+    changes nothing. Returns (sweeps, changes, converged)."""
     nb = ptr.shape[0] - 1
     for b in range(nb):
         first[b] = ptr[b + 1] - ptr[b]
@@ -247,16 +271,25 @@ def _hill_climb(
     converged = False
     eps = 1e-9
     beams = (ptr, inc_cell, inc_dist, inc_beam, cell_ptr, cell_inc, z, hit, zmax)
+    dirty = np.ones(ncell, dtype=np.bool_)
+    scratch = np.zeros(ncell, dtype=np.bool_)
     while sweeps < max_sweeps:
         sweeps += 1
+        # only cells on beams that changed since the last visit can gain; when none are left, a
+        # full sweep confirms convergence (and catches moves whose neighbour changed)
+        full = sweeps == 1 or not dirty.any()
+        todo = dirty.copy()
+        dirty[:] = False
         changed = 0
         for c in range(ncell):
-            g = _flip(c, False, beams, model, l0, occ, first, cur)
+            if not (full or todo[c]):
+                continue
+            g = _flip(c, False, beams, model, l0, occ, first, cur, dirty)
             if g > eps:
-                _flip(c, True, beams, model, l0, occ, first, cur)
+                _flip(c, True, beams, model, l0, occ, first, cur, dirty)
                 changed += 1
         for c in range(ncell):
-            if not occ[c]:
+            if not occ[c] or not (full or todo[c] or dirty[c]):
                 continue
             fx = flat[c] % width
             fy = flat[c] // width
@@ -271,15 +304,18 @@ def _hill_climb(
                     n = dense[ny * width + nx]
                     if n < 0 or occ[n]:
                         continue
-                    g1 = _flip(c, True, beams, model, l0, occ, first, cur)
-                    g2 = _flip(n, False, beams, model, l0, occ, first, cur)
+                    # tentative: changes are marked in scratch, real marks only if the move is kept
+                    g1 = _flip(c, True, beams, model, l0, occ, first, cur, scratch)
+                    g2 = _flip(n, False, beams, model, l0, occ, first, cur, scratch)
                     if g1 + g2 > eps:
-                        _flip(n, True, beams, model, l0, occ, first, cur)
+                        _flip(n, True, beams, model, l0, occ, first, cur, scratch)
+                        _mark_beams(c, ptr, inc_cell, inc_beam, cell_ptr, cell_inc, dirty)
+                        _mark_beams(n, ptr, inc_cell, inc_beam, cell_ptr, cell_inc, dirty)
                         changed += 1
                     else:
-                        _flip(c, True, beams, model, l0, occ, first, cur)
+                        _flip(c, True, beams, model, l0, occ, first, cur, scratch)
         total += changed
-        if changed == 0:
+        if changed == 0 and full:
             converged = True
             break
     return sweeps, total, converged
