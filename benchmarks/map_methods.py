@@ -1,6 +1,7 @@
 """Benchmark: the map methods (MAP grid, log-odds, TSDF, hit/miss counts) on the simulated office.
 
 Run by hand:  python benchmarks/map_methods.py [--steps 600] [--seed 1] [--noise 0.01 0.05 0.1]
+              [--set maps.tsdf_truncation=0.3 ...]
 
 For each range-noise level the office world is simulated with the default 181-beam laser, the
 keyframes (remap's default selection: 0.1 m / 5 deg) are placed at their *true* poses and every
@@ -34,6 +35,7 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=600)
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--noise", type=float, nargs="+", default=[0.01, 0.05, 0.1])
+    ap.add_argument("--set", dest="sets", action="append", default=[], help="config override key=value")
     args = ap.parse_args()
     warm = simulate(SimConfig(steps=30, seed=args.seed))
     wscans = world_scans(warm.frames, warm.truth.poses, LaserConfig())
@@ -43,7 +45,7 @@ def main() -> None:
         sim = simulate(SimConfig(steps=args.steps, seed=args.seed, range_noise=noise))
         kf = keyframes(sim.truth.poses, 0.1, np.deg2rad(5.0))
         scans = world_scans([sim.frames[i] for i in kf], sim.truth.poses[kf], LaserConfig())
-        cfg = build_config({}, [f"maps.map_sigma={max(noise, 0.05)}"])
+        cfg = build_config({}, [f"maps.map_sigma={max(noise, 0.05)}", *args.sets])
         w = sim.world
         lp = geometry.compose(sim.truth.poses[kf], sim.frames[0].scan.T_robot_laser)
         seen = mark_visible(w.occupied, w.spec, lp, sim.frames[0].scan.angles, sim.config.max_range)
