@@ -219,10 +219,10 @@ def _flip(
 def _mark_beams(
     c: int,
     ptr: NDArray[np.int64],
-    inc_cell: NDArray[np.int64],
-    inc_beam: NDArray[np.int64],
+    inc_cell: NDArray[np.int32],
+    inc_beam: NDArray[np.int32],
     cell_ptr: NDArray[np.int64],
-    cell_inc: NDArray[np.int64],
+    cell_inc: NDArray[np.int32],
     dirty: NDArray[np.bool_],
 ) -> None:
     """Mark every cell of every beam through compact cell ``c``."""
@@ -235,13 +235,13 @@ def _mark_beams(
 @njit(cache=True)
 def _hill_climb(
     ptr: NDArray[np.int64],
-    inc_cell: NDArray[np.int64],
+    inc_cell: NDArray[np.int32],
     inc_dist: NDArray[np.float32],
-    inc_beam: NDArray[np.int64],
+    inc_beam: NDArray[np.int32],
     cell_ptr: NDArray[np.int64],
-    cell_inc: NDArray[np.int64],
+    cell_inc: NDArray[np.int32],
     flat: NDArray[np.int64],
-    dense: NDArray[np.int64],
+    dense: NDArray[np.int32],
     width: int,
     z: FloatArray,
     hit: NDArray[np.bool_],
@@ -323,7 +323,7 @@ def _hill_climb(
 
 @njit(cache=True)
 def _support(
-    ptr: NDArray[np.int64], inc_cell: NDArray[np.int64], first: NDArray[np.int64], ncell: int
+    ptr: NDArray[np.int64], inc_cell: NDArray[np.int32], first: NDArray[np.int64], ncell: int
 ) -> NDArray[np.int64]:
     """Per compact cell, the number of beams on which it lies before or at their first occupied cell
     (the beams whose likelihood depends on the cell's value)."""
@@ -344,12 +344,12 @@ class BeamCells:
 
     spec: GridSpec
     ptr: NDArray[np.int64]
-    cell: NDArray[np.int64]
+    cell: NDArray[np.int32]
     dist: NDArray[np.float32]
-    beam: NDArray[np.int64]
+    beam: NDArray[np.int32]
     flat: NDArray[np.int64]
     cell_ptr: NDArray[np.int64]
-    cell_inc: NDArray[np.int64]
+    cell_inc: NDArray[np.int32]
     z: FloatArray
     hit: NDArray[np.bool_]
     zmax: FloatArray
@@ -395,12 +395,14 @@ def trace_beams(scans: Sequence[WorldScan], resolution: float, cfg: MapsConfig) 
     dist = np.empty(total, dtype=np.float32)
     _trace(ox, oy, res, spec.width, starts, stops, ptr, flat, dist)
     # compact cell ids and the inverse index (cell -> incidences), vectorised
-    uniq, compact = np.unique(flat, return_inverse=True)
-    compact = compact.astype(np.int64).reshape(-1)
-    order = np.argsort(compact, kind="stable").astype(np.int64)
+    uniq, inverse = np.unique(flat, return_inverse=True)
+    del flat
+    compact = inverse.astype(np.int32).reshape(-1)
+    del inverse
+    order = np.argsort(compact, kind="stable").astype(np.int32)
     cell_ptr = np.zeros(uniq.shape[0] + 1, dtype=np.int64)
     np.cumsum(np.bincount(compact, minlength=uniq.shape[0]), out=cell_ptr[1:])
-    beam = np.repeat(np.arange(starts.shape[0], dtype=np.int64), lengths)
+    beam = np.repeat(np.arange(starts.shape[0], dtype=np.int32), lengths)
     return BeamCells(
         spec,
         ptr,
@@ -433,8 +435,8 @@ def map_occupancy_grid(scans: Sequence[WorldScan], resolution: float, cfg: MapsC
     occ = np.zeros(ncell, dtype=np.bool_)
     first = np.empty(nbeam, dtype=np.int64)
     cur = np.empty(nbeam, dtype=np.float64)
-    dense = np.full(bc.spec.width * bc.spec.height, -1, dtype=np.int64)
-    dense[bc.flat] = np.arange(ncell, dtype=np.int64)
+    dense = np.full(bc.spec.width * bc.spec.height, -1, dtype=np.int32)
+    dense[bc.flat] = np.arange(ncell, dtype=np.int32)
     sweeps, flips, converged = _hill_climb(
         bc.ptr,
         bc.cell,
