@@ -325,7 +325,10 @@ class MapsConfig(_Model):
     )
     map_max_sweeps: int = Field(200, ge=1, le=1000, description="MAP grid: hill-climbing sweeps at most")
     map_max_incidences: int = Field(
-        60_000_000, ge=1000, le=2_000_000_000, description="MAP grid: refuse more beam-cell incidences than this (memory)"
+        60_000_000,
+        ge=1000,
+        le=2_000_000_000,
+        description="MAP grid: refuse more beam-cell incidences than this (memory)",
     )
     counts_threshold: float = Field(
         0.3, gt=0.0, lt=1.0, description="hit/miss map: a cell hit in this fraction of its visits is occupied"
