@@ -1,4 +1,4 @@
-"""Command-line interface: ``slam2d demo | run | simulate | evaluate | register | config``.
+"""Command-line interface: ``slam2d demo | run | simulate | evaluate | register | remap | config``.
 
 Every :class:`slam2d.errors.Slam2dError` (and file-system error) becomes a one-line message on
 stderr with exit code 2; Ctrl-C during a run keeps what was done and exits with 130.
