@@ -70,7 +70,7 @@ class MapEstimate:
         state: ``(H, W)`` int8: 1 occupied, 0 free, -1 not decided by the data.
         log_posterior: the maximised ``sum m_i l0 + sum log p(z | x, m)`` (up to a constant).
         sweeps: hill-climbing sweeps run; ``flips``: cell flips made; ``converged``: the last
-            sweep flipped nothing.
+            sweep flipped nothing; ``incidences``: beam-cell entries traced.
     """
 
     spec: GridSpec
@@ -79,6 +79,7 @@ class MapEstimate:
     sweeps: int
     flips: int
     converged: bool
+    incidences: int = 0
 
     def probability_with_unknown(self) -> FloatArray:
         """``(H, W)`` 1.0 occupied, 0.0 free, NaN undecided (for the image writers)."""
@@ -462,4 +463,6 @@ def map_occupancy_grid(scans: Sequence[WorldScan], resolution: float, cfg: MapsC
     state = np.full(spec.width * spec.height, -1, dtype=np.int8)
     state[bc.flat[decided]] = occ[decided].astype(np.int8)
     log_post = float(cur.sum() + l0 * occ.sum())
-    return MapEstimate(spec, state.reshape(spec.shape), log_post, int(sweeps), int(flips), bool(converged))
+    return MapEstimate(
+        spec, state.reshape(spec.shape), log_post, int(sweeps), int(flips), bool(converged), int(bc.ptr[-1])
+    )

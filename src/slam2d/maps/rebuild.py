@@ -101,6 +101,7 @@ def build_map(method: str, scans: Sequence[WorldScan], cfg: SlamConfig) -> Built
         "changes": est.flips,
         "converged": est.converged,
         "log_posterior": est.log_posterior,
+        "incidences": est.incidences,
     }
     return BuiltMap(
         method,
