@@ -153,6 +153,9 @@ class LocalMapStore:
     def __init__(self) -> None:
         self.maps: list[LocalMap] = []
         self._poses = np.zeros((0, 3))
+        # world-frame clouds of the maps in the last world-frame cloud(), keyed by map index
+        # and valid while the map's pose is unchanged (most poses are between optimisations)
+        self._world: dict[int, tuple[FloatArray, FloatArray, FloatArray]] = {}
 
     def __len__(self) -> int:
         return len(self.maps)
@@ -193,12 +196,23 @@ class LocalMapStore:
         pts: list[FloatArray] = []
         nrm: list[FloatArray] = []
         ref = None if frame is None else np.asarray(frame, dtype=np.float64)
-        for i in np.asarray(indices, dtype=np.int64):
-            m = self.maps[int(i)]
-            pose = self._poses[int(i)] if ref is None else between(ref, self._poses[int(i)])
-            pts.append(transform_points(pose, m.points))
-            c, s = np.cos(pose[2]), np.sin(pose[2])
-            nrm.append(m.normals @ np.array([[c, s], [-s, c]]))
+        world: dict[int, tuple[FloatArray, FloatArray, FloatArray]] = {}
+        for i in np.asarray(indices, dtype=np.int64).tolist():
+            m = self.maps[i]
+            pose = self._poses[i] if ref is None else between(ref, self._poses[i])
+            hit = self._world.get(i) if ref is None else None
+            if hit is not None and np.array_equal(hit[0], pose):
+                p, n = hit[1], hit[2]
+            else:
+                p = transform_points(pose, m.points)
+                c, s = np.cos(pose[2]), np.sin(pose[2])
+                n = m.normals @ np.array([[c, s], [-s, c]])
+            if ref is None:
+                world[i] = (pose.copy(), p, n)
+            pts.append(p)
+            nrm.append(n)
+        if ref is None:
+            self._world = world
         if not pts:
             return np.zeros((0, 2)), np.zeros((0, 2))
         return np.vstack(pts), np.vstack(nrm)
