@@ -7,11 +7,15 @@ Frames: the odometry frame ``odom`` (where wheel odometry integrates), the robot
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
 
 from slam2d import geometry
+
+if TYPE_CHECKING:
+    from slam2d.sensors.camera import CameraModel
 
 FloatArray = NDArray[np.float64]
 
@@ -112,6 +116,23 @@ class Trajectory:
         return self.poses[pick]
 
 
+@dataclass(frozen=True, eq=False)
+class CameraFrame:
+    """One camera frame of a multi-sensor log.
+
+    Attributes:
+        stamp: capture time in seconds.
+        rgb: ``(H, W, 3)`` uint8 colour image (RGB-D: registered to the depth; stereo: the left image).
+        depth: optional ``(H, W)`` optical depth in metres (0 or NaN: no measurement).
+        disparity: optional ``(H, W)`` stereo disparity ``u_L - u_R`` in pixels (0 or NaN: none).
+    """
+
+    stamp: float
+    rgb: NDArray[np.uint8]
+    depth: NDArray[np.floating] | None = None
+    disparity: NDArray[np.floating] | None = None
+
+
 @dataclass
 class Log:
     """A whole sensor log as read from a file: frames in time order plus reader statistics.
@@ -125,6 +146,9 @@ class Log:
     odometry: OdometryTrack | None = None
     unknown: dict[str, int] = field(default_factory=dict)
     notes: list[str] = field(default_factory=list)
+    camera_frames: list[CameraFrame] = field(default_factory=list)
+    camera: CameraModel | None = None
+    """Intrinsics the log carries (``None``: take them from the configuration)."""
 
     def __len__(self) -> int:
         return len(self.frames)
