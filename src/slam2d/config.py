@@ -344,6 +344,37 @@ class TextureConfig(_Model):
         return self
 
 
+class FusionSimConfig(_Model):
+    """Multi-sensor simulation (``slam2d simulate --format tabular``): encoders, gyro, lidar and camera
+    at their own rates, from the truth trajectory of ``sim``. Defaults are realistic for a small
+    indoor robot with a MEMS gyro and a Kinect-class RGB-D camera."""
+
+    encoder_hz: float = Field(50.0, gt=0.0, description="wheel encoder rate")
+    gyro_hz: float = Field(200.0, gt=0.0, description="gyro rate")
+    camera_hz: float = Field(1.0, ge=0.0, description="camera frame rate (0: no camera)")
+    camera: Literal["rgbd", "stereo"] = Field("rgbd", description="what the camera measures")
+    stamp_jitter: float = Field(0.001, ge=0.0, description="std (s) of the time-stamp jitter")
+    still_s: float = Field(2.0, ge=0.0, description="the robot stands still this long (s) at the start")
+    ticks_per_rev: int = Field(4096, ge=1, description="encoder ticks per wheel revolution")
+    wheel_radius: float = Field(0.1, gt=0.0, description="true wheel radius, m")
+    wheel_base: float = Field(0.4, gt=0.0, description="distance between the wheels, m")
+    radius_error: float = Field(
+        0.002, ge=-0.1, le=0.1, description="relative error of the wheel radii written in the log"
+    )
+    radius_asymmetry: float = Field(
+        0.003, ge=-0.1, le=0.1, description="the true right wheel is this much (relative) larger than the left"
+    )
+    wheel_slip: float = Field(0.01, ge=0.0, description="relative std of each wheel's distance per encoder step")
+    gyro_noise: float = Field(
+        0.0015, ge=0.0, description="white gyro noise std per sample, rad/s (0.009 deg/s/sqrt(Hz) at 200 Hz)"
+    )
+    gyro_bias: float = Field(0.01, description="gyro turn-on bias, rad/s")
+    gyro_bias_walk: float = Field(2e-5, ge=0.0, description="gyro bias random walk, rad/s per sqrt(s)")
+    depth_noise_k: float = Field(1.6e-3, ge=0.0, description="RGB-D depth noise std k * z**2, 1/m")
+    disparity_noise: float = Field(0.25, ge=0.0, description="stereo disparity noise std, px")
+    colour_noise: float = Field(3.0, ge=0.0, description="colour noise std, levels")
+
+
 class SlamConfig(_Model):
     """Root configuration of a run."""
 
@@ -358,6 +389,7 @@ class SlamConfig(_Model):
     sim: SimConfig = SimConfig()
     camera: CameraConfig = CameraConfig()
     texture: TextureConfig = TextureConfig()
+    fusion_sim: FusionSimConfig = FusionSimConfig()
 
 
 def _first_error(exc: ValidationError) -> ConfigError:

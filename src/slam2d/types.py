@@ -15,7 +15,7 @@ from numpy.typing import NDArray
 from slam2d import geometry
 
 if TYPE_CHECKING:
-    from slam2d.sensors.camera import CameraModel
+    from slam2d.sensors.camera import CameraIntrinsics
 
 FloatArray = NDArray[np.float64]
 
@@ -147,8 +147,8 @@ class Log:
     unknown: dict[str, int] = field(default_factory=dict)
     notes: list[str] = field(default_factory=list)
     camera_frames: list[CameraFrame] = field(default_factory=list)
-    camera: CameraModel | None = None
-    """Intrinsics the log carries (``None``: take them from the configuration)."""
+    camera: CameraIntrinsics | None = None
+    """Camera intrinsics the log carries (``None``: the configured ones are used)."""
 
     def __len__(self) -> int:
         return len(self.frames)

@@ -21,6 +21,7 @@ import numpy as np
 from slam2d.errors import InputError
 from slam2d.io import sync
 from slam2d.io.carmen import parse_numbers, read_text
+from slam2d.motion.differential import WheelGeometry, dead_reckon
 from slam2d.types import FloatArray, Frame, LaserScan, Log, OdometryTrack
 
 N_HEADER = 24
@@ -39,22 +40,18 @@ HALF_AXLE = 0.165
 TICKS_PER_TURN = 2000.0
 
 
+ROVER_WHEELS = WheelGeometry(TICKS_PER_TURN, WHEEL_RADIUS, WHEEL_RADIUS, 2.0 * HALF_AXLE)
+
+
 def wheel_odometry(left_ticks: FloatArray, right_ticks: FloatArray) -> FloatArray:
     """Integrate differential-drive odometry ``(K, 3)`` from cumulative wheel ticks ``(K,)``.
 
     The first pose is ``(0, 0, 0)``; each step moves ``(dl + dr) / 2`` along the midpoint heading
-    and turns ``(dr - dl) / (2 * HALF_AXLE)`` rad (counter-clockwise positive).
+    and turns ``(dr - dl) / (2 * HALF_AXLE)`` rad (counter-clockwise positive), as
+    :func:`slam2d.motion.differential.dead_reckon`.
     """
-    to_m = 2.0 * np.pi / TICKS_PER_TURN * WHEEL_RADIUS
-    dl = np.diff(np.asarray(left_ticks, dtype=np.float64)) * to_m
-    dr = np.diff(np.asarray(right_ticks, dtype=np.float64)) * to_m
-    ds = 0.5 * (dl + dr)
-    dth = (dr - dl) / (2.0 * HALF_AXLE)
-    th = np.concatenate([[0.0], np.cumsum(dth)])
-    mid = th[:-1] + 0.5 * dth
-    x = np.concatenate([[0.0], np.cumsum(ds * np.cos(mid))])
-    y = np.concatenate([[0.0], np.cumsum(ds * np.sin(mid))])
-    return np.stack([x, y, np.arctan2(np.sin(th), np.cos(th))], axis=-1)
+    dl, dr = ROVER_WHEELS.distances(left_ticks, right_ticks)
+    return dead_reckon(0.5 * (dl + dr), (dr - dl) / ROVER_WHEELS.wheel_base)
 
 
 def read_rover(path: str | os.PathLike[str]) -> Log:

@@ -34,6 +34,7 @@ R_OPTICAL_CAMERA: FloatArray = np.array([[0.0, -1.0, 0.0], [0.0, 0.0, -1.0], [1.
 
 __all__ = [
     "R_OPTICAL_CAMERA",
+    "CameraIntrinsics",
     "CameraModel",
     "pose_to_matrix3d",
     "transform3d",
@@ -54,6 +55,20 @@ def transform3d(T: FloatArray, points: ArrayLike) -> FloatArray:
     """Apply a 4x4 transform to ``(N, 3)`` points."""
     p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
     return p @ T[:3, :3].T + T[:3, 3]
+
+
+@dataclass(frozen=True)
+class CameraIntrinsics:
+    """Intrinsics a log carries (ROS CameraInfo, tabular ``camera_intrinsics``): pixels; baseline in m
+    or None when the log does not give it."""
+
+    width: int
+    height: int
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+    baseline: float | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -78,8 +93,25 @@ class CameraModel:
     T_robot_camera: FloatArray
 
     @classmethod
-    def from_config(cls, cfg: CameraConfig) -> CameraModel:
-        """The model described by a :class:`CameraConfig` (principal point defaults to the centre)."""
+    def from_config(cls, cfg: CameraConfig, intrinsics: CameraIntrinsics | None = None) -> CameraModel:
+        """The model described by a :class:`CameraConfig` (principal point defaults to the centre).
+
+        ``intrinsics`` from a log replace the configured ones (and the baseline where given); the
+        mounting pose always comes from the configuration.
+        """
+        if intrinsics is not None:
+            base = cfg.baseline if intrinsics.baseline is None else intrinsics.baseline
+            cfg = cfg.model_copy(
+                update={
+                    "width": intrinsics.width,
+                    "height": intrinsics.height,
+                    "fx": intrinsics.fx,
+                    "fy": intrinsics.fy,
+                    "cx": intrinsics.cx,
+                    "cy": intrinsics.cy,
+                    "baseline": base,
+                }
+            )
         rot = Rotation.from_euler("xyz", [cfg.roll_deg, cfg.pitch_deg, cfg.yaw_deg], degrees=True)
         T = np.eye(4)
         T[:3, :3] = rot.as_matrix()
@@ -87,10 +119,6 @@ class CameraModel:
         cx = (cfg.width - 1) / 2.0 if cfg.cx is None else cfg.cx
         cy = (cfg.height - 1) / 2.0 if cfg.cy is None else cfg.cy
         return cls(cfg.width, cfg.height, cfg.fx, cfg.fy, float(cx), float(cy), cfg.baseline, T)
-
-    def with_intrinsics(self, width: int, height: int, fx: float, fy: float, cx: float, cy: float) -> CameraModel:
-        """A copy with other intrinsics (e.g. from a log's CameraInfo), same baseline and mounting."""
-        return CameraModel(width, height, fx, fy, cx, cy, self.baseline, self.T_robot_camera)
 
     @property
     def T_robot_optical(self) -> FloatArray:
