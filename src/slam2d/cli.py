@@ -137,12 +137,28 @@ def simulate(
     out_dir: Annotated[Path, typer.Option("--out", "-o", help="output folder")] = Path("sim"),
     config: ConfigOpt = None,
     set_: SetOpt = None,
+    fmt: Annotated[
+        str,
+        typer.Option(
+            "--format",
+            help="carmen: log.clf; tabular: log.npz with encoders, gyro, lidar and camera (fusion_sim.*)",
+        ),
+    ] = "carmen",
 ) -> None:
     """Simulate a world (sim.world), write log.clf (CARMEN), truth.tum, world.npz and world.png."""
     from slam2d.sim.simulate import simulate as run_sim
     from slam2d.sim.simulate import write_simulation
 
     cfg = _config(config, set_)
+    if fmt == "tabular":
+        from slam2d.sim.multisensor import simulate_multisensor, write_multisensor
+
+        ms = simulate_multisensor(cfg)
+        paths = write_multisensor(ms, out_dir, cfg)
+        out.print(f"simulated {ms.log.lidar_t.shape[0]} scans (multi-sensor) -> {paths['log']}")
+        return
+    if fmt != "carmen":
+        raise typer.BadParameter(f"--format must be carmen or tabular, not {fmt!r}")
     res = run_sim(cfg.sim)
     paths = write_simulation(res, out_dir)
     out.print(f"simulated {len(res.frames)} scans in the {cfg.sim.world} world -> {paths['log'].parent}")
@@ -152,7 +168,10 @@ def simulate(
 @_clean_errors
 def run(
     log: Annotated[
-        Path, typer.Argument(help="CARMEN log (.clf/.log/.gz), ROS bag (.bag/.db3/.mcap) or rover .dat")
+        Path,
+        typer.Argument(
+            help="CARMEN log (.clf/.log/.gz), ROS bag (.bag/.db3/.mcap), rover .dat or tabular .npz/CSV folder"
+        ),
     ],
     out_dir: Annotated[Path, typer.Option("--out", "-o", help="output folder")] = Path("out"),
     config: ConfigOpt = None,
@@ -175,8 +194,12 @@ def run(
     ] = None,
     laser: Annotated[str, typer.Option(help="CARMEN: front or rear laser")] = "front",
     max_scans: Annotated[int | None, typer.Option(help="stop after this many scans")] = None,
+    texture: Annotated[
+        bool, typer.Option(help="also write texture.png from the log's RGB-D or stereo frames (texture.*)")
+    ] = False,
 ) -> None:
     """Run SLAM on a log and write map.png, map.pgm/yaml, trajectory.tum, config.yaml, report.json."""
+    from slam2d.errors import InputError
     from slam2d.io.logs import read_log
     from slam2d.io.run_output import write_run
 
@@ -196,7 +219,11 @@ def run(
         "reader_notes": data.notes,
         "unknown_messages": data.unknown,
     }
+    if texture and not data.camera_frames:
+        raise InputError(str(log), "no camera frames in the log: --texture needs RGB-D or stereo images")
     outcome = _run_frames(cfg, frames, out_dir, report, f"{cfg.estimator} {log.name}")
+    if texture:
+        report["texture"] = _write_texture(out_dir, data, outcome.result.trajectory, cfg)
     metrics = _score(outcome.result.trajectory, data.odometry_trajectory(), rel, tru, outcome.interrupted)
     report.update(
         complete=not outcome.interrupted,
@@ -218,6 +245,17 @@ def run(
     if outcome.interrupted:
         console.print("[yellow]interrupted:[/yellow] outputs hold the scans processed so far")
         raise typer.Exit(130)
+
+
+def _write_texture(out_dir: Path, data: Any, trajectory: Any, cfg: SlamConfig) -> dict[str, Any]:
+    """texture.png of the log's camera frames along the estimated trajectory; returns its statistics."""
+    from slam2d.maps.texture import texture_for_log, write_texture_png
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    tex, stats = texture_for_log(data, trajectory, cfg.camera, cfg.texture)
+    write_texture_png(out_dir / "texture.png", tex)
+    out.print(f"texture: {stats['coloured_cells']} cells from {stats['frames_used']} camera frames")
+    return stats
 
 
 def _load_relations(path: Path) -> Any:

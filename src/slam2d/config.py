@@ -351,7 +351,7 @@ class FusionSimConfig(_Model):
 
     encoder_hz: float = Field(50.0, gt=0.0, description="wheel encoder rate")
     gyro_hz: float = Field(200.0, gt=0.0, description="gyro rate")
-    camera_hz: float = Field(1.0, ge=0.0, description="camera frame rate (0: no camera)")
+    camera_hz: float = Field(0.5, ge=0.0, description="camera frame rate (0: no camera)")
     camera: Literal["rgbd", "stereo"] = Field("rgbd", description="what the camera measures")
     stamp_jitter: float = Field(0.001, ge=0.0, description="std (s) of the time-stamp jitter")
     still_s: float = Field(2.0, ge=0.0, description="the robot stands still this long (s) at the start")

@@ -2,7 +2,8 @@
 
 ``read_log`` picks a reader by extension or content: ROS bags (``.bag``, ``.db3``, ``.mcap`` or a
 folder with ``metadata.yaml``), CARMEN logs (``.clf``, ``.log``, ``.gz`` or text starting with
-``#``/a CARMEN message name) and rover ``.dat`` logs; every log is checked by :func:`validate_log`.
+``#``/a CARMEN message name), rover ``.dat`` logs and multi-sensor tabular logs (``.npz`` or a
+folder with ``meta.yaml``); every log is checked by :func:`validate_log`.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ from slam2d.errors import InputError
 from slam2d.io.carmen import GZIP_MAGIC, KNOWN_MESSAGES, read_carmen
 from slam2d.io.rosbag import read_rosbag
 from slam2d.io.rover import N_BEAMS, N_HEADER, read_rover
+from slam2d.io.tabular import CSV_META, read_tabular
 from slam2d.types import Log
 
 _BAG_SUFFIXES = {".bag", ".db3", ".mcap"}
@@ -24,14 +26,16 @@ _BAG_MAGIC = (b"#ROSBAG", b"\x89MCAP", b"SQLite format 3\x00")
 
 
 def detect_format(path: str | os.PathLike[str]) -> str:
-    """Return ``"rosbag"``, ``"carmen"`` or ``"rover"`` for ``path``; raise :class:`InputError` otherwise."""
+    """Return ``"rosbag"``, ``"carmen"``, ``"rover"`` or ``"tabular"`` for ``path``; else raise :class:`InputError`."""
     p = Path(path)
     if not p.exists():
         raise InputError(p, "file not found")
     if p.is_dir():
         if (p / "metadata.yaml").exists():
             return "rosbag"
-        raise InputError(p, "unknown log format: directory without metadata.yaml")
+        if (p / CSV_META).exists():
+            return "tabular"
+        raise InputError(p, f"unknown log format: directory without metadata.yaml or {CSV_META}")
     suffix = p.suffix.lower()
     if suffix in _BAG_SUFFIXES:
         return "rosbag"
@@ -39,12 +43,16 @@ def detect_format(path: str | os.PathLike[str]) -> str:
         return "carmen"
     if suffix == ".dat":
         return "rover"
+    if suffix == ".npz":
+        return "tabular"
     with p.open("rb") as fh:
         head = fh.read(65536)
     if any(head.startswith(m) for m in _BAG_MAGIC):
         return "rosbag"
     if head.startswith(GZIP_MAGIC):
         return "carmen"
+    if head.startswith(b"PK\x03\x04"):  # a zip archive: numpy .npz
+        return "tabular"
     text = head.decode("utf-8", errors="replace")
     for line in text.splitlines():
         tokens = line.split()
@@ -97,6 +105,8 @@ def read_log(
         log = read_rosbag(path, scan_topic=scan_topic, odom_topic=odom_topic)
     elif fmt == "carmen":
         log = read_carmen(path, laser=laser)
+    elif fmt == "tabular":
+        log = read_tabular(path)
     else:
         log = read_rover(path)
     validate_log(log)

@@ -5,6 +5,8 @@ Stamps are header stamps in seconds (``sec + nanosec * 1e-9``); ranges in metres
 ``T_odom_robot`` = (x, y, yaw of the quaternion) of the Odometry pose, interpolated at scan
 stamps. ``T_robot_laser`` is the static transform chain from the odometry ``child_frame_id`` to
 the scan frame, taken from ``/tf_static`` (or ``/tf`` when only there), projected to 2D.
+``sensor_msgs/Imu``, ``Image`` and ``CameraInfo`` topics are read by :mod:`slam2d.io.rosbag_sensors`
+(gyro-turned odometry, RGB-D camera frames, intrinsics).
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ import numpy as np
 from slam2d import geometry
 from slam2d.errors import InputError
 from slam2d.io import sync
+from slam2d.io.rosbag_sensors import SENSOR_TYPES, fuse_imu, read_bag_sensors
 from slam2d.types import FloatArray, Frame, LaserScan, Log
 
 SCAN_TYPE = "sensor_msgs/msg/LaserScan"
@@ -171,6 +174,10 @@ def _read(reader: Any, p: Path, scan_topic: str | None, odom_topic: str | None) 
         [[m.pose.pose.position.x, m.pose.pose.position.y, _yaw(m.pose.pose.orientation)] for m in odoms]
     )
     track = sync.make_track(ostamps, oposes, p, notes)
+    extras = read_bag_sensors(reader, notes)
+    track = fuse_imu(track, extras, notes)
+    for t in SENSOR_TYPES:
+        other.pop(t, None)
     base = _frame(odoms[0].child_frame_id)
     odom_edge = (_frame(odoms[0].header.frame_id), base)
 
@@ -204,7 +211,15 @@ def _read(reader: Any, p: Path, scan_topic: str | None, odom_topic: str | None) 
             intensities=inten if inten.shape[0] == n and n > 0 else None,
         )
         frames.append(Frame(index=i, scan=scan, odom=poses[i]))
-    return Log(path=str(p), frames=frames, odometry=track, unknown=other, notes=notes)
+    return Log(
+        path=str(p),
+        frames=frames,
+        odometry=track,
+        unknown=other,
+        notes=notes,
+        camera_frames=extras.camera_frames,
+        camera=extras.camera,
+    )
 
 
 def _mount(reader: Any, base: str, laser: str, odom_edge: tuple[str, str], notes: list[str]) -> FloatArray:

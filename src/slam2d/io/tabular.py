@@ -23,7 +23,8 @@ npz key / CSV               shape        meaning
 ``T_robot_laser``           (3,)         laser mounting pose (x, y, theta) on the base
 ``camera_t``                (C,)         optional camera frame times (npz only)
 ``camera_rgb``              (C, H, W, 3) uint8 colour images (stereo: left image)
-``camera_depth``            (C, H, W)    optional RGB-D depth (optical z, m; 0/NaN: none)
+``camera_depth``            (C, H, W)    optional RGB-D depth: float (optical z, m) or uint16
+                                         (mm, as Kinect/ROS ``16UC1``); 0/NaN: none
 ``camera_disparity``        (C, H, W)    optional stereo disparity ``u_L - u_R``, px (0/NaN: none)
 ``camera_intrinsics``       (4,)         optional ``fx, fy, cx, cy`` px (else the configuration's)
 ``camera_baseline``         ()           optional stereo baseline, m
@@ -138,6 +139,9 @@ def _arrays(log: TabularLog) -> dict[str, Any]:
         "camera_baseline": log.camera_baseline,
     }
     out.update({k: v for k, v in optional.items() if v is not None})
+    if log.camera_depth is not None:  # millimetres, uint16 (0: none), as a Kinect writes it
+        mm = np.rint(np.nan_to_num(np.asarray(log.camera_depth, dtype=np.float64), nan=0.0) * 1e3)
+        out["camera_depth"] = np.clip(mm, 0, 65535).astype(np.uint16)
     return out
 
 
@@ -420,7 +424,9 @@ def _build(meta: _Source, f: dict[str, Any], tables: _Source | dict[str, _Source
         out.camera_t, out.camera_rgb = ct, rgb
         for key in ("camera_depth", "camera_disparity"):
             if key in f:
-                img = np.asarray(f[key], dtype=np.float32)
+                raw_img = np.asarray(f[key])
+                scale = 1e-3 if (key == "camera_depth" and raw_img.dtype == np.uint16) else 1.0
+                img = raw_img.astype(np.float32) * np.float32(scale)
                 if img.shape != rgb.shape[:3]:
                     raise cam.error(key, f"shape {img.shape} does not match the colour images {rgb.shape[:3]}")
                 setattr(out, key, img)

@@ -16,20 +16,30 @@ from __future__ import annotations
 import os
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from slam2d.config import TextureConfig
+from slam2d.config import CameraConfig, TextureConfig
+from slam2d.errors import InputError
+from slam2d.io import sync
 from slam2d.io.atomic import atomic_path
 from slam2d.maps.grid import GridSpec
 from slam2d.sensors.camera import CameraModel, pose_to_matrix3d
-from slam2d.types import CameraFrame
+from slam2d.types import CameraFrame, Log, OdometryTrack, Trajectory
 
 FloatArray = NDArray[np.float64]
 UInt8Array = NDArray[np.uint8]
 
-__all__ = ["TextureMap", "floor_points", "frame_depth", "texture_from_frames", "write_texture_png"]
+__all__ = [
+    "TextureMap",
+    "floor_points",
+    "frame_depth",
+    "texture_for_log",
+    "texture_from_frames",
+    "write_texture_png",
+]
 
 CHUNK = 64
 UNKNOWN_COLOUR = (255, 255, 255)
@@ -195,3 +205,33 @@ def write_texture_png(path: str | os.PathLike[str], tex: TextureMap) -> None:
     img = tex.image() if tex.spec.width > 0 else np.full((1, 1, 3), 255, dtype=np.uint8)
     with atomic_path(path) as tmp:
         Image.fromarray(img, mode="RGB").save(tmp, format="PNG")
+
+
+def texture_for_log(
+    log: Log, trajectory: Trajectory, camera: CameraConfig, cfg: TextureConfig
+) -> tuple[TextureMap, dict[str, Any]]:
+    """Texture map of a log's camera frames seen from an estimated trajectory.
+
+    Each camera frame's robot pose is the trajectory interpolated at its stamp (SE(2) geodesic,
+    :func:`slam2d.io.sync.interpolate_poses`); frames farther than ``cfg.max_sync_s`` from the
+    nearest trajectory stamp (:func:`slam2d.io.sync.nearest_indices`) are skipped. Intrinsics
+    come from the log where it has them, else from ``camera``. Returns the map and statistics.
+    Raises :class:`InputError` if the log has no camera frames.
+    """
+    if not log.camera_frames:
+        raise InputError(log.path, "no camera frames in the log: --texture needs RGB-D or stereo images")
+    model = CameraModel.from_config(camera, log.camera)
+    stamps = np.array([f.stamp for f in log.camera_frames])
+    near = sync.nearest_indices(trajectory.stamps, stamps)
+    ok = np.abs(trajectory.stamps[near] - stamps) <= cfg.max_sync_s
+    track = OdometryTrack(trajectory.stamps, trajectory.poses)
+    poses = sync.interpolate_poses(track, stamps[ok])[0]
+    frames = [f for f, k in zip(log.camera_frames, ok, strict=True) if k]
+    tex = texture_from_frames(frames, poses, model, cfg)
+    stats = {
+        "camera_frames": len(log.camera_frames),
+        "frames_used": len(frames),
+        "coloured_cells": int(tex.coloured().sum()),
+        "resolution_m": cfg.resolution,
+    }
+    return tex, stats

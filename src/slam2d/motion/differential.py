@@ -39,8 +39,10 @@ __all__ = [
     "differential_odometry",
     "fog_heading",
     "gyro_heading",
+    "replace_heading",
     "standstill_bias",
     "standstill_spans",
+    "still_spans",
 ]
 
 STILL_MIN_S = 0.5
@@ -90,10 +92,17 @@ def standstill_spans(
     stamps: ArrayLike, left_ticks: ArrayLike, right_ticks: ArrayLike, min_s: float = STILL_MIN_S
 ) -> list[tuple[float, float]]:
     """Time spans ``(t_start, t_end)`` (s) of at least ``min_s`` s in which no wheel tick changed."""
+    moving = (np.diff(np.asarray(left_ticks)) != 0) | (np.diff(np.asarray(right_ticks)) != 0)
+    return still_spans(stamps, moving, min_s)
+
+
+def still_spans(stamps: ArrayLike, moving: ArrayLike, min_s: float = STILL_MIN_S) -> list[tuple[float, float]]:
+    """Spans ``(t_start, t_end)`` (s) of at least ``min_s`` s over which ``moving`` ``(K-1,)`` (one flag
+    per interval between consecutive ``stamps`` ``(K,)``) stays False."""
     t = np.asarray(stamps, dtype=np.float64).reshape(-1)
+    moving = np.asarray(moving, dtype=bool).reshape(-1)
     if t.shape[0] < 2:
         return []
-    moving = (np.diff(np.asarray(left_ticks)) != 0) | (np.diff(np.asarray(right_ticks)) != 0)
     # sample i..i+1 is still when not moving[i]; group runs of still intervals
     still = np.concatenate([[False], ~moving, [False]])
     edges = np.flatnonzero(np.diff(still.astype(np.int8)))
@@ -150,6 +159,27 @@ def fog_heading(fog_t: ArrayLike, dyaw: ArrayLike, stamps: ArrayLike) -> FloatAr
     d = np.asarray(dyaw, dtype=np.float64).reshape(-1).copy()
     d[0] = 0.0
     return np.asarray(np.interp(np.asarray(stamps, dtype=np.float64), t, np.cumsum(d)), dtype=np.float64)
+
+
+def replace_heading(track: OdometryTrack, heading: ArrayLike) -> OdometryTrack:
+    """Odometry with its turns replaced by a gyro heading ``(K,)`` (rad, unwrapped) at the track's stamps.
+
+    Each step keeps the odometry's translation in the robot frame of the step's start and turns by
+    the gyro's heading change, so the path bends as the gyro says (the usual wheel + gyro fusion
+    when only poses, not ticks, are logged). Starts at the track's first pose.
+    """
+    p = track.poses
+    h = np.asarray(heading, dtype=np.float64).reshape(-1)
+    if p.shape[0] < 2:
+        return track
+    inc = geometry.between(p[:-1], p[1:])
+    theta = p[0, 2] + (h - h[0])
+    c, s = np.cos(theta[:-1]), np.sin(theta[:-1])
+    dx = c * inc[:, 0] - s * inc[:, 1]
+    dy = s * inc[:, 0] + c * inc[:, 1]
+    x = p[0, 0] + np.concatenate([[0.0], np.cumsum(dx)])
+    y = p[0, 1] + np.concatenate([[0.0], np.cumsum(dy)])
+    return OdometryTrack(track.stamps, np.stack([x, y, geometry.wrap_angle(theta)], axis=1))
 
 
 def differential_odometry(
