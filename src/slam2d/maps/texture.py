@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Sequence
+from pathlib import Path
 from dataclasses import dataclass
 from typing import Any
 
@@ -199,12 +200,24 @@ def texture_from_frames(
 
 
 def write_texture_png(path: str | os.PathLike[str], tex: TextureMap) -> None:
-    """Atomically write the texture map as an RGB PNG (+y up, unseen cells white, one pixel per cell)."""
+    """Atomically write the texture map as an RGB PNG (+y up, unseen cells white, one pixel per cell)
+    and, next to it, a YAML file (same name, ``.yaml``) with ``resolution`` (m) and ``origin``
+    ``[x, y, 0]`` (m, the lower-left corner of the lower-left pixel), as a ROS map_server map has."""
+    import yaml
     from PIL import Image
+
+    from slam2d.io.atomic import atomic_write_text
 
     img = tex.image() if tex.spec.width > 0 else np.full((1, 1, 3), 255, dtype=np.uint8)
     with atomic_path(path) as tmp:
         Image.fromarray(img, mode="RGB").save(tmp, format="PNG")
+    p = Path(path)
+    meta = {
+        "image": p.name,
+        "resolution": float(tex.spec.resolution),
+        "origin": [float(tex.spec.origin_x), float(tex.spec.origin_y), 0.0],
+    }
+    atomic_write_text(p.with_suffix(".yaml"), yaml.safe_dump(meta, sort_keys=False))
 
 
 def texture_for_log(

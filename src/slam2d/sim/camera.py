@@ -89,8 +89,9 @@ def decode_floor_position(colours: ArrayLike, near_xy: ArrayLike) -> FloatArray:
     """World positions ``(N, 2)`` where the floor has the red/green of ``colours`` ``(N, 3)``.
 
     The pattern repeats every :data:`PATTERN_PERIOD` m and the triangle wave is two-valued, so
-    the candidate nearest to ``near_xy`` ``(N, 2)`` is returned (exact when the true position is
-    within a quarter period of it).
+    the candidate nearest to ``near_xy`` ``(N, 2)`` is returned: within half a colour level
+    (4 mm) of the true position when ``near_xy`` is close to it, and never farther than twice
+    the reference's own error (the mirror candidate near a crest of the wave).
     """
     c = np.asarray(colours, dtype=np.float64).reshape(-1, 3)
     ref = np.asarray(near_xy, dtype=np.float64).reshape(-1, 2)
