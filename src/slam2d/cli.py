@@ -170,7 +170,8 @@ def run(
     log: Annotated[
         Path,
         typer.Argument(
-            help="CARMEN log (.clf/.log/.gz), ROS bag (.bag/.db3/.mcap), rover .dat or tabular .npz/CSV folder"
+            help="CARMEN log (.clf/.log/.gz), ROS bag (.bag/.db3/.mcap), rover .dat, "
+            "tabular .npz or CSV folder"
         ),
     ],
     out_dir: Annotated[Path, typer.Option("--out", "-o", help="output folder")] = Path("out"),

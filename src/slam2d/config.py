@@ -362,9 +362,14 @@ class FusionSimConfig(_Model):
         0.002, ge=-0.1, le=0.1, description="relative error of the wheel radii written in the log"
     )
     radius_asymmetry: float = Field(
-        0.003, ge=-0.1, le=0.1, description="the true right wheel is this much (relative) larger than the left"
+        0.003,
+        ge=-0.1,
+        le=0.1,
+        description="the true right wheel is this much (relative) larger than the left",
     )
-    wheel_slip: float = Field(0.01, ge=0.0, description="relative std of each wheel's distance per encoder step")
+    wheel_slip: float = Field(
+        0.01, ge=0.0, description="relative std of each wheel's distance per encoder step"
+    )
     gyro_noise: float = Field(
         0.0015, ge=0.0, description="white gyro noise std per sample, rad/s (0.009 deg/s/sqrt(Hz) at 200 Hz)"
     )

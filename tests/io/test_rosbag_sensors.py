@@ -51,7 +51,9 @@ def _write(path: Path, rgb: np.ndarray, depth_mm: np.ndarray) -> Path:
                 position=T["geometry_msgs/msg/Point"](x=xy[k, 0], y=xy[k, 1], z=0.0),
                 orientation=_quat(float(odo_yaw[k]), ts),
             )
-            tw = T["geometry_msgs/msg/Twist"](linear=vec(x=0.0, y=0.0, z=0.0), angular=vec(x=0.0, y=0.0, z=0.0))
+            tw = T["geometry_msgs/msg/Twist"](
+                linear=vec(x=0.0, y=0.0, z=0.0), angular=vec(x=0.0, y=0.0, z=0.0)
+            )
             m = T["nav_msgs/msg/Odometry"](
                 header=_header(ts, ns, "odom", False),
                 child_frame_id="base_link",
@@ -92,21 +94,40 @@ def _write(path: Path, rgb: np.ndarray, depth_mm: np.ndarray) -> Path:
         for j, t in enumerate((1.0, 5.0)):
             ns = T0_NS + int(round(t * 1e9))
             img = T["sensor_msgs/msg/Image"](
-                header=_header(ts, ns, "camera", False), height=h, width=wd, encoding="bgr8",
-                is_bigendian=0, step=3 * wd, data=np.ascontiguousarray(rgb[j][..., ::-1]).reshape(-1),
+                header=_header(ts, ns, "camera", False),
+                height=h,
+                width=wd,
+                encoding="bgr8",
+                is_bigendian=0,
+                step=3 * wd,
+                data=np.ascontiguousarray(rgb[j][..., ::-1]).reshape(-1),
             )
             w.write(c_rgb, ns, ser(img, "sensor_msgs/msg/Image"))
             ns_d = ns + 10_000_000  # depth 10 ms later: paired by nearest stamp
             dimg = T["sensor_msgs/msg/Image"](
-                header=_header(ts, ns_d, "camera", False), height=h, width=wd, encoding="16UC1",
-                is_bigendian=0, step=2 * wd, data=depth_mm[None].astype("<u2").view(np.uint8).reshape(-1),
+                header=_header(ts, ns_d, "camera", False),
+                height=h,
+                width=wd,
+                encoding="16UC1",
+                is_bigendian=0,
+                step=2 * wd,
+                data=depth_mm[None].astype("<u2").view(np.uint8).reshape(-1),
             )
             w.write(c_dep, ns_d, ser(dimg, "sensor_msgs/msg/Image"))
         info = T["sensor_msgs/msg/CameraInfo"](
-            header=_header(ts, T0_NS, "camera", False), height=h, width=wd, distortion_model="plumb_bob",
-            d=np.zeros(5), k=np.array([60.0, 0, 19.5, 0, 61.0, 14.5, 0, 0, 1]), r=np.eye(3).reshape(-1),
-            p=np.zeros(12), binning_x=0, binning_y=0,
-            roi=T["sensor_msgs/msg/RegionOfInterest"](x_offset=0, y_offset=0, height=0, width=0, do_rectify=False),
+            header=_header(ts, T0_NS, "camera", False),
+            height=h,
+            width=wd,
+            distortion_model="plumb_bob",
+            d=np.zeros(5),
+            k=np.array([60.0, 0, 19.5, 0, 61.0, 14.5, 0, 0, 1]),
+            r=np.eye(3).reshape(-1),
+            p=np.zeros(12),
+            binning_x=0,
+            binning_y=0,
+            roi=T["sensor_msgs/msg/RegionOfInterest"](
+                x_offset=0, y_offset=0, height=0, width=0, do_rectify=False
+            ),
         )
         w.write(c_info, T0_NS, ser(info, "sensor_msgs/msg/CameraInfo"))
     return path

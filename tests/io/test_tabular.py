@@ -114,6 +114,7 @@ def test_csv_errors_name_file_and_line(ms: MultiSensorSim, tmp_path: Path) -> No
     (d / "encoders.csv").write_text("\n".join(["t,left"] + [",".join(r.split(",")[:2]) for r in enc[1:]]))
     with pytest.raises(InputError, match=r"encoders\.csv:line 1: missing column 'right'"):
         read_log(d)
+
     def field(row: int, col: int, value: str) -> list[str]:
         rows = list(enc)
         tok = rows[row].split(",")

@@ -39,7 +39,7 @@ def test_floor_pixels_lie_on_the_floor_with_their_colour(world_and_pose: tuple[o
     near = np.zeros(cells.shape[0], dtype=bool)
     for dx in (-1, 0, 1):
         for dy in (-1, 0, 1):
-            c = cells + [dx, dy]
+            c = cells + np.array([dx, dy])
             inside = world.spec.contains(c)  # type: ignore[attr-defined]
             near[inside] |= occ[c[inside, 1], c[inside, 0]]
     assert near.mean() > 0.99

@@ -26,7 +26,9 @@ _BAG_MAGIC = (b"#ROSBAG", b"\x89MCAP", b"SQLite format 3\x00")
 
 
 def detect_format(path: str | os.PathLike[str]) -> str:
-    """Return ``"rosbag"``, ``"carmen"``, ``"rover"`` or ``"tabular"`` for ``path``; else raise :class:`InputError`."""
+    """Return ``"rosbag"``, ``"carmen"``, ``"rover"`` or ``"tabular"`` for ``path``.
+
+    Raises :class:`InputError` for anything else."""
     p = Path(path)
     if not p.exists():
         raise InputError(p, "file not found")

@@ -31,7 +31,11 @@ IMAGE_TYPE = "sensor_msgs/msg/Image"
 INFO_TYPE = "sensor_msgs/msg/CameraInfo"
 SENSOR_TYPES = (IMU_TYPE, IMAGE_TYPE, INFO_TYPE)
 COLOUR_ENCODINGS = {"rgb8": (3, False), "bgr8": (3, True), "rgba8": (4, False), "bgra8": (4, True)}
-DEPTH_ENCODINGS = {"16UC1": (np.dtype("<u2"), 1e-3), "mono16": (np.dtype("<u2"), 1e-3), "32FC1": (np.dtype("<f4"), 1.0)}
+DEPTH_ENCODINGS: dict[str, tuple[np.dtype[Any], float]] = {
+    "16UC1": (np.dtype("<u2"), 1e-3),
+    "mono16": (np.dtype("<u2"), 1e-3),
+    "32FC1": (np.dtype("<f4"), 1.0),
+}
 PAIR_TOL_S = 0.05
 """A colour image and a depth image this close in time (s) form one RGB-D frame."""
 
@@ -77,7 +81,7 @@ def _image_array(m: Any) -> tuple[str, NDArray[Any]] | None:
         dt, scale = DEPTH_ENCODINGS[enc]
         if m.is_bigendian:
             dt = dt.newbyteorder(">")
-        rows = data.reshape(h, step)[:, : w * dt.itemsize]
+        rows = data.reshape(h, step)[:, : w * int(dt.itemsize)]
         depth = np.ascontiguousarray(rows).view(dt).reshape(h, w).astype(np.float32) * np.float32(scale)
         return "depth", depth
     return None
@@ -114,12 +118,12 @@ def read_bag_sensors(reader: Any, notes: list[str]) -> BagSensors:
     if colour and depth:
         colour.sort(key=lambda x: x[0])
         depth.sort(key=lambda x: x[0])
-        dt = np.array([d[0] for d in depth])
-        ct = np.array([c[0] for c in colour])
-        near = sync.nearest_indices(dt, ct)
-        for (t, rgb), k in zip(colour, near, strict=True):
-            if abs(dt[k] - t) <= PAIR_TOL_S and depth[k][1].shape == rgb.shape[:2]:
-                out.camera_frames.append(CameraFrame(t, rgb, depth=depth[k][1]))
+        d_t = np.array([d[0] for d in depth])
+        c_t = np.array([c[0] for c in colour])
+        near = sync.nearest_indices(d_t, c_t)
+        for (stamp, rgb), k in zip(colour, near, strict=True):
+            if abs(d_t[k] - stamp) <= PAIR_TOL_S and depth[k][1].shape == rgb.shape[:2]:
+                out.camera_frames.append(CameraFrame(stamp, rgb, depth=depth[k][1]))
         if len(out.camera_frames) < len(colour):
             notes.append(
                 f"{len(colour) - len(out.camera_frames)} colour images had no depth image "
@@ -142,6 +146,10 @@ def fuse_imu(track: OdometryTrack, sensors: BagSensors, notes: list[str]) -> Odo
     moving = np.any(np.diff(track.poses, axis=0) != 0.0, axis=1)
     bt, bv = standstill_bias(sensors.imu_t, sensors.imu_wz, still_spans(track.stamps, moving))
     heading = gyro_heading(sensors.imu_t, sensors.imu_wz, track.stamps, bt, bv)
-    bias = f"bias {np.mean(bv):+.5f} rad/s from {bt.shape[0]} standstills" if bt.shape[0] else "bias 0 (no standstill)"
+    bias = (
+        f"bias {np.mean(bv):+.5f} rad/s from {bt.shape[0]} standstills"
+        if bt.shape[0]
+        else "bias 0 (no standstill)"
+    )
     notes.append(f"odometry heading from the IMU gyro ({sensors.imu_t.shape[0]} samples, {bias})")
     return replace_heading(track, heading)

@@ -286,7 +286,9 @@ def _csv_table(p: Path, required: tuple[str, ...]) -> dict[str, FloatArray]:
             rows.append([float(x) for x in tok])
         except ValueError:
             bad = next(i for i, x in enumerate(tok) if not _is_float(x))
-            raise InputError(p, f"column {header[bad]}: not a number: {tok[bad].strip()!r}", line=lineno) from None
+            raise InputError(
+                p, f"column {header[bad]}: not a number: {tok[bad].strip()!r}", line=lineno
+            ) from None
     data = np.array(rows, dtype=np.float64).reshape(-1, len(header))
     return {h: data[:, i] for i, h in enumerate(header)}
 
@@ -314,7 +316,9 @@ def load_tabular(path: str | os.PathLike[str]) -> TabularLog:
         return _load_csv(p)
     f = _npz_fields(p)
     src = _Source(p, "row", 0)
-    _require(src, f, ("encoder_t", "encoder_left", "encoder_right", "lidar_t", "lidar_ranges", "lidar_angles"))
+    _require(
+        src, f, ("encoder_t", "encoder_left", "encoder_right", "lidar_t", "lidar_ranges", "lidar_angles")
+    )
     _require(src, f, ("wheel_ticks_per_rev", "wheel_radius_left", "wheel_radius_right", "wheel_base"))
     return _build(src, f, src, src)
 
@@ -360,7 +364,9 @@ def _load_csv(d: Path) -> TabularLog:
     return _build(msrc, f, sources, msrc)
 
 
-def _build(meta: _Source, f: dict[str, Any], tables: _Source | dict[str, _Source], cam: _Source) -> TabularLog:
+def _build(
+    meta: _Source, f: dict[str, Any], tables: _Source | dict[str, _Source], cam: _Source
+) -> TabularLog:
     def src(kind: str) -> _Source:
         return tables if isinstance(tables, _Source) else tables[kind]
 
@@ -404,7 +410,9 @@ def _build(meta: _Source, f: dict[str, Any], tables: _Source | dict[str, _Source
     )
     for kind, tkey, vkey in (("gyro", "gyro_t", "gyro_wz"), ("fog", "fog_t", "fog_dyaw")):
         if (tkey in f) != (vkey in f):
-            raise src(kind).error(vkey if tkey in f else tkey, f"missing (given {tkey if tkey in f else vkey})")
+            raise src(kind).error(
+                vkey if tkey in f else tkey, f"missing (given {tkey if tkey in f else vkey})"
+            )
         if tkey in f:
             s = src(kind)
             t = _times(s, tkey, f[tkey])
@@ -428,12 +436,16 @@ def _build(meta: _Source, f: dict[str, Any], tables: _Source | dict[str, _Source
                 scale = 1e-3 if (key == "camera_depth" and raw_img.dtype == np.uint16) else 1.0
                 img = raw_img.astype(np.float32) * np.float32(scale)
                 if img.shape != rgb.shape[:3]:
-                    raise cam.error(key, f"shape {img.shape} does not match the colour images {rgb.shape[:3]}")
+                    raise cam.error(
+                        key, f"shape {img.shape} does not match the colour images {rgb.shape[:3]}"
+                    )
                 setattr(out, key, img)
         if "camera_intrinsics" in f:
             k = np.asarray(f["camera_intrinsics"], dtype=np.float64).reshape(-1)
             if k.shape != (4,) or not np.all(np.isfinite(k)) or k[0] <= 0 or k[1] <= 0:
-                raise cam.error("camera_intrinsics", f"expected fx, fy, cx, cy (fx, fy > 0), got {k.tolist()}")
+                raise cam.error(
+                    "camera_intrinsics", f"expected fx, fy, cx, cy (fx, fy > 0), got {k.tolist()}"
+                )
             out.camera_intrinsics = k
         if "camera_baseline" in f:
             out.camera_baseline = _scalar(cam, "camera_baseline", f["camera_baseline"])
@@ -499,6 +511,4 @@ def read_tabular(path: str | os.PathLike[str]) -> Log:
             h, w = raw.camera_rgb.shape[1:3]
             fx, fy, cx, cy = (float(v) for v in raw.camera_intrinsics)
             intr = CameraIntrinsics(int(w), int(h), fx, fy, cx, cy, raw.camera_baseline)
-    return Log(
-        path=str(path), frames=frames, odometry=track, notes=notes, camera_frames=cams, camera=intr
-    )
+    return Log(path=str(path), frames=frames, odometry=track, notes=notes, camera_frames=cams, camera=intr)

@@ -15,8 +15,8 @@ from __future__ import annotations
 
 import os
 from collections.abc import Sequence
-from pathlib import Path
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -64,13 +64,20 @@ def floor_points(
     """
     img = np.asarray(rgb)
     if img.shape != (model.height, model.width, 3):
-        raise ValueError(f"colour image {img.shape} does not match the camera ({model.height}, {model.width}, 3)")
+        raise ValueError(
+            f"colour image {img.shape} does not match the camera ({model.height}, {model.width}, 3)"
+        )
     T = np.asarray(T_world_robot, dtype=np.float64)
     T4 = pose_to_matrix3d(T) if T.shape == (3,) else T
     pts, valid = model.points_world(depth, T4)
     z_opt = np.asarray(depth, dtype=np.float64).reshape(-1)
     with np.errstate(invalid="ignore"):
-        keep = valid & (z_opt >= cfg.min_depth) & (z_opt <= cfg.max_depth) & (np.abs(pts[:, 2]) < cfg.floor_height)
+        keep = (
+            valid
+            & (z_opt >= cfg.min_depth)
+            & (z_opt <= cfg.max_depth)
+            & (np.abs(pts[:, 2]) < cfg.floor_height)
+        )
     if depth_std is not None:
         # a depth error dz moves the point along its viewing ray by dz * |ray| (ray scaled to z = 1)
         origin = (T4 @ model.T_robot_optical)[:2, 3]

@@ -96,7 +96,9 @@ def standstill_spans(
     return still_spans(stamps, moving, min_s)
 
 
-def still_spans(stamps: ArrayLike, moving: ArrayLike, min_s: float = STILL_MIN_S) -> list[tuple[float, float]]:
+def still_spans(
+    stamps: ArrayLike, moving: ArrayLike, min_s: float = STILL_MIN_S
+) -> list[tuple[float, float]]:
     """Spans ``(t_start, t_end)`` (s) of at least ``min_s`` s over which ``moving`` ``(K-1,)`` (one flag
     per interval between consecutive ``stamps`` ``(K,)``) stays False."""
     t = np.asarray(stamps, dtype=np.float64).reshape(-1)

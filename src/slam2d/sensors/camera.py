@@ -179,7 +179,9 @@ class CameraModel:
         with np.errstate(divide="ignore", invalid="ignore"):
             return np.where(np.isfinite(z) & (z > 0.0), self.fx * self.baseline / z, np.nan)
 
-    def points_world(self, depth: ArrayLike, T_world_robot: FloatArray) -> tuple[FloatArray, NDArray[np.bool_]]:
+    def points_world(
+        self, depth: ArrayLike, T_world_robot: FloatArray
+    ) -> tuple[FloatArray, NDArray[np.bool_]]:
         """World points ``(height*width, 3)`` of a depth image seen from robot pose ``T_world_robot``.
 
         Optical frame -> camera body -> robot -> world (seed 001's chain). Returns the points and

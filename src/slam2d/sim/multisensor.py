@@ -10,9 +10,9 @@ the wheel arc lengths grow linearly within a step.
 Sensor models (``FusionSimConfig``): encoder ticks are ``floor`` of the wheel's rolled distance
 (with per-step multiplicative slip noise) over ``2 pi r / ticks_per_rev``; the true right wheel
 is ``radius_asymmetry`` larger than the left and the log states one radius for both, off by
-``radius_error`` (so wheel-only headings drift, as real ones do); the gyro measures the true yaw rate plus a turn-on
-bias, a bias random walk and white noise; every sensor's stamps carry Gaussian jitter. Every
-random draw comes from ``np.random.default_rng(sim.seed)`` in a fixed order.
+``radius_error`` (so wheel-only headings drift, as real ones do); the gyro measures the true
+yaw rate plus a turn-on bias, a bias random walk and white noise; every sensor's stamps carry
+Gaussian jitter. Every random draw comes from ``np.random.default_rng(sim.seed)`` in a fixed order.
 """
 
 from __future__ import annotations
