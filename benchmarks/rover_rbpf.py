@@ -6,8 +6,9 @@ For each estimator (and odometry alone): wall time, scans/s, path length, the fr
 scan end points on occupied cells of the map rendered from its trajectory with every scan
 (exact cell and within one cell), and the closest revisit (m) of two poses at least 150 scans
 apart (the log never comes back to where it was, so loop consistency cannot be measured on
-it). Wall times are on this machine, in the same run; the RBPF's ratio to PF SLAM's wall time is printed. With ``--out`` the RBPF map is
-written as ``rover_rbpf.png`` (map with trajectory, under 200 KB).
+it). Wall times are on this machine, in the same run; each is printed as a ratio to PF SLAM's
+mean. With ``--out`` the RBPF map is written as ``rover_rbpf.png`` (map with trajectory,
+under 200 KB).
 """
 
 from __future__ import annotations
