@@ -8,7 +8,7 @@ scan end points on occupied cells of the map rendered from its trajectory with e
 apart (the log never comes back to where it was, so loop consistency cannot be measured on
 it). Wall times are on this machine, in the same run; each is printed as a ratio to PF SLAM's
 mean. With ``--out`` the RBPF map is written as ``rover_rbpf.png`` (map with trajectory,
-under 200 KB).
+under 200 KB) and every scan rendered at the RBPF trajectory as ``rover_rbpf_all_scans.png``.
 """
 
 from __future__ import annotations
@@ -54,11 +54,16 @@ def main() -> None:
 
                 args.out.mkdir(parents=True, exist_ok=True)
                 grid = outcome.result.grid
+                poses = outcome.result.trajectory.poses
                 write_png(
-                    args.out / "rover_rbpf.png",
-                    grid.probability_with_unknown(),
-                    grid.spec,
-                    outcome.result.trajectory.poses[:, :2],
+                    args.out / "rover_rbpf.png", grid.probability_with_unknown(), grid.spec, poses[:, :2]
+                )
+                full = render_map(frames, poses, base.grid, base.laser)
+                write_png(
+                    args.out / "rover_rbpf_all_scans.png",
+                    full.probability_with_unknown(),
+                    full.spec,
+                    poses[:, :2],
                 )
     for name, (poses, wall) in results.items():
         grid = render_map(frames, poses, base.grid, base.laser)
