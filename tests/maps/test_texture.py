@@ -71,6 +71,27 @@ def test_colours_land_within_one_cell(sim: SimResult, stereo: bool, noisy: bool)
     assert wall_cells < 0.05
 
 
+def test_other_camera_mount(sim: SimResult) -> None:
+    """An off-centre, yawed, steeper camera higher up: the extrinsics chain still lands the colours."""
+    cam = CameraConfig(
+        width=W, height=H, fx=131.25, fy=131.25, x=0.3, y=0.12, z=0.9, pitch_deg=35.0, yaw_deg=30.0
+    )
+    model = CameraModel.from_config(cam)
+    rng = np.random.default_rng(3)
+    poses = sim.truth.poses[::STEP]
+    frames = [
+        CameraFrame(0.0, fr.rgb, depth=fr.depth)
+        for fr in (
+            render_frame(sim.world, model, p, rng, depth_noise_k=1.6e-3, colour_noise=3.0) for p in poses
+        )
+    ]
+    tex = texture_from_frames(frames, poses, model, CFG)
+    assert tex.coloured().sum() > 5000
+    assert _within_one_cell(tex) >= 0.95
+    # the same frames read with the default mount land elsewhere
+    assert _within_one_cell(texture_from_frames(frames, poses, MODEL, CFG)) < 0.5
+
+
 def test_wrong_poses_fail_the_bar(sim: SimResult) -> None:
     """The measure detects a broken chain: a 3 degree yaw error on every pose fails the 95 % bar."""
     frames = _frames(sim, stereo=False, noisy=False)

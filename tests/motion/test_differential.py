@@ -94,3 +94,16 @@ def test_wheel_geometry_and_headings() -> None:
     assert np.allclose(fh, rate * t, atol=1e-9)
     spans = standstill_spans(np.arange(10.0), [0, 0, 0, 0, 1, 2, 2, 2, 2, 2], [0] * 10, min_s=2.0)
     assert spans == [(0.0, 3.0), (5.0, 9.0)]
+
+
+def test_multisensor_simulation_is_deterministic() -> None:
+    cfg = build_config(
+        overrides=["sim.steps=100", "fusion_sim.camera_hz=1", "camera.width=40", "camera.height=30"]
+    )
+    a, b = simulate_multisensor(cfg), simulate_multisensor(cfg)
+    for key in ("encoder_t", "encoder_left", "gyro_wz", "lidar_ranges", "camera_rgb", "camera_depth"):
+        np.testing.assert_array_equal(getattr(a.log, key), getattr(b.log, key))
+    c = simulate_multisensor(
+        build_config(overrides=["sim.steps=100", "sim.seed=1", "fusion_sim.camera_hz=0"])
+    )
+    assert not np.array_equal(a.log.gyro_wz, c.log.gyro_wz)

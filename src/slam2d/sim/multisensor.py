@@ -62,9 +62,11 @@ class MultiSensorSim:
 
 
 def _stamps(rng: np.random.Generator, t0: float, t1: float, hz: float, jitter: float) -> FloatArray:
-    """Sample times at ``hz`` over ``[t0, t1]`` with Gaussian jitter (clipped to 0.3 periods)."""
+    """Sample times at ``hz`` over ``[t0, t1]`` with Gaussian jitter (clipped to 0.3 periods); the
+    first sample is exactly at ``t0``, so every sensor starts with the encoders."""
     base = t0 + np.arange(int(np.floor((t1 - t0) * hz)) + 1) / hz
     j = np.clip(jitter * rng.standard_normal(base.shape[0]), -0.3 / hz, 0.3 / hz)
+    j[0] = 0.0
     return np.asarray(np.clip(base + j, t0, t1), dtype=np.float64)
 
 
