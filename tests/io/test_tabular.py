@@ -138,3 +138,23 @@ def test_csv_errors_name_file_and_line(ms: MultiSensorSim, tmp_path: Path) -> No
     (d / "meta.yaml").write_text("wheel_base: 0.4\n")
     with pytest.raises(InputError, match=r"meta\.yaml: wheel_ticks_per_rev: missing"):
         read_log(d)
+
+
+def test_fog_increments_instead_of_gyro(ms: MultiSensorSim, tmp_path: Path) -> None:
+    """Seed 002's FOG (yaw increments per sample) gives the same odometry as the gyro it came from."""
+    from slam2d.io.tabular import _arrays
+
+    raw = ms.log
+    assert raw.gyro_t is not None and raw.gyro_wz is not None
+    # de-biased rate integrated per sample (trapezoid): what a FOG reports
+    wz = raw.gyro_wz - 0.01
+    dyaw = np.concatenate([[0.0], 0.5 * (wz[1:] + wz[:-1]) * np.diff(raw.gyro_t)])
+    arrays = _arrays(raw)
+    arrays.pop("gyro_t")
+    arrays.pop("gyro_wz")
+    np.savez(tmp_path / "fog.npz", **arrays, fog_t=raw.gyro_t, fog_dyaw=dyaw)
+    fog = read_log(tmp_path / "fog.npz")
+    assert not any("gyro" in n for n in fog.notes)
+    odo = np.array([f.odom for f in fog.frames])
+    est = geometry.compose(ms.truth.poses[0], odo)
+    assert np.max(np.hypot(*(est[:, :2] - ms.truth.poses[:, :2]).T)) < 0.03
