@@ -324,6 +324,11 @@ class TextureConfig(_Model):
         1.6e-3, ge=0.0, description="RGB-D depth noise: std k * z**2 (m), Kinect-class sensors 1.6e-3 / m"
     )
     disparity_std: float = Field(0.25, ge=0.0, description="stereo disparity noise std, pixels")
+    matched_disparity_std: float = Field(
+        0.5,
+        ge=0.0,
+        description="std (px) of the disparities slam2d's block matcher computes from stereo pairs",
+    )
     max_position_std_cells: float = Field(
         1.0,
         gt=0.0,
@@ -352,7 +357,10 @@ class FusionSimConfig(_Model):
     encoder_hz: float = Field(50.0, gt=0.0, description="wheel encoder rate")
     gyro_hz: float = Field(200.0, gt=0.0, description="gyro rate")
     camera_hz: float = Field(0.5, ge=0.0, description="camera frame rate (0: no camera)")
-    camera: Literal["rgbd", "stereo"] = Field("rgbd", description="what the camera measures")
+    camera: Literal["rgbd", "stereo", "stereo_pair"] = Field(
+        "rgbd",
+        description="what the camera records: RGB-D, stereo disparity, or left + right images",
+    )
     stamp_jitter: float = Field(0.001, ge=0.0, description="std (s) of the time-stamp jitter")
     still_s: float = Field(2.0, ge=0.0, description="the robot stands still this long (s) at the start")
     ticks_per_rev: int = Field(4096, ge=1, description="encoder ticks per wheel revolution")

@@ -125,12 +125,15 @@ class CameraFrame:
         rgb: ``(H, W, 3)`` uint8 colour image (RGB-D: registered to the depth; stereo: the left image).
         depth: optional ``(H, W)`` optical depth in metres (0 or NaN: no measurement).
         disparity: optional ``(H, W)`` stereo disparity ``u_L - u_R`` in pixels (0 or NaN: none).
+        rgb_right: optional ``(H, W, 3)`` uint8 right image of a rectified stereo pair (the
+            disparity is then computed by block matching where ``disparity`` is absent).
     """
 
     stamp: float
     rgb: NDArray[np.uint8]
     depth: NDArray[np.floating] | None = None
     disparity: NDArray[np.floating] | None = None
+    rgb_right: NDArray[np.uint8] | None = None
 
 
 @dataclass

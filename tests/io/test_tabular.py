@@ -158,3 +158,14 @@ def test_fog_increments_instead_of_gyro(ms: MultiSensorSim, tmp_path: Path) -> N
     odo = np.array([f.odom for f in fog.frames])
     est = geometry.compose(ms.truth.poses[0], odo)
     assert np.max(np.hypot(*(est[:, :2] - ms.truth.poses[:, :2]).T)) < 0.03
+
+
+def test_stereo_pairs_round_trip(tmp_path: Path) -> None:
+    cfg = build_config(overrides=[*OVERRIDES, "fusion_sim.camera=stereo_pair", "sim.steps=40"])
+    raw = simulate_multisensor(cfg).log
+    assert raw.camera_rgb_right is not None and raw.camera_disparity is None and raw.camera_depth is None
+    log = read_log(write_tabular(tmp_path / "pairs.npz", raw))
+    f = log.camera_frames[1]
+    assert f.disparity is None and f.depth is None and f.rgb_right is not None
+    np.testing.assert_array_equal(f.rgb_right, raw.camera_rgb_right[1])
+    assert log.camera is not None and log.camera.baseline == cfg.camera.baseline

@@ -138,3 +138,21 @@ def test_texture_grows_and_writes_png(sim: SimResult, tmp_path: object) -> None:
     img = np.asarray(Image.open(path))
     assert img.shape == (*tex.spec.shape, 3)
     assert tuple(img[tex.spec.height - 1 - c[1, 1], c[1, 0]]) == (200, 100, 0)
+
+
+def test_stereo_from_image_pairs(sim: SimResult) -> None:
+    """Seed 002's full stereo path: left + right images, block matching, depth from disparity."""
+    rng = np.random.default_rng(11)
+    right = MODEL.right_camera()
+    poses = sim.truth.poses[::STEP]
+    frames = []
+    for p in poses:
+        left = render_frame(sim.world, MODEL, p, rng, colour_noise=3.0)
+        r = render_frame(sim.world, right, p, rng, colour_noise=3.0)
+        frames.append(CameraFrame(0.0, left.rgb, rgb_right=r.rgb))
+    tex = texture_from_frames(frames, poses, MODEL, CFG)
+    n = int(tex.coloured().sum())
+    frac = _within_one_cell(tex)
+    print(f"stereo pairs: {n} coloured cells, {100 * frac:.2f} % within one cell")
+    assert n > 1000  # 160-px images: the noise gate keeps matched pixels within 1.8 m
+    assert frac >= 0.95

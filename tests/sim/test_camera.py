@@ -96,3 +96,23 @@ def test_floor_code_decodes_and_noise_is_seeded(world_and_pose: tuple[object, np
     rel = (a.depth[ok] - c.depth[ok]) / c.depth[ok] ** 2
     assert 1.2e-3 < np.std(rel) < 2.0e-3  # std k z^2 with k = 1.6e-3
     assert np.all(np.mod(a.disparity[np.isfinite(a.disparity)] * 16.0, 1.0) == 0.0)  # 1/16 px steps
+
+
+def test_block_matching_recovers_disparity(world_and_pose: tuple[object, np.ndarray]) -> None:
+    from slam2d.sensors.stereo import block_matching
+
+    world, pose = world_and_pose
+    rng = np.random.default_rng(2)
+    left = render_frame(world, MODEL, pose, rng, colour_noise=3.0)  # type: ignore[arg-type]
+    right = render_frame(world, MODEL.right_camera(), pose, rng, colour_noise=3.0)  # type: ignore[arg-type]
+    d = block_matching(left.rgb, right.rgb, int(np.ceil(MODEL.fx * MODEL.baseline / 0.3)))
+    ok = np.isfinite(d) & np.isfinite(left.disparity)
+    err = np.abs(d[ok] - left.disparity[ok])
+    print(f"matched {ok.mean():.2f} of the pixels, median error {np.median(err):.3f} px")
+    assert ok.mean() > 0.25
+    assert np.median(err) < 0.3
+    assert np.mean(err > 1.0) < 0.03
+    # nonsense input (the right image of another place) matches almost nothing consistently
+    other = render_frame(world, MODEL, pose + np.array([0.0, 0.0, 1.5]))  # type: ignore[arg-type]
+    junk = block_matching(left.rgb, other.rgb, 40)
+    assert np.isfinite(junk).mean() < 0.5 * ok.mean()

@@ -26,6 +26,8 @@ npz key / CSV               shape        meaning
 ``camera_depth``            (C, H, W)    optional RGB-D depth: float (optical z, m) or uint16
                                          (mm, as Kinect/ROS ``16UC1``); 0/NaN: none
 ``camera_disparity``        (C, H, W)    optional stereo disparity ``u_L - u_R``, px (0/NaN: none)
+``camera_rgb_right``        (C, H, W, 3) optional right images of a rectified stereo pair (uint8);
+                                         matched by :mod:`slam2d.sensors.stereo` when no disparity
 ``camera_intrinsics``       (4,)         optional ``fx, fy, cx, cy`` px (else the configuration's)
 ``camera_baseline``         ()           optional stereo baseline, m
 =========================== ============ ===========================================================
@@ -99,6 +101,7 @@ class TabularLog:
     camera_rgb: NDArray[np.uint8] | None = None
     camera_depth: NDArray[np.float32] | None = None
     camera_disparity: NDArray[np.float32] | None = None
+    camera_rgb_right: NDArray[np.uint8] | None = None
     camera_intrinsics: FloatArray | None = None
     camera_baseline: float | None = None
     notes: list[str] = field(default_factory=list)
@@ -135,6 +138,7 @@ def _arrays(log: TabularLog) -> dict[str, Any]:
         "camera_rgb": log.camera_rgb,
         "camera_depth": log.camera_depth,
         "camera_disparity": log.camera_disparity,
+        "camera_rgb_right": log.camera_rgb_right,
         "camera_intrinsics": log.camera_intrinsics,
         "camera_baseline": log.camera_baseline,
     }
@@ -440,6 +444,13 @@ def _build(
                         key, f"shape {img.shape} does not match the colour images {rgb.shape[:3]}"
                     )
                 setattr(out, key, img)
+        if "camera_rgb_right" in f:
+            right = np.asarray(f["camera_rgb_right"])
+            if right.shape != rgb.shape or right.dtype != np.uint8:
+                raise cam.error(
+                    "camera_rgb_right", f"expected {rgb.shape} uint8 images, got {right.shape} {right.dtype}"
+                )
+            out.camera_rgb_right = right
         if "camera_intrinsics" in f:
             k = np.asarray(f["camera_intrinsics"], dtype=np.float64).reshape(-1)
             if k.shape != (4,) or not np.all(np.isfinite(k)) or k[0] <= 0 or k[1] <= 0:
@@ -505,6 +516,7 @@ def read_tabular(path: str | os.PathLike[str]) -> Log:
                     raw.camera_rgb[i],
                     None if raw.camera_depth is None else raw.camera_depth[i],
                     None if raw.camera_disparity is None else raw.camera_disparity[i],
+                    None if raw.camera_rgb_right is None else raw.camera_rgb_right[i],
                 )
             )
         if raw.camera_intrinsics is not None:

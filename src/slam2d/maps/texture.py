@@ -180,14 +180,26 @@ def frame_depth(
     """Depth image (m) of a camera frame and its noise std (m), or None when it has neither.
 
     RGB-D: the depth, std ``cfg.depth_noise_k * z**2``. Stereo: ``z = f s_u b / d``, std
-    ``z**2 * cfg.disparity_std / (f s_u b)`` (first-order propagation of the disparity noise).
+    ``z**2 * cfg.disparity_std / (f s_u b)`` (first-order propagation of the disparity noise); a
+    frame with a right image but no disparity is matched first
+    (:func:`slam2d.sensors.stereo.block_matching`, disparities up to ``f s_u b / min_depth``,
+    std ``cfg.matched_disparity_std``).
     """
     if cfg.source in ("auto", "depth") and frame.depth is not None:
         z = np.asarray(frame.depth, dtype=np.float64)
         return z, cfg.depth_noise_k * z**2
-    if cfg.source in ("auto", "disparity") and frame.disparity is not None:
-        z = model.depth_from_disparity(frame.disparity)
-        return z, z**2 * cfg.disparity_std / (model.fx * model.baseline)
+    if cfg.source in ("auto", "disparity") and (frame.disparity is not None or frame.rgb_right is not None):
+        if frame.disparity is not None:
+            disparity = np.asarray(frame.disparity, dtype=np.float64)
+            sd = cfg.disparity_std
+        else:
+            from slam2d.sensors.stereo import block_matching
+
+            dmax = int(np.ceil(model.fx * model.baseline / max(cfg.min_depth, 1e-3)))
+            disparity = block_matching(frame.rgb, frame.rgb_right, dmax)  # type: ignore[arg-type]
+            sd = cfg.matched_disparity_std
+        z = model.depth_from_disparity(disparity)
+        return z, z**2 * sd / (model.fx * model.baseline)
     return None
 
 

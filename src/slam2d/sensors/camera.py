@@ -120,6 +120,22 @@ class CameraModel:
         cy = (cfg.height - 1) / 2.0 if cfg.cy is None else cfg.cy
         return cls(cfg.width, cfg.height, cfg.fx, cfg.fy, float(cx), float(cy), cfg.baseline, T)
 
+    def right_camera(self) -> CameraModel:
+        """The right camera of the rectified stereo pair: the same intrinsics, ``baseline`` m to the
+        right (camera body -y), so a point's disparity is ``u_L - u_R = f s_u b / z``."""
+        shift = np.eye(4)
+        shift[1, 3] = -self.baseline
+        return CameraModel(
+            self.width,
+            self.height,
+            self.fx,
+            self.fy,
+            self.cx,
+            self.cy,
+            self.baseline,
+            self.T_robot_camera @ shift,
+        )
+
     @property
     def T_robot_optical(self) -> FloatArray:
         """``(4, 4)`` pose of the optical frame in the robot base frame."""

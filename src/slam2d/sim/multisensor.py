@@ -131,7 +131,8 @@ def simulate_multisensor(cfg: SlamConfig | None = None) -> MultiSensorSim:
         model = CameraModel.from_config(cfg.camera)
         cam_t = _stamps(rng, T0, t_end, fc.camera_hz, fc.stamp_jitter)
         cam_poses = interpolate_poses(track, cam_t)[0]
-        rgb, meas = [], []
+        rgb, meas, rights = [], [], []
+        right_model = model.right_camera()
         for pose in cam_poses:
             fr = render_frame(
                 world,
@@ -144,13 +145,18 @@ def simulate_multisensor(cfg: SlamConfig | None = None) -> MultiSensorSim:
             )
             rgb.append(fr.rgb)
             meas.append(fr.depth if fc.camera == "rgbd" else fr.disparity)
+            if fc.camera == "stereo_pair":
+                rights.append(render_frame(world, right_model, pose, rng, colour_noise=fc.colour_noise).rgb)
         log.camera_t = cam_t
         log.camera_rgb = np.stack(rgb)
         stack: NDArray[np.float32] = np.stack(meas).astype(np.float32)
         if fc.camera == "rgbd":
             log.camera_depth = stack
-        else:
+        elif fc.camera == "stereo":
             log.camera_disparity = stack
+        else:
+            log.camera_rgb_right = np.stack(rights)
+        if fc.camera != "rgbd":
             log.camera_baseline = model.baseline
         log.camera_intrinsics = np.array([model.fx, model.fy, model.cx, model.cy])
     return MultiSensorSim(log, world, Trajectory(lidar_t, truth_l), track)
