@@ -2,13 +2,14 @@
 
 Run by hand:  python benchmarks/fusion_sim.py [--steps 600] [--seeds 0 1 2] [--out docs/figures]
 
-For each seed and camera kind (``rgbd``, ``stereo``): a simulated tabular log (defaults of
-``fusion_sim`` and ``camera``: 640x480 at 0.5 Hz, 50 Hz encoders, 200 Hz gyro, 10 Hz lidar);
+For each seed and camera kind (``rgbd``, ``stereo`` disparity, ``stereo_pair`` images): a
+simulated tabular log (defaults of ``fusion_sim`` and ``camera``: 640x480 at 0.5 Hz, 50 Hz
+encoders, 200 Hz gyro, 10 Hz lidar);
 the encoder + gyro odometry's largest position error as a percentage of the path length (and the
 wheels alone); the texture map built from the truth poses and from PF SLAM's trajectory, with
 the fraction of coloured cells whose colour truly lies within one cell, and the texture time
 of the run as a ratio to the time of the whole simulation (same run). With ``--out``
-the seed-0 texture maps are written as ``texture_rgbd.png`` and ``texture_stereo.png``.
+the texture maps of the first seed are written as ``texture_<kind>.png``.
 """
 
 from __future__ import annotations
@@ -48,7 +49,7 @@ def main() -> None:
     print(f"{'seed':>4} {'camera':>6} {'path m':>7} {'odo %':>6} {'wheels %':>8} {'frames':>6} "
           f"{'cells':>6} {'truth':>6} {'slam':>6} {'tex/sim':>10}")  # fmt: skip
     for seed in args.seeds:
-        for kind in ("rgbd", "stereo"):
+        for kind in ("rgbd", "stereo", "stereo_pair"):
             cfg = build_config(
                 overrides=[f"sim.seed={seed}", f"sim.steps={args.steps}", f"fusion_sim.camera={kind}"]
             )
