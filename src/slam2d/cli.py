@@ -145,7 +145,8 @@ def simulate(
         ),
     ] = "carmen",
 ) -> None:
-    """Simulate a world (sim.world), write log.clf (CARMEN), truth.tum, world.npz and world.png."""
+    """Simulate a world (sim.world), write log.clf (CARMEN), truth.tum, world.npz and world.png
+    (--format tabular: log.npz with encoders, gyro, lidar and camera frames instead of log.clf)."""
     from slam2d.sim.simulate import simulate as run_sim
     from slam2d.sim.simulate import write_simulation
 
