@@ -1,6 +1,7 @@
 """Multi-sensor simulation figures: encoder + gyro odometry and RGB-D / stereo texture maps.
 
-Run by hand:  python benchmarks/fusion_sim.py [--steps 600] [--seeds 0 1 2] [--out docs/figures]
+Run by hand:  python benchmarks/fusion_sim.py [--steps 600] [--seeds 0 1 2] [--kinds rgbd stereo]
+[--out docs/figures]  (``stereo_pair`` block-matches 640x480 pairs: about 9 minutes per seed here)
 
 For each seed and camera kind (``rgbd``, ``stereo`` disparity, ``stereo_pair`` images): a
 simulated tabular log (defaults of ``fusion_sim`` and ``camera``: 640x480 at 0.5 Hz, 50 Hz
@@ -45,11 +46,12 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=600)
     ap.add_argument("--seeds", type=int, nargs="+", default=[0])
     ap.add_argument("--out", type=Path, default=None)
+    ap.add_argument("--kinds", nargs="+", default=["rgbd", "stereo", "stereo_pair"])
     args = ap.parse_args()
-    print(f"{'seed':>4} {'camera':>6} {'path m':>7} {'odo %':>6} {'wheels %':>8} {'frames':>6} "
+    print(f"{'seed':>4} {'camera':>11} {'path m':>7} {'odo %':>6} {'wheels %':>8} {'frames':>6} "
           f"{'cells':>6} {'truth':>6} {'slam':>6} {'tex/sim':>10}")  # fmt: skip
     for seed in args.seeds:
-        for kind in ("rgbd", "stereo", "stereo_pair"):
+        for kind in args.kinds:
             cfg = build_config(
                 overrides=[f"sim.seed={seed}", f"sim.steps={args.steps}", f"fusion_sim.camera={kind}"]
             )
@@ -83,9 +85,9 @@ def main() -> None:
             ratio = tex_s / sim_s
             ok_truth = within_one_cell(tex_truth, T_world_map)
             ok_slam = within_one_cell(tex_slam, T_world_map)
-            print(f"{seed:4d} {kind:>6} {length:7.1f} {100 * worst(track.poses) / length:6.2f} "
+            print(f"{seed:4d} {kind:>11} {length:7.1f} {100 * worst(track.poses) / length:6.2f} "
                   f"{100 * worst(wheels.poses) / length:8.2f} {n_frames:6d} {stats['coloured_cells']:6d} "
-                  f"{ok_truth:6.3f} {ok_slam:6.3f} {ratio:10.3f}")  # fmt: skip
+                  f"{ok_truth:6.3f} {ok_slam:6.3f} {ratio:10.3f}", flush=True)  # fmt: skip
             if args.out is not None and seed == args.seeds[0]:
                 args.out.mkdir(parents=True, exist_ok=True)
                 write_texture_png(args.out / f"texture_{kind}.png", tex_slam)
