@@ -7,11 +7,15 @@ Frames: the odometry frame ``odom`` (where wheel odometry integrates), the robot
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
 
 from slam2d import geometry
+
+if TYPE_CHECKING:
+    from slam2d.sensors.camera import CameraIntrinsics
 
 FloatArray = NDArray[np.float64]
 
@@ -112,6 +116,26 @@ class Trajectory:
         return self.poses[pick]
 
 
+@dataclass(frozen=True, eq=False)
+class CameraFrame:
+    """One camera frame of a multi-sensor log.
+
+    Attributes:
+        stamp: capture time in seconds.
+        rgb: ``(H, W, 3)`` uint8 colour image (RGB-D: registered to the depth; stereo: the left image).
+        depth: optional ``(H, W)`` optical depth in metres (0 or NaN: no measurement).
+        disparity: optional ``(H, W)`` stereo disparity ``u_L - u_R`` in pixels (0 or NaN: none).
+        rgb_right: optional ``(H, W, 3)`` uint8 right image of a rectified stereo pair (the
+            disparity is then computed by block matching where ``disparity`` is absent).
+    """
+
+    stamp: float
+    rgb: NDArray[np.uint8]
+    depth: NDArray[np.floating] | None = None
+    disparity: NDArray[np.floating] | None = None
+    rgb_right: NDArray[np.uint8] | None = None
+
+
 @dataclass
 class Log:
     """A whole sensor log as read from a file: frames in time order plus reader statistics.
@@ -125,6 +149,9 @@ class Log:
     odometry: OdometryTrack | None = None
     unknown: dict[str, int] = field(default_factory=dict)
     notes: list[str] = field(default_factory=list)
+    camera_frames: list[CameraFrame] = field(default_factory=list)
+    camera: CameraIntrinsics | None = None
+    """Camera intrinsics the log carries (``None``: the configured ones are used)."""
 
     def __len__(self) -> int:
         return len(self.frames)
