@@ -55,7 +55,7 @@ def test_datasheet_values_of_the_real_sensors() -> None:
     assert (ir.min_range, ir.max_range) == (0.1, 0.8)
     ring = sensor_spec("ir_ring5")
     assert np.degrees(ring.beam_angles) == pytest.approx([-90.0, -45.0, 0.0, 45.0, 90.0])
-    assert sensor_spec("range_only").beam_width == pytest.approx(2 * math.pi)
+    assert sensor_spec("range_only").opening == pytest.approx(2 * math.pi)
     bo = sensor_spec("bearing_only")
     assert bo.range_noise >= bo.max_range  # no range information
 

@@ -6,7 +6,9 @@ The seed models every mapping sensor by a few numbers (slide "Model"):
   plus uniform angular noise ``U[-sigma_beta, sigma_beta]``;
 - ``rate_hz`` (F): firings (scans) per second;
 - ``angle_noise`` (sigma_beta, rad): half-width of that uniform bearing noise;
-- ``beam_width`` (Delta_beta, rad): full opening angle of one beam's cone;
+- ``beam_width`` (Delta_beta, rad): the *half*-angle of one beam's cone: a beam covers bearings
+  ``axis +- Delta_beta`` (the seed's formulas count ``2 Delta_beta tau`` cells at distance ``tau``
+  and ``Delta_beta tau^2`` cells within it: the areas of a sector of half-angle ``Delta_beta``);
 - ``max_range`` (r+, m) and ``range_noise`` (sigma_r, m): the reported range lies within
   ``sigma_r`` of the distance to the detected cell (the seed's beam regions are ``+- sigma_r``
   wide, so ``sigma_r`` is a bound on the range error; the simulator draws ``U[-sigma_r, sigma_r]``);
@@ -57,7 +59,8 @@ class SensorSpec:
         beams: rho, beams per firing.
         rate_hz: F, firings per second (Hz).
         angle_noise: sigma_beta, half-width (rad) of the uniform bearing noise of each beam.
-        beam_width: Delta_beta, full opening angle (rad) of a beam; ``2 pi`` for a range-only sensor.
+        beam_width: Delta_beta, half-angle (rad) of a beam's cone (full opening ``2 Delta_beta``);
+            ``pi`` for a range-only sensor.
         max_range: r+, maximum range (m).
         range_noise: sigma_r, bound (m) on the range error (half-width of the uniform noise).
         eps_empty: epsilon_E, probability an empty cell in the beam registers as occupied.
@@ -88,14 +91,19 @@ class SensorSpec:
         for f_name in ("rate_hz", "max_range"):
             if not getattr(self, f_name) > 0.0:
                 raise ConfigError(f"sensor.{self.name}.{f_name}", "must be > 0")
-        if not 0.0 <= self.beam_width <= 2.0 * math.pi:
-            raise ConfigError(f"sensor.{self.name}.beam_width", "must be in [0, 2 pi]")
+        if not 0.0 <= self.beam_width <= math.pi:
+            raise ConfigError(f"sensor.{self.name}.beam_width", "must be a half-angle in [0, pi]")
         for f_name in ("angle_noise", "range_noise", "min_range"):
             if not getattr(self, f_name) >= 0.0:
                 raise ConfigError(f"sensor.{self.name}.{f_name}", "must be >= 0")
         for f_name in ("eps_empty", "eps_full"):
             if not 0.0 <= getattr(self, f_name) < 0.5:
                 raise ConfigError(f"sensor.{self.name}.{f_name}", "must be in [0, 0.5)")
+
+    @property
+    def opening(self) -> float:
+        """Full opening angle ``2 Delta_beta`` (rad) of a beam."""
+        return 2.0 * self.beam_width
 
     @property
     def beam_angles(self) -> FloatArray:
@@ -136,7 +144,7 @@ _CATALOGUE: tuple[SensorSpec, ...] = (
         beams=181,
         rate_hz=75.0,
         angle_noise=0.0,
-        beam_width=0.0044,
+        beam_width=0.0022,
         max_range=8.0,
         range_noise=0.015,
         eps_empty=0.001,
@@ -147,7 +155,10 @@ _CATALOGUE: tuple[SensorSpec, ...] = (
             ("beams", _SICK_DS + "180 deg field of view at 1 deg angular resolution"),
             ("rate_hz", _SICK_DS + "75 Hz scan rate at 1 deg resolution (500 kBd interface)"),
             ("angle_noise", "assumed 0: encoder-timed beam angles, error far below the 1 deg spacing"),
-            ("beam_width", _SICK_DS + "beam divergence 4.4 mrad (0.25 deg)"),
+            (
+                "beam_width",
+                _SICK_DS + "beam divergence 4.4 mrad (0.25 deg) full angle: Delta_beta = 2.2 mrad",
+            ),
             ("max_range", _SICK_DS + "8 m measuring range in mm mode (80 m in cm mode)"),
             ("range_noise", _SICK_DS + "systematic error +-15 mm in mm mode (1 to 8 m)"),
             (
@@ -163,9 +174,9 @@ _CATALOGUE: tuple[SensorSpec, ...] = (
         beams=16,
         rate_hz=1.0,
         angle_noise=0.0,
-        beam_width=math.radians(25.0),
+        beam_width=math.radians(12.5),
         max_range=10.7,
-        range_noise=0.1,
+        range_noise=0.03,
         eps_empty=0.01,
         eps_full=0.25,
         angles=_ring(16),
@@ -174,9 +185,16 @@ _CATALOGUE: tuple[SensorSpec, ...] = (
             ("beams", _NOMAD + " (the usual ring mounting of this module)"),
             ("rate_hz", "65 ms echo time at 10.7 m, 16 transducers fired in turn: about 1 ring per second"),
             ("angle_noise", "assumed 0: fixed transducers"),
-            ("beam_width", _POLAROID_DS + "main lobe about 25 deg (-3 dB), 600-series transducer"),
+            (
+                "beam_width",
+                _POLAROID_DS + "main lobe about 25 deg (-3 dB), 600-series transducer: Delta_beta = 12.5 deg",
+            ),
             ("max_range", _POLAROID_DS + "range 6 in to 35 ft (0.15 to 10.7 m)"),
-            ("range_noise", _POLAROID_DS + "accuracy +-1 % of the reading (+-0.1 m at 10 m)"),
+            (
+                "range_noise",
+                _POLAROID_DS + "accuracy +-1 % of the reading; the model has one sigma_r: "
+                "taken at 3 m, a typical indoor range (+-0.1 m at 10 m)",
+            ),
             ("eps_empty", "assumed: crosstalk and side-lobe echoes, Leonard & Durrant-Whyte 1992"),
             (
                 "eps_full",
@@ -191,7 +209,7 @@ _CATALOGUE: tuple[SensorSpec, ...] = (
         beams=16,
         rate_hz=26.0,
         angle_noise=0.0,
-        beam_width=math.radians(5.0),
+        beam_width=math.radians(2.5),
         max_range=0.8,
         range_noise=0.02,
         eps_empty=0.005,
@@ -202,7 +220,10 @@ _CATALOGUE: tuple[SensorSpec, ...] = (
             ("beams", _NOMAD + " (ring of IR rangefinders)"),
             ("rate_hz", _SHARP_DS + "measurement period 38.3 +- 9.6 ms (26 Hz)"),
             ("angle_noise", "assumed 0: fixed sensors"),
-            ("beam_width", "about 5 deg: the emitter spot is ~7 cm wide at 80 cm (datasheet optics)"),
+            (
+                "beam_width",
+                "about 5 deg full angle (the emitter spot is ~7 cm wide at 80 cm): Delta_beta = 2.5 deg",
+            ),
             ("max_range", _SHARP_DS + "measuring distance 10 to 80 cm"),
             ("range_noise", "about 2 cm at 80 cm from the output-voltage resolution of the datasheet curve"),
             ("eps_empty", "assumed: rare ambient-light spikes (the sensor modulates its emitter)"),
@@ -219,7 +240,7 @@ _CATALOGUE: tuple[SensorSpec, ...] = (
         beams=683,
         rate_hz=10.0,
         angle_noise=0.0,
-        beam_width=math.radians(0.36),
+        beam_width=math.radians(0.18),
         max_range=4.0,
         range_noise=0.04,
         eps_empty=0.002,
@@ -232,7 +253,7 @@ _CATALOGUE: tuple[SensorSpec, ...] = (
             ("angle_noise", "assumed 0: encoder-timed beam angles"),
             (
                 "beam_width",
-                "assumed one angular step (0.36 deg); spot widths of this order, "
+                "assumed one angular step (0.36 deg) full angle, Delta_beta = 0.18 deg; spots of this order, "
                 "Kneip et al. 2009 'Characterization of the compact Hokuyo URG-04LX'",
             ),
             ("max_range", _HOKUYO_DS + "detection range 0.02 to 4 m"),
@@ -247,7 +268,7 @@ _CATALOGUE: tuple[SensorSpec, ...] = (
         beams=5,
         rate_hz=26.0,
         angle_noise=0.0,
-        beam_width=math.radians(5.0),
+        beam_width=math.radians(2.5),
         max_range=0.8,
         range_noise=0.02,
         eps_empty=0.005,
@@ -272,7 +293,7 @@ _CATALOGUE: tuple[SensorSpec, ...] = (
         beams=32,
         rate_hz=10.0,
         angle_noise=math.radians(0.25),
-        beam_width=math.radians(0.5),
+        beam_width=math.radians(0.25),
         max_range=8.0,
         range_noise=8.0,
         eps_empty=0.01,
@@ -283,7 +304,7 @@ _CATALOGUE: tuple[SensorSpec, ...] = (
             ("beams", "assumed: 32 bearing columns over a 60 deg monocular field of view"),
             ("rate_hz", "assumed: 10 frames per second"),
             ("angle_noise", "assumed: half a degree of bearing uncertainty (feature localisation)"),
-            ("beam_width", "assumed: 0.5 deg per column"),
+            ("beam_width", "assumed: 0.5 deg per column (Delta_beta = 0.25 deg)"),
             ("max_range", "assumed: features usable up to 8 m indoors"),
             (
                 "range_noise",
@@ -300,7 +321,7 @@ _CATALOGUE: tuple[SensorSpec, ...] = (
         beams=1,
         rate_hz=10.0,
         angle_noise=0.0,
-        beam_width=2.0 * math.pi,
+        beam_width=math.pi,
         max_range=5.0,
         range_noise=0.5,
         eps_empty=0.001,
@@ -311,7 +332,7 @@ _CATALOGUE: tuple[SensorSpec, ...] = (
             ("beams", "one omnidirectional reading (seed: 'no bearing information (range only)')"),
             ("rate_hz", "assumed: 10 readings per second"),
             ("angle_noise", "0: no bearing is reported at all"),
-            ("beam_width", "2 pi: the beam covers every direction"),
+            ("beam_width", "pi (half-angle): the beam covers every direction"),
             ("max_range", "assumed: 5 m (seed: mid-range)"),
             (
                 "range_noise",
