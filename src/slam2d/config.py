@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from slam2d.errors import ConfigError
 
@@ -282,6 +282,20 @@ class SimConfig(_Model):
     fov_deg: float = Field(180.0, gt=0.0, le=360.0)
     max_range: float = Field(12.0, gt=0.0)
     range_noise: float = Field(0.01, ge=0.0, description="range noise standard deviation, metres")
+    sensor: str = Field(
+        "lidar",
+        description="'lidar' (the beams/fov_deg/max_range/range_noise above) or a sensor of "
+        "slam2d.sensors.specs (e.g. ir_ring5): its beams, range, noise and misclassifications",
+    )
+
+    @field_validator("sensor")
+    @classmethod
+    def _check_sensor(cls, name: str) -> str:
+        from slam2d.sensors.specs import SENSOR_NAMES
+
+        if name != "lidar" and name not in SENSOR_NAMES:
+            raise ValueError(f"unknown sensor '{name}' (valid: lidar, {', '.join(SENSOR_NAMES)})")
+        return name
 
     @property
     def odom_alphas(self) -> tuple[float, float, float, float]:

@@ -128,7 +128,8 @@ def _fan(beams: int, fov_deg: float) -> tuple[float, ...]:
 
 
 def _ring(beams: int) -> tuple[float, ...]:
-    return tuple(float(a) for a in ring_angles(beams))
+    """A ring mounted as ``-pi + i 2 pi / beams``: evenly spaced and increasing (CARMEN-writable)."""
+    return tuple(-math.pi + i * (2.0 * math.pi / beams) for i in range(beams))
 
 
 _SICK_DS = "SICK LMS200 technical description (8 008 970, 2006): "

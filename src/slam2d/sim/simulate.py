@@ -26,7 +26,9 @@ from slam2d.config import SimConfig
 from slam2d.errors import InputError, SimulationError
 from slam2d.io.atomic import atomic_path
 from slam2d.maps.grid import GridSpec
+from slam2d.sensors.specs import sensor_spec
 from slam2d.sim.lidar import cast_rays_batch, mark_visible
+from slam2d.sim.sparse import sparse_scans
 from slam2d.sim.worlds import World, make_world
 from slam2d.types import Frame, LaserScan, OdometryTrack, Trajectory
 
@@ -311,12 +313,20 @@ def simulate_scans(
 
     Rays are cast from ``compose(pose, T_robot_laser)``; hits get Gaussian noise of
     ``cfg.range_noise`` m and are clipped to ``[0, max_range]``; no-return beams are exactly
-    ``cfg.max_range``.
+    ``cfg.max_range``. With ``cfg.sensor`` naming a catalogue sensor
+    (:mod:`slam2d.sensors.specs`) the readings come from :func:`slam2d.sim.sparse.sparse_scans`
+    instead (its beams, range limit, noise and misclassifications; no-returns are its
+    ``max_range``).
     """
     p = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
     t_rl = np.array([cfg.laser_offset_x, 0.0, 0.0])
-    angles = beam_angles(cfg.beams, cfg.fov_deg)
     laser_poses = geometry.compose(p, t_rl)
+    if cfg.sensor != "lidar":
+        sensor = sensor_spec(cfg.sensor)
+        r = sparse_scans(world.occupied, world.spec, laser_poses, sensor, rng)
+        ranges = np.where(np.isfinite(r), np.minimum(r, sensor.max_range), sensor.max_range)
+        return ranges, sensor.beam_angles, t_rl
+    angles = beam_angles(cfg.beams, cfg.fov_deg)
     r = cast_rays_batch(world.occupied, world.spec, laser_poses, angles, cfg.max_range)
     hit = np.isfinite(r)
     noisy = r + cfg.range_noise * rng.standard_normal(r.shape)
@@ -333,6 +343,10 @@ def simulate(cfg: SimConfig | None = None) -> SimResult:
     odom = simulate_odometry(truth, cfg.odom_alphas, rng, cfg.odom_trans_bias, cfg.odom_rot_bias)
     ranges, angles, t_rl = simulate_scans(world, truth, cfg, rng)
     stamps = T0 + np.arange(cfg.steps) / cfg.rate_hz
+    range_min, range_max = 0.0, cfg.max_range
+    if cfg.sensor != "lidar":
+        sensor = sensor_spec(cfg.sensor)
+        range_min, range_max = sensor.min_range, sensor.max_range
     frames = [
         Frame(
             index=k,
@@ -340,8 +354,8 @@ def simulate(cfg: SimConfig | None = None) -> SimResult:
                 stamp=float(stamps[k]),
                 ranges=ranges[k],
                 angles=angles,
-                range_min=0.0,
-                range_max=cfg.max_range,
+                range_min=range_min,
+                range_max=range_max,
                 T_robot_laser=t_rl,
             ),
             odom=odom[k],
