@@ -450,6 +450,49 @@ def register(
     _print_table("slam2d register", rows)
 
 
+# --- slam2d bound (seed 000: sensors and the map-error bound) -------------------------------
+
+
+@app.command()
+@_clean_errors
+def bound(
+    sensor: Annotated[str, typer.Option(help="catalogue sensor (slam2d.sensors.specs), e.g. sick_lms200")],
+    density: Annotated[float, typer.Option(help="fraction d of occupied cells, inside (0, 1)")],
+    size: Annotated[int, typer.Option(help="grid side M in cells")],
+    time: Annotated[float, typer.Option("--time", help="mapping time T in seconds")],
+    cell: Annotated[float, typer.Option(help="cell size delta in metres")] = 0.1,
+) -> None:
+    """Print the seed's bound on the expected error of the ML occupancy map: E_E, E_F, the lower
+    bound on E[o_ab], p_inc of empty and occupied cells, the convergence condition, the Chernoff
+    bound on E[nu] and the laser-normalized running time."""
+    from rich.markup import escape
+
+    from slam2d.analysis.bounds import laser_normalized_time, map_error_bound
+    from slam2d.errors import ConfigError
+    from slam2d.sensors.specs import sensor_spec
+
+    spec = sensor_spec(sensor)
+    if size < 1:
+        raise ConfigError("size", "must be a positive whole number of cells")
+    b = map_error_bound(spec, density, size, time, cell)
+    lnt = float(laser_normalized_time(spec, density, cell))
+    conv = bool(b.converges)
+    rows = [
+        ("sensor", f"{spec.name} ({spec.label})"),
+        ("d, M, T, delta", f"{density:g}, {size}, {time:g} s, {cell:g} m"),
+        ("E_E (1)", f"{float(b.e_empty):.6f}"),
+        ("E_F (2)", f"{float(b.e_full):.6f}"),
+        ("E[o_ab] >= (3)", f"{float(b.expected_obs):.4g}"),
+        ("p(inc | E) <= (6)", f"{float(b.p_inc_empty):.4g}"),
+        ("p(inc | F) <= (7)", f"{float(b.p_inc_full):.4g}"),
+        ("converges: p_inc < 1/2 (8)", "yes" if conv else "no"),
+        ("E[nu] <= (9)", f"{float(b.expected_errors):.4g} cells" if conv else "no bound (M^2)"),
+        ("E[nu] / M^2 <=", f"{float(b.error_fraction):.4g}" if conv else "-"),
+        ("laser-normalized time", f"{lnt:.4g}" if np.isfinite(lnt) else "inf (no convergence)"),
+    ]
+    _print_table("slam2d bound", [(escape(k), escape(v)) for k, v in rows])
+
+
 def main() -> None:
     """Console-script entry point."""
     np.seterr(all="ignore")
