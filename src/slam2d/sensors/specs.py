@@ -16,6 +16,8 @@ The seed models every mapping sensor by a few numbers (slide "Model"):
 - ``eps_full`` (epsilon_F): probability that an occupied cell in a beam registers as empty
   (the seed's E_E = (1-d)(1-eps_E) + d eps_F and E_F = d(1-eps_F) + (1-d) eps_E fix this meaning).
 
+Both rates are per cell of :data:`RATE_CELL` m (0.1 m).
+
 A beam runs outwards until some cell in it *registers* as occupied. The catalogue also gives
 each sensor's physical beam angles (``angles``, sensor frame, rad, +x forward, counter-clockwise)
 for the simulator; the bound only uses ``beams``.
@@ -40,6 +42,7 @@ FloatArray = NDArray[np.float64]
 
 __all__ = [
     "LASER_REFERENCE",
+    "RATE_CELL",
     "SEED_REAL_SENSORS",
     "SENSOR_NAMES",
     "SensorSpec",
@@ -346,6 +349,10 @@ _CATALOGUE: tuple[SensorSpec, ...] = (
 )
 
 _BY_NAME = {s.name: s for s in _CATALOGUE}
+
+RATE_CELL = 0.1
+"""Cell size (m) the misclassification rates refer to (the seed's rates are per cell): the
+analysis uses them as they are on cells of this size; the simulator rescales them to its grid."""
 
 SENSOR_NAMES: tuple[str, ...] = tuple(_BY_NAME)
 """Catalogue keys, in catalogue order."""

@@ -35,7 +35,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from slam2d.maps.grid import GridSpec
-from slam2d.sensors.specs import SensorSpec
+from slam2d.sensors.specs import RATE_CELL, SensorSpec
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -277,12 +277,22 @@ def sparse_scans(
     rng: np.random.Generator,
     angles: ArrayLike | None = None,
     wrap: bool = False,
+    rate_cell: float | None = RATE_CELL,
 ) -> FloatArray:
     """Readings ``(K, N)`` (m; ``inf``: no return) of ``sensor`` from sensor poses ``(K, 3)``.
 
     ``angles`` ``(N,)`` (rad, sensor frame) default to the sensor's mounted ``beam_angles``. The
-    beam model is the module's (seed 000); every draw comes from ``rng``.
+    beam model is the module's (seed 000); every draw comes from ``rng``. The catalogue's
+    misclassification rates hold for cells of ``rate_cell`` m; on a grid of cell size ``res``
+    they become ``1 - (1 - eps_E)^(res / rate_cell)`` and ``eps_F^(res / rate_cell)``, so that the
+    chance of a false return per metre of free space, and of missing a wall of given thickness,
+    does not depend on the grid (``None``: use the rates per cell of this grid as they are).
     """
+    eps_e, eps_f = sensor.eps_empty, sensor.eps_full
+    if rate_cell is not None:
+        q = spec.resolution / rate_cell
+        eps_e = 1.0 - (1.0 - eps_e) ** q
+        eps_f = eps_f**q
     p = np.ascontiguousarray(np.asarray(sensor_poses, dtype=np.float64).reshape(-1, 3))
     a = sensor.beam_angles if angles is None else np.asarray(angles, dtype=np.float64).reshape(-1)
     a = np.ascontiguousarray(a)
@@ -293,6 +303,6 @@ def sparse_scans(
     _scan_kernel(
         occ, float(spec.origin_x), float(spec.origin_y), float(spec.resolution), p, a,
         float(sensor.beam_width), float(sensor.angle_noise), float(sensor.max_range),
-        float(sensor.range_noise), float(sensor.eps_empty), float(sensor.eps_full), bool(wrap), rng, out,
+        float(sensor.range_noise), float(eps_e), float(eps_f), bool(wrap), rng, out,
     )  # fmt: skip
     return out
