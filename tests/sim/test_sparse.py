@@ -162,10 +162,12 @@ def test_simulator_runs_a_catalogue_sensor() -> None:
     seen = got < ring.max_range
     # a wall on the axis within range is seen unless every cell of it misses
     assert seen.mean() > 1.0 - ring.eps_full - 0.01
-    # the cone sees the nearest wall within +-2.5 deg: beyond the axis hit by more than sigma_r
-    # only where the wall cells were missed
-    beyond = got[seen] > truth[near][seen] + ring.range_noise + 1e-9
-    assert beyond.mean() < ring.eps_full + 0.01
+    # the cone sees the nearest wall within +-2.5 deg: a reading lies beyond the axis hit by more
+    # than sigma_r only where wall cells were missed (each 0.05 m cell with eps_F^(1/2)), and
+    # behind the wall (more than 0.15 m) only where the wall was missed as a whole
+    excess = got[seen] - truth[near][seen] - ring.range_noise
+    assert np.mean(excess > 1e-9) < math.sqrt(ring.eps_full) + 0.01
+    assert np.mean(excess > 0.15) < ring.eps_full + 0.01
     assert np.median(np.abs(got[seen] - truth[near][seen])) < 0.02
     # beams with nothing within range: false returns at about 1 - (1 - eps_E)^(cells in the cone)
     far = ~np.isfinite(cast_rays_batch(world.occupied, world.spec, poses, ring.beam_angles, 1.0))
