@@ -135,10 +135,10 @@ def _ring(beams: int) -> tuple[float, ...]:
     return tuple(-math.pi + i * (2.0 * math.pi / beams) for i in range(beams))
 
 
-_SICK_DS = "SICK LMS200 technical description (8 008 970, 2006): "
+_SICK_DS = "SICK LMS200 technical description: "
 _POLAROID_DS = "Polaroid 6500 Series Sonar Ranging Module datasheet: "
-_SHARP_DS = "Sharp GP2D12 datasheet (2005): "
-_HOKUYO_DS = "Hokuyo URG-04LX specification (C-42-3320A): "
+_SHARP_DS = "Sharp GP2D12 datasheet: "
+_HOKUYO_DS = "Hokuyo URG-04LX specification sheet: "
 _NOMAD = "Nomadic Technologies Nomad 200 user's guide: ring of 16 sonars and 16 IR sensors"
 
 _CATALOGUE: tuple[SensorSpec, ...] = (
