@@ -37,7 +37,7 @@ from numpy.typing import NDArray
 from slam2d.analysis.bounds import DEFAULT_CELL, MapErrorBound, map_error_bound
 from slam2d.errors import ConfigError
 from slam2d.sensors.specs import SensorSpec, ring_angles
-from slam2d.sim.sparse import _beam_cells, _detect
+from slam2d.sim.sparse import beam_cells_kernel, first_detection
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -75,7 +75,7 @@ def _mapping_kernel(
             axis = poses[i, 2] + angles[j]
             if angle_noise > 0.0:
                 axis += angle_noise * (2.0 * rng.random() - 1.0)
-            n = _beam_cells(
+            n = beam_cells_kernel(
                 h,
                 w,
                 True,
@@ -93,7 +93,7 @@ def _mapping_kernel(
             )
             sid += 1
             order = np.argsort(dist[:n], kind="mergesort")
-            t = _detect(occ_flat, cells, dist, order, rmax, eps_empty, eps_full, rng)
+            t = first_detection(occ_flat, cells, dist, order, rmax, eps_empty, eps_full, rng)
             if t < 0.0:
                 for q in range(n):
                     k = order[q]

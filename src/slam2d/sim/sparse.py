@@ -40,7 +40,7 @@ from slam2d.sensors.specs import RATE_CELL, SensorSpec
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
-__all__ = ["BeamWorkspace", "beam_cells", "sparse_scans"]
+__all__ = ["BeamWorkspace", "beam_cells", "beam_cells_kernel", "first_detection", "sparse_scans"]
 
 SUBRAY_SPACING = 0.5
 """Largest gap (cells) between neighbouring rays of a cone at its far end."""
@@ -56,7 +56,7 @@ def _subray_count(half: float, tmax: float) -> int:
 
 
 @numba.njit(cache=True)
-def _beam_cells(
+def beam_cells_kernel(
     h: int,
     w: int,
     wrap: bool,
@@ -159,7 +159,7 @@ def _beam_cells(
 
 
 @numba.njit(cache=True)
-def _detect(
+def first_detection(
     occ_flat: NDArray[np.bool_],
     cells: IntArray,
     dist: FloatArray,
@@ -185,7 +185,7 @@ def _detect(
 
 
 class BeamWorkspace:
-    """Scratch arrays of :func:`_beam_cells` for one ``(H, W)`` grid (reused across beams)."""
+    """Scratch arrays of :func:`beam_cells_kernel` for one ``(H, W)`` grid (reused across beams)."""
 
     def __init__(self, h: int, w: int) -> None:
         self.stamp = np.full(h * w, -1, dtype=np.int64)
@@ -214,7 +214,7 @@ def beam_cells(
     h, w = shape
     ws = BeamWorkspace(h, w) if workspace is None else workspace
     ws.next_id += 1
-    n = _beam_cells(
+    n = beam_cells_kernel(
         h, w, wrap, float(origin_cells[0]), float(origin_cells[1]), float(axis), float(half_width),
         float(reach_cells), bool(centre), ws.stamp, ws.slot, ws.next_id, ws.cells, ws.dist,
     )  # fmt: skip
@@ -256,10 +256,10 @@ def _scan_kernel(
             axis = poses[i, 2] + angles[j]
             if angle_noise > 0.0:
                 axis += angle_noise * (2.0 * rng.random() - 1.0)
-            n = _beam_cells(h, w, wrap, gx, gy, axis, width, rmax, False, stamp, slot, sid, cells, dist)
+            n = beam_cells_kernel(h, w, wrap, gx, gy, axis, width, rmax, False, stamp, slot, sid, cells, dist)
             sid += 1
             order = np.argsort(dist[:n], kind="mergesort")
-            t = _detect(occ_flat, cells, dist, order, rmax, eps_empty, eps_full, rng)
+            t = first_detection(occ_flat, cells, dist, order, rmax, eps_empty, eps_full, rng)
             if t < 0.0:
                 out[i, j] = np.inf
             else:
