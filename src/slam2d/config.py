@@ -288,10 +288,45 @@ class SimConfig(_Model):
         return (self.odom_alpha1, self.odom_alpha2, self.odom_alpha3, self.odom_alpha4)
 
 
+class MultiscanConfig(_Model):
+    """Multiscan landmark SLAM for sparse range sensors (seed 000): a FastSLAM particle filter with
+    per-particle line landmarks extracted from multiscans of ``multiscan`` consecutive scans.
+    Motion noise: ``motion.*``. Distances in metres, angles as named."""
+
+    n_particles: int = Field(100, ge=1, le=100000)
+    multiscan: int = Field(50, ge=2, le=10000, description="scans grouped into one multiscan")
+    split_dist: float = Field(0.06, gt=0.0, description="a beam trace splits where it leaves its chord by this (m)")
+    max_gap: float = Field(0.5, gt=0.0, description="consecutive points farther apart start a new segment (m)")
+    min_points: int = Field(8, ge=3, description="segments with fewer points give no line")
+    min_length: float = Field(0.5, gt=0.0, description="segments shorter than this give no line (m)")
+    max_rms: float = Field(0.05, gt=0.0, description="lines fitting worse than this RMS are dropped (m)")
+    sigma_floor: float = Field(0.02, gt=0.0, description="floor of the per-point noise std of a line fit (m)")
+    max_points_info: int = Field(
+        10, ge=2, description="a line's covariance counts at most this many independent points"
+    )
+    gate: float = Field(9.21, gt=0.0, description="association gate, Mahalanobis distance² (2 dof; 99 %)")
+    neff_threshold: float = Field(0.5, gt=0.0, le=1.0, description="resample when N_eff < this * N")
+    resampler: Literal["stratified", "systematic", "multinomial"] = "stratified"
+    proposal: Literal["plain", "roughening", "block"] = Field(
+        "plain", description="plain FastSLAM, fixed-lag roughening or the block proposal"
+    )
+    lag: int = Field(3, ge=1, le=50, description="multiscans moved by roughening / redrawn by the block proposal")
+    moves: int = Field(3, ge=1, le=100, description="roughening: Metropolis-Hastings moves per multiscan")
+    roughening_scale: float = Field(
+        0.5, gt=0.0, description="roughening: proposal std as a fraction of the odometry std of each step"
+    )
+    rectilinear: bool = Field(False, description="infer and enforce parallel/orthogonal landmark constraints")
+    rect_gate: float = Field(6.63, gt=0.0, description="rectilinearity test, Mahalanobis distance² (1 dof; 99 %)")
+    rect_max_std_deg: float = Field(
+        3.0, gt=0.0, le=45.0, description="only landmarks with an angle std below this are tested (deg)"
+    )
+    seed: int | None = Field(None, description="seed of the filter's draws (None: the run's seed)")
+
+
 class SlamConfig(_Model):
     """Root configuration of a run."""
 
-    estimator: Literal["pf", "rbpf", "graph"] = "pf"
+    estimator: Literal["pf", "rbpf", "graph", "multiscan"] = "pf"
     seed: int = Field(0, description="seed of every random draw of the run")
     grid: GridConfig = GridConfig()
     laser: LaserConfig = LaserConfig()
@@ -299,6 +334,7 @@ class SlamConfig(_Model):
     pf: PFConfig = PFConfig()
     rbpf: RBPFConfig = RBPFConfig()
     graph: GraphConfig = GraphConfig()
+    multiscan: MultiscanConfig = MultiscanConfig()
     sim: SimConfig = SimConfig()
 
 

@@ -51,6 +51,10 @@ def make_estimator(cfg: SlamConfig) -> Estimator:
         from slam2d.graph.slam import GraphSlam
 
         return GraphSlam(cfg)
+    if cfg.estimator == "multiscan":
+        from slam2d.filters.fastslam import MultiscanSlam
+
+        return MultiscanSlam(cfg)
     raise ValueError(f"unknown estimator {cfg.estimator!r}")  # pragma: no cover - config validates
 
 

@@ -1,0 +1,373 @@
+"""Multiscan landmark SLAM for sparse range sensors (seed 000; Beevers & Huang, "SLAM with sparse
+sensing").
+
+A 5-beam IR ring gives too few points per scan to extract features, so every particle groups
+``m`` consecutive scans into a *multiscan* using its own trajectory, extracts line segments from
+it (:mod:`slam2d.matching.features`), associates them with its line landmarks by Mahalanobis
+gating and updates them with one EKF each (FastSLAM 1.0, :mod:`slam2d.maps.landmarks`).
+
+Per frame: every particle samples the odometry motion model (``motion.*`` alphas). Per multiscan:
+
+1. extract lines in the particle's frame of the multiscan's last pose (robot-frame ``(r, alpha)``
+   with TLS covariance), per particle;
+2. associate each line with the landmark of smallest Mahalanobis distance² below ``gate`` (each
+   landmark at most once per multiscan), EKF-update it, else start a new landmark; the particle's
+   log-weight gains the innovation log-likelihoods (and a gate-edge likelihood per new landmark);
+3. with ``rectilinear``, infer and enforce parallel/orthogonal constraints
+   (:mod:`slam2d.filters.constraints`);
+4. ``proposal=block``: redraw the last ``lag`` multiscans' poses from their joint posterior and
+   correct the weights (:mod:`slam2d.filters.fixed_lag`);
+5. resample when ``N_eff < neff_threshold * N``;
+6. ``proposal=roughening``: Metropolis-Hastings moves of the last ``lag`` multiscans' poses.
+
+The output trajectory is the final best particle's whole path; the occupancy map is rendered from
+it. Poses are robot base poses in the map frame, which is the odometry frame at the first scan.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+from numba import njit
+from numpy.typing import NDArray
+
+from slam2d import geometry
+from slam2d.config import MultiscanConfig, SlamConfig
+from slam2d.errors import EstimatorError
+from slam2d.estimator import Estimate, SlamResult
+from slam2d.filters.constraints import rectilinear_step
+from slam2d.filters.fixed_lag import LagMultiscan, LagWindow, LineModel, block_proposal, roughen
+from slam2d.filters.particles import n_eff, normalize_log_weights, resample
+from slam2d.maps.landmarks import LandmarkMaps, ekf_update, init_landmark
+from slam2d.maps.occupancy import OccupancyGrid
+from slam2d.matching.features import LineFit, fit_lines, segment_sequences
+from slam2d.motion.covariance import RelativePoseAccumulator
+from slam2d.motion.odometry import sample_motion_model_odometry
+from slam2d.sensors.preprocess import prepare_scan
+from slam2d.types import Frame, Trajectory
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+BoolArray = NDArray[np.bool_]
+
+
+@njit(cache=True)
+def _associate_update(
+    mean: FloatArray,
+    cov: FloatArray,
+    count: IntArray,
+    n_obs: IntArray,
+    constrained: BoolArray,
+    rect_state: FloatArray,
+    ref: FloatArray,
+    part: IntArray,
+    z: FloatArray,
+    R: FloatArray,
+    gate: float,
+    rectilinear: bool,
+    rect_gate: float,
+    rect_max_std: float,
+) -> tuple[FloatArray, IntArray, IntArray]:
+    """Associate, update and create landmarks for every line; lines are grouped by particle.
+
+    Returns the log-likelihood increment per particle ``(N,)``, the landmark index per line
+    ``(L,)`` and per particle the number of new landmarks ``(N,)``.
+    """
+    n_part = count.shape[0]
+    n_lines = part.shape[0]
+    inc = np.zeros(n_part)
+    assoc = np.full(n_lines, -1, dtype=np.int64)
+    n_new = np.zeros(n_part, dtype=np.int64)
+    scratch_m = np.zeros(2)
+    scratch_c = np.zeros((2, 2))
+    i = 0
+    while i < n_lines:
+        p = part[i]
+        j_end = i
+        while j_end < n_lines and part[j_end] == p:
+            j_end += 1
+        n0 = count[p]
+        used = np.zeros(n0 + (j_end - i), dtype=np.bool_)
+        for li in range(i, j_end):
+            best = -1
+            best_d2 = gate
+            for k in range(count[p]):
+                if used[k]:
+                    continue
+                scratch_m[:] = mean[p, k]
+                scratch_c[:, :] = cov[p, k]
+                d2, _ = ekf_update(scratch_m, scratch_c, z[li], R[li], ref[p], False)
+                if d2 < best_d2:
+                    best_d2 = d2
+                    best = k
+            if best >= 0:
+                _, ll = ekf_update(mean[p, best], cov[p, best], z[li], R[li], ref[p], True)
+                inc[p] += ll
+                n_obs[p, best] += 1
+                k = best
+            else:
+                k = count[p]
+                init_landmark(z[li], R[li], ref[p], mean[p, k], cov[p, k])
+                n_obs[p, k] = 1
+                constrained[p, k] = False
+                count[p] += 1
+                n_new[p] += 1
+                # a new landmark scores like a match at the edge of the gate (innovation cov 2R)
+                det = 4.0 * (R[li, 0, 0] * R[li, 1, 1] - R[li, 0, 1] ** 2)
+                inc[p] += -0.5 * gate - math.log(2.0 * math.pi) - 0.5 * math.log(max(det, 1e-300))
+            used[k] = True
+            assoc[li] = k
+            if rectilinear:
+                rectilinear_step(mean[p], cov[p], constrained[p], count[p], k, rect_state[p], rect_gate, rect_max_std)
+        i = j_end
+    return inc, assoc, n_new
+
+
+def _weighted_belief(poses: FloatArray, w: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Weighted mean ``(3,)`` (circular in theta) and covariance ``(3, 3)`` of particle poses."""
+    th = float(np.arctan2(np.sum(w * np.sin(poses[:, 2])), np.sum(w * np.cos(poses[:, 2]))))
+    mean = np.array([float(np.sum(w * poses[:, 0])), float(np.sum(w * poses[:, 1])), th])
+    d = poses - mean
+    d[:, 2] = geometry.wrap_angle(d[:, 2])
+    cov = np.einsum("n,ni,nj->ij", w, d, d)
+    return mean, cov
+
+
+class MultiscanSlam:
+    """The multiscan particle filter with per-particle line landmarks (``estimator: multiscan``)."""
+
+    def __init__(self, cfg: SlamConfig) -> None:
+        self.cfg = cfg
+        c: MultiscanConfig = cfg.multiscan
+        self.c = c
+        self.rng = np.random.default_rng(cfg.seed if c.seed is None else c.seed)
+        n = c.n_particles
+        self.poses = np.zeros((n, 3))
+        self.logw = np.zeros(n)
+        self._traj = np.zeros((n, 256, 3))
+        self._n = 0
+        self._stamps: list[float] = []
+        self._odom: list[FloatArray] = []
+        self.maps = LandmarkMaps.empty(n)
+        self.rect_state = np.zeros((n, 3))  # beta, beta_var, has_beta
+        self.model = LineModel(c.sigma_floor, c.max_points_info)
+        self.lag = LagWindow(max(c.lag, 1))
+        self.block_ratio = np.zeros(n)
+        m = cfg.motion
+        self.acc = RelativePoseAccumulator(m.alphas, (m.min_std_xy, m.min_std_theta))
+        # the current multiscan: robot-frame beam end points per scan
+        self._win_pts: list[FloatArray] = []
+        self._win_valid: list[BoolArray] = []
+        self._win_start = 0
+        self._anchor = 0
+        # map rendering inputs, per frame (laser frame)
+        self._scan_pts: list[FloatArray] = []
+        self._scan_hits: list[BoolArray] = []
+        self._scan_T: list[FloatArray] = []
+        # statistics
+        self.belief_stamps: list[float] = []
+        self.belief_means: list[FloatArray] = []
+        self.belief_covs: list[FloatArray] = []
+        self.n_multiscans = 0
+        self.n_lines = 0
+        self.n_new = 0
+        self.n_resamples = 0
+        self.accept: list[float] = []
+        self._t0 = time.perf_counter()
+
+    # -- bookkeeping ------------------------------------------------------------------------
+    def _append_poses(self) -> None:
+        if self._n >= self._traj.shape[1]:
+            grown = np.zeros((self._traj.shape[0], 2 * self._traj.shape[1], 3))
+            grown[:, : self._n] = self._traj[:, : self._n]
+            self._traj = grown
+        self._traj[:, self._n] = self.poses
+        self._n += 1
+
+    def _resample(self, w: FloatArray) -> None:
+        idx = resample(self.c.resampler, w, self.rng)
+        self._traj = self._traj[idx]
+        self.poses = self.poses[idx]
+        self.maps = self.maps.take(idx)
+        self.rect_state = self.rect_state[idx]
+        self.block_ratio = self.block_ratio[idx]
+        self.lag.take(idx)
+        self.logw = np.zeros(self.c.n_particles)
+        self.n_resamples += 1
+
+    # -- the multiscan update ---------------------------------------------------------------
+    def _extract(self, start: int, stop: int) -> tuple[FloatArray, BoolArray, IntArray, FloatArray, IntArray, LineFit]:
+        """Points of the multiscan in each particle's keyframe frame and the lines found in them."""
+        c = self.c
+        pts_r = np.stack(self._win_pts)  # (m, B, 2) robot frame
+        valid_r = np.stack(self._win_valid)  # (m, B)
+        m, b = valid_r.shape
+        # sequence order: beam-major, time within a beam
+        points = np.ascontiguousarray(pts_r.transpose(1, 0, 2).reshape(b * m, 2))
+        valid = valid_r.T.reshape(b * m)
+        step = np.tile(np.arange(start, stop), b)
+        poses = self._traj[:, start:stop]  # (N, m, 3)
+        ref = poses[:, -1]
+        rel = geometry.between(ref[:, None, :], poses[:, step - start])  # (N, P, 3)
+        cs, sn = np.cos(rel[..., 2]), np.sin(rel[..., 2])
+        px, py = points[:, 0], points[:, 1]
+        pts = np.stack([rel[..., 0] + cs * px - sn * py, rel[..., 1] + sn * px + cs * py], axis=-1)
+        seq_start = np.arange(b + 1, dtype=np.int64) * m
+        seg = segment_sequences(pts, valid, seq_start, c.split_dist, c.max_gap, c.min_points, c.min_length)
+        n_seg = int(seg.max()) + 1 if seg.size else 0
+        fit = fit_lines(pts, seg, max(n_seg, 1), c.sigma_floor, c.max_points_info)
+        # drop poor fits: their points get no segment
+        bad = fit.rms > c.max_rms
+        if np.any(bad):
+            kill = np.zeros((self.c.n_particles, max(n_seg, 1)), dtype=bool)
+            kill[fit.particle[bad], fit.segment[bad]] = True
+            seg = np.where((seg >= 0) & kill[np.arange(seg.shape[0])[:, None], np.maximum(seg, 0)], -1, seg)
+            fit = fit_lines(pts, seg, max(n_seg, 1), c.sigma_floor, c.max_points_info)
+        return points, valid, step, ref, seg, fit
+
+    def _multiscan_update(self, stamp: float) -> None:
+        c = self.c
+        start, stop = self._win_start, self._n
+        points, valid, step, ref, seg, fit = self._extract(start, stop)
+        n_seg = max(int(seg.max()) + 1 if seg.size else 0, 1)
+        need = int(self.maps.count.max()) + (int(np.bincount(fit.particle, minlength=1).max()) if len(fit) else 0)
+        self.maps.reserve(need)
+        mp = self.maps
+        inc, assoc_lines, n_new = _associate_update(
+            mp.mean,
+            mp.cov,
+            mp.count,
+            mp.n_obs,
+            mp.constrained,
+            self.rect_state,
+            np.ascontiguousarray(ref),
+            fit.particle,
+            np.ascontiguousarray(fit.params),
+            np.ascontiguousarray(fit.covs),
+            c.gate,
+            c.rectilinear,
+            c.rect_gate,
+            math.radians(c.rect_max_std_deg),
+        )
+        self.n_multiscans += 1
+        self.n_lines += len(fit)
+        self.n_new += int(n_new.sum())
+        assoc = np.full((c.n_particles, n_seg), -1, dtype=np.int64)
+        assoc[fit.particle, fit.segment] = assoc_lines
+        delta, cov = self.acc.pose.copy(), self.acc.cov.copy()
+        chol = np.linalg.cholesky(cov + 1e-12 * np.eye(3))
+        keep = valid[None, :] & (seg >= 0)
+        self.lag.push(
+            LagMultiscan(self._anchor, start, stop, points, step, np.where(keep, seg, -1), assoc, delta, chol)
+        )
+        if c.proposal == "block" and len(fit):
+            ratio = block_proposal(self.rng, self._traj, self.lag, self.maps, self.model)
+            self.logw += ratio - self.block_ratio
+            self.block_ratio = ratio
+        else:
+            self.logw += inc
+        self.logw -= self.logw.max()
+        w = normalize_log_weights(self.logw)
+        if n_eff(w) < c.neff_threshold * c.n_particles:
+            self._resample(w)
+        if c.proposal == "roughening" and len(fit):
+            rate = roughen(self.rng, self._traj, self.lag, self.maps, self.model, c.moves, c.roughening_scale)
+            self.accept.append(rate)
+        self.poses = self._traj[:, self._n - 1].copy()
+        w = normalize_log_weights(self.logw)
+        mean, cov = _weighted_belief(self.poses, w)
+        self.belief_stamps.append(stamp)
+        self.belief_means.append(mean)
+        self.belief_covs.append(cov)
+        # the next multiscan starts here
+        self._anchor = self._n - 1
+        self._win_start = self._n
+        self._win_pts.clear()
+        self._win_valid.clear()
+        self.acc.reset()
+
+    # -- the estimator face -----------------------------------------------------------------
+    def update(self, frame: Frame) -> Estimate:
+        """Process one frame; returns the best particle's pose after it."""
+        scan = frame.scan
+        prepared = prepare_scan(scan, self.cfg.laser)
+        pts_all, hit_mask = prepared.all_points()
+        self._scan_pts.append(pts_all)
+        self._scan_hits.append(hit_mask)
+        self._scan_T.append(np.asarray(scan.T_robot_laser, dtype=np.float64).copy())
+        odom = np.asarray(frame.odom, dtype=np.float64).copy()
+        if not np.all(np.isfinite(odom)):
+            raise EstimatorError(f"frame {frame.index} at t={frame.stamp:.6f} has a non-finite odometry pose")
+        if self._win_pts and scan.ranges.shape[0] != self._win_pts[0].shape[0]:
+            # the beam count changed: drop the unfinished multiscan, start a new one here
+            self._win_pts.clear()
+            self._win_valid.clear()
+            self.acc.reset()
+            self._win_start = self._n
+            self._anchor = self._n - 1
+        if self._n == 0:
+            self.poses[:] = odom
+        else:
+            m = self.cfg.motion
+            prev = self._odom[-1]
+            self.poses = sample_motion_model_odometry(
+                self.rng, self.poses, prev, odom, m.alphas, (m.min_std_xy, m.min_std_theta)
+            )
+            self.acc.add(prev, odom)
+        self._odom.append(odom)
+        self._stamps.append(frame.stamp)
+        self._append_poses()
+        # robot-frame end points of every beam (invalid ones masked, kept for indexing)
+        r = scan.ranges
+        cap = scan.range_max if self.cfg.laser.max_range is None else min(self.cfg.laser.max_range, scan.range_max)
+        lo = max(scan.range_min, self.cfg.laser.min_range)
+        with np.errstate(invalid="ignore"):
+            ok = np.isfinite(r) & (r >= lo) & (r < cap)
+        rr = np.where(ok, r, 0.0)
+        pl = np.stack([rr * np.cos(scan.angles), rr * np.sin(scan.angles)], axis=-1)
+        pr = geometry.transform_points(scan.T_robot_laser, pl)
+        self._win_pts.append(pr)
+        self._win_valid.append(ok)
+        if len(self._win_pts) >= self.c.multiscan:
+            self._multiscan_update(frame.stamp)
+        w = normalize_log_weights(self.logw)
+        best = int(np.argmax(w))
+        return Estimate(stamp=frame.stamp, pose=self.poses[best].copy(), n_eff=n_eff(w), matched=False)
+
+    def beliefs(self) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Per multiscan: stamps ``(K,)``, weighted mean poses ``(K, 3)`` and covariances ``(K, 3, 3)``
+        of the particle cloud (after that multiscan's update, resampling and moves)."""
+        return (
+            np.asarray(self.belief_stamps, dtype=np.float64),
+            np.asarray(self.belief_means, dtype=np.float64).reshape(-1, 3),
+            np.asarray(self.belief_covs, dtype=np.float64).reshape(-1, 3, 3),
+        )
+
+    def best_path(self) -> FloatArray:
+        """``(T, 3)`` the whole path of the particle with the largest weight."""
+        best = int(np.argmax(self.logw))
+        return self._traj[best, : self._n].copy()
+
+    def result(self) -> SlamResult:
+        poses = self.best_path()
+        stamps = np.asarray(self._stamps, dtype=np.float64)
+        grid = OccupancyGrid(self.cfg.grid, center=(float(poses[0, 0]), float(poses[0, 1])) if len(poses) else (0, 0))
+        for k in range(len(poses)):
+            grid.integrate_scan(poses[k], self._scan_T[k], self._scan_pts[k], self._scan_hits[k])
+        best = int(np.argmax(self.logw))
+        stats = {
+            "scans": self._n,
+            "particles": self.c.n_particles,
+            "multiscans": self.n_multiscans,
+            "lines": self.n_lines,
+            "new_landmarks": self.n_new,
+            "landmarks_best": int(self.maps.count[best]),
+            "constrained_best": int(self.maps.constrained[best, : self.maps.count[best]].sum()),
+            "resamples": self.n_resamples,
+            "proposal": self.c.proposal,
+            "rectilinear": self.c.rectilinear,
+            "roughening_acceptance": float(np.mean(self.accept)) if self.accept else float("nan"),
+        }
+        return SlamResult(Trajectory(stamps, poses), grid, stats)
