@@ -160,7 +160,8 @@ def run(
     estimator: Annotated[
         str | None,
         typer.Option(
-            help="estimator: pf (seeds 001/002), rbpf (GMapping-class, seed 003) or graph (seed 004)"
+            help="estimator: pf (seeds 001/002), rbpf (GMapping-class, seed 003), graph (seed 004) "
+            "or multiscan (sparse sensing, seed 000)"
         ),
     ] = None,
     relations: Annotated[
@@ -175,6 +176,9 @@ def run(
     ] = None,
     laser: Annotated[str, typer.Option(help="CARMEN: front or rear laser")] = "front",
     max_scans: Annotated[int | None, typer.Option(help="stop after this many scans")] = None,
+    beams: Annotated[
+        int | None, typer.Option(min=1, help="use only this many evenly spread beams of each scan (sparse sensing)")
+    ] = None,
 ) -> None:
     """Run SLAM on a log and write map.png, map.pgm/yaml, trajectory.tum, config.yaml, report.json."""
     from slam2d.io.logs import read_log
@@ -186,6 +190,10 @@ def run(
     tru = _load_truth(truth) if truth else None
     data = read_log(log, scan_topic=scan_topic, odom_topic=odom_topic, laser=laser)
     frames = data.frames if max_scans is None else data.frames[:max_scans]
+    if beams is not None:
+        from slam2d.sensors.beams import subsample_frames
+
+        frames = subsample_frames(frames, beams)
     for note in data.notes:
         console.print(f"[yellow]note:[/yellow] {note}", highlight=False)
     if data.unknown:

@@ -304,6 +304,9 @@ class MultiscanConfig(_Model):
     max_points_info: int = Field(
         10, ge=2, description="a line's covariance counts at most this many independent points"
     )
+    alpha_floor_deg: float = Field(
+        1.0, ge=0.0, le=20.0, description="std added to every line's angle (unmodelled fit biases), deg"
+    )
     gate: float = Field(9.21, gt=0.0, description="association gate, Mahalanobis distance² (2 dof; 99 %)")
     neff_threshold: float = Field(0.5, gt=0.0, le=1.0, description="resample when N_eff < this * N")
     resampler: Literal["stratified", "systematic", "multinomial"] = "stratified"

@@ -6,12 +6,16 @@ A 5-beam IR ring gives too few points per scan to extract features, so every par
 it (:mod:`slam2d.matching.features`), associates them with its line landmarks by Mahalanobis
 gating and updates them with one EKF each (FastSLAM 1.0, :mod:`slam2d.maps.landmarks`).
 
-Per frame: every particle samples the odometry motion model (``motion.*`` alphas). Per multiscan:
+Per frame: every particle follows the odometry from its last keyframe (the previous multiscan's
+last pose). Per multiscan:
 
+0. draw each particle's new keyframe from the odometry between the keyframes and its covariance
+   (the ``motion.*`` alpha model propagated over the multiscan's steps); the poses in between get
+   the interpolated correction, so a particle's multiscan keeps the odometry's shape;
 1. extract lines in the particle's frame of the multiscan's last pose (robot-frame ``(r, alpha)``
    with TLS covariance), per particle;
-2. associate each line with the landmark of smallest Mahalanobis distance² below ``gate`` (each
-   landmark at most once per multiscan), EKF-update it, else start a new landmark; the particle's
+2. associate each line with the landmark of smallest Mahalanobis distance² below ``gate``
+   (several lines of one multiscan may update one landmark: two beams tracing one wall), EKF-update it, else start a new landmark; the particle's
    log-weight gains the innovation log-likelihoods (and a gate-edge likelihood per new landmark);
 3. with ``rectilinear``, infer and enforce parallel/orthogonal constraints
    (:mod:`slam2d.filters.constraints`);
@@ -38,13 +42,20 @@ from slam2d.config import MultiscanConfig, SlamConfig
 from slam2d.errors import EstimatorError
 from slam2d.estimator import Estimate, SlamResult
 from slam2d.filters.constraints import rectilinear_step
-from slam2d.filters.fixed_lag import LagMultiscan, LagWindow, LineModel, block_proposal, roughen
+from slam2d.filters.fixed_lag import (
+    LagMultiscan,
+    LagWindow,
+    LineModel,
+    block_proposal,
+    moved_poses,
+    roughen,
+    write_moved,
+)
 from slam2d.filters.particles import n_eff, normalize_log_weights, resample
 from slam2d.maps.landmarks import LandmarkMaps, ekf_update, init_landmark
 from slam2d.maps.occupancy import OccupancyGrid
 from slam2d.matching.features import LineFit, fit_lines, segment_sequences
 from slam2d.motion.covariance import RelativePoseAccumulator
-from slam2d.motion.odometry import sample_motion_model_odometry
 from slam2d.sensors.preprocess import prepare_scan
 from slam2d.types import Frame, Trajectory
 
@@ -88,14 +99,10 @@ def _associate_update(
         j_end = i
         while j_end < n_lines and part[j_end] == p:
             j_end += 1
-        n0 = count[p]
-        used = np.zeros(n0 + (j_end - i), dtype=np.bool_)
         for li in range(i, j_end):
             best = -1
             best_d2 = gate
             for k in range(count[p]):
-                if used[k]:
-                    continue
                 scratch_m[:] = mean[p, k]
                 scratch_c[:, :] = cov[p, k]
                 d2, _ = ekf_update(scratch_m, scratch_c, z[li], R[li], ref[p], False)
@@ -117,7 +124,6 @@ def _associate_update(
                 # a new landmark scores like a match at the edge of the gate (innovation cov 2R)
                 det = 4.0 * (R[li, 0, 0] * R[li, 1, 1] - R[li, 0, 1] ** 2)
                 inc[p] += -0.5 * gate - math.log(2.0 * math.pi) - 0.5 * math.log(max(det, 1e-300))
-            used[k] = True
             assoc[li] = k
             if rectilinear:
                 rectilinear_step(mean[p], cov[p], constrained[p], count[p], k, rect_state[p], rect_gate, rect_max_std)
@@ -152,7 +158,7 @@ class MultiscanSlam:
         self._odom: list[FloatArray] = []
         self.maps = LandmarkMaps.empty(n)
         self.rect_state = np.zeros((n, 3))  # beta, beta_var, has_beta
-        self.model = LineModel(c.sigma_floor, c.max_points_info)
+        self.model = LineModel(c.sigma_floor, c.max_points_info, math.radians(c.alpha_floor_deg))
         self.lag = LagWindow(max(c.lag, 1))
         self.block_ratio = np.zeros(n)
         m = cfg.motion
@@ -217,19 +223,38 @@ class MultiscanSlam:
         seq_start = np.arange(b + 1, dtype=np.int64) * m
         seg = segment_sequences(pts, valid, seq_start, c.split_dist, c.max_gap, c.min_points, c.min_length)
         n_seg = int(seg.max()) + 1 if seg.size else 0
-        fit = fit_lines(pts, seg, max(n_seg, 1), c.sigma_floor, c.max_points_info)
+        fit = fit_lines(pts, seg, max(n_seg, 1), c.sigma_floor, c.max_points_info, self.model.alpha_floor)
         # drop poor fits: their points get no segment
         bad = fit.rms > c.max_rms
         if np.any(bad):
             kill = np.zeros((self.c.n_particles, max(n_seg, 1)), dtype=bool)
             kill[fit.particle[bad], fit.segment[bad]] = True
             seg = np.where((seg >= 0) & kill[np.arange(seg.shape[0])[:, None], np.maximum(seg, 0)], -1, seg)
-            fit = fit_lines(pts, seg, max(n_seg, 1), c.sigma_floor, c.max_points_info)
+            fit = fit_lines(pts, seg, max(n_seg, 1), c.sigma_floor, c.max_points_info, self.model.alpha_floor)
         return points, valid, step, ref, seg, fit
+
+    def _sample_multiscan(self, start: int, stop: int) -> FloatArray:
+        """Draw every particle's keyframe from the odometry between anchor and keyframe and its
+        propagated covariance; the poses in between follow (interpolated correction).
+
+        Returns the Cholesky factor ``(3, 3)`` of that covariance."""
+        delta, cov = self.acc.pose, self.acc.cov
+        chol = np.linalg.cholesky(cov + 1e-12 * np.eye(3))
+        n = self.c.n_particles
+        drawn = delta + self.rng.standard_normal((n, 3)) @ chol.T
+        drawn[:, 2] = geometry.wrap_angle(drawn[:, 2])
+        empty = np.zeros((0, 2))
+        item = LagMultiscan(self._anchor, start, stop, empty, np.zeros(0, np.int64), np.zeros((n, 0), np.int64),
+                            np.zeros((n, 0), np.int64), delta, chol)
+        win = LagWindow(1)
+        win.push(item)
+        write_moved(self._traj, win, moved_poses(self._traj, win, drawn[:, None, :]), np.ones(n, dtype=bool))
+        return np.asarray(chol)
 
     def _multiscan_update(self, stamp: float) -> None:
         c = self.c
         start, stop = self._win_start, self._n
+        chol = self._sample_multiscan(start, stop)
         points, valid, step, ref, seg, fit = self._extract(start, stop)
         n_seg = max(int(seg.max()) + 1 if seg.size else 0, 1)
         need = int(self.maps.count.max()) + (int(np.bincount(fit.particle, minlength=1).max()) if len(fit) else 0)
@@ -256,8 +281,7 @@ class MultiscanSlam:
         self.n_new += int(n_new.sum())
         assoc = np.full((c.n_particles, n_seg), -1, dtype=np.int64)
         assoc[fit.particle, fit.segment] = assoc_lines
-        delta, cov = self.acc.pose.copy(), self.acc.cov.copy()
-        chol = np.linalg.cholesky(cov + 1e-12 * np.eye(3))
+        delta = self.acc.pose.copy()
         keep = valid[None, :] & (seg >= 0)
         self.lag.push(
             LagMultiscan(self._anchor, start, stop, points, step, np.where(keep, seg, -1), assoc, delta, chol)
@@ -310,11 +334,11 @@ class MultiscanSlam:
         if self._n == 0:
             self.poses[:] = odom
         else:
-            m = self.cfg.motion
+            # inside a multiscan every particle follows the odometry from its anchor; the noise is
+            # drawn once per multiscan (see _sample_multiscan), so the multiscan is not bent by it
             prev = self._odom[-1]
-            self.poses = sample_motion_model_odometry(
-                self.rng, self.poses, prev, odom, m.alphas, (m.min_std_xy, m.min_std_theta)
-            )
+            rel = geometry.between(self._odom[self._anchor], odom)
+            self.poses = geometry.compose(self._traj[:, self._anchor], rel)
             self.acc.add(prev, odom)
         self._odom.append(odom)
         self._stamps.append(frame.stamp)

@@ -109,6 +109,7 @@ class LineModel:
 
     sigma_floor: float
     max_points_info: int
+    alpha_floor: float
 
 
 def keyframe_deltas(traj: FloatArray, window: LagWindow) -> FloatArray:
@@ -210,7 +211,7 @@ def _measurement_terms(
         px, py = it.points[:, 0], it.points[:, 1]
         pts = np.stack([rel[..., 0] + c * px - s * py, rel[..., 1] + s * px + c * py], axis=-1)
         n_seg = it.assoc.shape[1]
-        fit = fit_lines(pts, it.seg, n_seg, model.sigma_floor, model.max_points_info)
+        fit = fit_lines(pts, it.seg, n_seg, model.sigma_floor, model.max_points_info, model.alpha_floor)
         lmk = it.assoc[fit.particle, fit.segment]
         ll, white = _line_terms(maps.mean, maps.cov, fit.particle, lmk, fit.params, fit.covs, ref)
         total += np.bincount(fit.particle, ll, n)

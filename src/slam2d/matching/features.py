@@ -197,6 +197,7 @@ def fit_lines(
     n_segments: int,
     sigma_floor: float,
     max_points_info: int,
+    alpha_floor: float = 0.0,
 ) -> LineFit:
     """Total-least-squares lines of every labelled segment, vectorised over particles and segments.
 
@@ -206,6 +207,8 @@ def fit_lines(
         n_segments: upper bound on segment ids (slots per particle).
         sigma_floor: lower bound (m) on the per-point noise std used for the covariance.
         max_points_info: the covariance counts at most this many independent points per line.
+        alpha_floor: std (rad) added in quadrature to every line's angle (unmodelled biases: a
+            segment that clips a corner, a slightly bent trace).
 
     Returns:
         a :class:`LineFit` with one row per non-empty (particle, segment), ordered by particle.
@@ -252,7 +255,7 @@ def fit_lines(
     dof = np.maximum(c - 2.0, 1.0)
     var = np.maximum(rss / dof, sigma_floor**2)
     scale = np.maximum(c / float(max_points_info), 1.0)  # discount correlated points
-    var_a = scale * var / np.maximum(sum_ds2, 1e-12)
+    var_a = scale * var / np.maximum(sum_ds2, 1e-12) + alpha_floor**2
     var_d = scale * var / c
     covs = np.empty((keep.size, 2, 2))
     covs[:, 0, 0] = var_d + s_c**2 * var_a
