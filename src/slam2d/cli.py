@@ -177,7 +177,8 @@ def run(
     laser: Annotated[str, typer.Option(help="CARMEN: front or rear laser")] = "front",
     max_scans: Annotated[int | None, typer.Option(help="stop after this many scans")] = None,
     beams: Annotated[
-        int | None, typer.Option(min=1, help="use only this many evenly spread beams of each scan (sparse sensing)")
+        int | None,
+        typer.Option(min=1, help="use only this many evenly spread beams of each scan (sparse sensing)"),
     ] = None,
 ) -> None:
     """Run SLAM on a log and write map.png, map.pgm/yaml, trajectory.tum, config.yaml, report.json."""

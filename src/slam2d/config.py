@@ -295,8 +295,12 @@ class MultiscanConfig(_Model):
 
     n_particles: int = Field(100, ge=1, le=100000)
     multiscan: int = Field(50, ge=2, le=10000, description="scans grouped into one multiscan")
-    split_dist: float = Field(0.06, gt=0.0, description="a beam trace splits where it leaves its chord by this (m)")
-    max_gap: float = Field(0.5, gt=0.0, description="consecutive points farther apart start a new segment (m)")
+    split_dist: float = Field(
+        0.06, gt=0.0, description="a beam trace splits where it leaves its chord by this (m)"
+    )
+    max_gap: float = Field(
+        0.5, gt=0.0, description="consecutive points farther apart start a new segment (m)"
+    )
     min_points: int = Field(8, ge=3, description="segments with fewer points give no line")
     min_length: float = Field(0.5, gt=0.0, description="segments shorter than this give no line (m)")
     max_rms: float = Field(0.05, gt=0.0, description="lines fitting worse than this RMS are dropped (m)")
@@ -313,13 +317,17 @@ class MultiscanConfig(_Model):
     proposal: Literal["plain", "roughening", "block"] = Field(
         "plain", description="plain FastSLAM, fixed-lag roughening or the block proposal"
     )
-    lag: int = Field(3, ge=1, le=50, description="multiscans moved by roughening / redrawn by the block proposal")
+    lag: int = Field(
+        3, ge=1, le=50, description="multiscans moved by roughening / redrawn by the block proposal"
+    )
     moves: int = Field(3, ge=1, le=100, description="roughening: Metropolis-Hastings moves per multiscan")
     roughening_scale: float = Field(
         0.5, gt=0.0, description="roughening: proposal std as a fraction of the odometry std of each step"
     )
     rectilinear: bool = Field(False, description="infer and enforce parallel/orthogonal landmark constraints")
-    rect_gate: float = Field(6.63, gt=0.0, description="rectilinearity test, Mahalanobis distance² (1 dof; 99 %)")
+    rect_gate: float = Field(
+        6.63, gt=0.0, description="rectilinearity test, Mahalanobis distance² (1 dof; 99 %)"
+    )
     rect_max_std_deg: float = Field(
         3.0, gt=0.0, le=45.0, description="only landmarks with an angle std below this are tested (deg)"
     )

@@ -64,7 +64,9 @@ def pin_landmark(mean: FloatArray, cov: FloatArray, beta: float, beta_var: float
 
 
 @njit(cache=True)
-def _pin_all(mean: FloatArray, cov: FloatArray, constrained: BoolArray, count: int, beta: float, bvar: float) -> None:
+def _pin_all(
+    mean: FloatArray, cov: FloatArray, constrained: BoolArray, count: int, beta: float, bvar: float
+) -> None:
     for k in range(count):
         if constrained[k]:
             pin_landmark(mean[k], cov[k], beta, bvar)

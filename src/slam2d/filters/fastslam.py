@@ -15,8 +15,8 @@ last pose). Per multiscan:
 1. extract lines in the particle's frame of the multiscan's last pose (robot-frame ``(r, alpha)``
    with TLS covariance), per particle;
 2. associate each line with the landmark of smallest Mahalanobis distance² below ``gate``
-   (several lines of one multiscan may update one landmark: two beams tracing one wall), EKF-update it, else start a new landmark; the particle's
-   log-weight gains the innovation log-likelihoods (and a gate-edge likelihood per new landmark);
+   (several lines of one multiscan may update one landmark: two beams tracing one wall),
+   EKF-update it, else start a new landmark; the particle's log-weight gains the innovation log-likelihoods (and a gate-edge likelihood per new landmark);
 3. with ``rectilinear``, infer and enforce parallel/orthogonal constraints
    (:mod:`slam2d.filters.constraints`);
 4. ``proposal=block``: redraw the last ``lag`` multiscans' poses from their joint posterior and
@@ -126,7 +126,9 @@ def _associate_update(
                 inc[p] += -0.5 * gate - math.log(2.0 * math.pi) - 0.5 * math.log(max(det, 1e-300))
             assoc[li] = k
             if rectilinear:
-                rectilinear_step(mean[p], cov[p], constrained[p], count[p], k, rect_state[p], rect_gate, rect_max_std)
+                rectilinear_step(
+                    mean[p], cov[p], constrained[p], count[p], k, rect_state[p], rect_gate, rect_max_std
+                )
         i = j_end
     return inc, assoc, n_new
 
@@ -204,7 +206,9 @@ class MultiscanSlam:
         self.n_resamples += 1
 
     # -- the multiscan update ---------------------------------------------------------------
-    def _extract(self, start: int, stop: int) -> tuple[FloatArray, BoolArray, IntArray, FloatArray, IntArray, LineFit]:
+    def _extract(
+        self, start: int, stop: int
+    ) -> tuple[FloatArray, BoolArray, IntArray, FloatArray, IntArray, LineFit]:
         """Points of the multiscan in each particle's keyframe frame and the lines found in them."""
         c = self.c
         pts_r = np.stack(self._win_pts)  # (m, B, 2) robot frame
@@ -239,13 +243,22 @@ class MultiscanSlam:
 
         Returns the Cholesky factor ``(3, 3)`` of that covariance."""
         delta, cov = self.acc.pose, self.acc.cov
-        chol = np.linalg.cholesky(cov + 1e-12 * np.eye(3))
+        chol: FloatArray = np.asarray(np.linalg.cholesky(cov + 1e-12 * np.eye(3)), dtype=np.float64)
         n = self.c.n_particles
         drawn = delta + self.rng.standard_normal((n, 3)) @ chol.T
         drawn[:, 2] = geometry.wrap_angle(drawn[:, 2])
         empty = np.zeros((0, 2))
-        item = LagMultiscan(self._anchor, start, stop, empty, np.zeros(0, np.int64), np.zeros((n, 0), np.int64),
-                            np.zeros((n, 0), np.int64), delta, chol)
+        item = LagMultiscan(
+            self._anchor,
+            start,
+            stop,
+            empty,
+            np.zeros(0, np.int64),
+            np.zeros((n, 0), np.int64),
+            np.zeros((n, 0), np.int64),
+            delta,
+            chol,
+        )
         win = LagWindow(1)
         win.push(item)
         write_moved(self._traj, win, moved_poses(self._traj, win, drawn[:, None, :]), np.ones(n, dtype=bool))
@@ -257,7 +270,9 @@ class MultiscanSlam:
         chol = self._sample_multiscan(start, stop)
         points, valid, step, ref, seg, fit = self._extract(start, stop)
         n_seg = max(int(seg.max()) + 1 if seg.size else 0, 1)
-        need = int(self.maps.count.max()) + (int(np.bincount(fit.particle, minlength=1).max()) if len(fit) else 0)
+        need = int(self.maps.count.max()) + (
+            int(np.bincount(fit.particle, minlength=1).max()) if len(fit) else 0
+        )
         self.maps.reserve(need)
         mp = self.maps
         inc, assoc_lines, n_new = _associate_update(
@@ -345,7 +360,11 @@ class MultiscanSlam:
         self._append_poses()
         # robot-frame end points of every beam (invalid ones masked, kept for indexing)
         r = scan.ranges
-        cap = scan.range_max if self.cfg.laser.max_range is None else min(self.cfg.laser.max_range, scan.range_max)
+        cap = (
+            scan.range_max
+            if self.cfg.laser.max_range is None
+            else min(self.cfg.laser.max_range, scan.range_max)
+        )
         lo = max(scan.range_min, self.cfg.laser.min_range)
         with np.errstate(invalid="ignore"):
             ok = np.isfinite(r) & (r >= lo) & (r < cap)
@@ -377,7 +396,9 @@ class MultiscanSlam:
     def result(self) -> SlamResult:
         poses = self.best_path()
         stamps = np.asarray(self._stamps, dtype=np.float64)
-        grid = OccupancyGrid(self.cfg.grid, center=(float(poses[0, 0]), float(poses[0, 1])) if len(poses) else (0, 0))
+        grid = OccupancyGrid(
+            self.cfg.grid, center=(float(poses[0, 0]), float(poses[0, 1])) if len(poses) else (0, 0)
+        )
         for k in range(len(poses)):
             grid.integrate_scan(poses[k], self._scan_T[k], self._scan_pts[k], self._scan_hits[k])
         best = int(np.argmax(self.logw))

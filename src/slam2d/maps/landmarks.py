@@ -88,9 +88,7 @@ class LandmarkMaps:
 
 
 @njit(cache=True)
-def predict_measurement(
-    lm: FloatArray, pose: FloatArray
-) -> tuple[float, float, float, float]:
+def predict_measurement(lm: FloatArray, pose: FloatArray) -> tuple[float, float, float, float]:
     """Line ``lm = (r_w, alpha_w)`` seen from ``pose (x, y, theta)``.
 
     Returns ``(r, alpha, sign, d)``: the robot-frame line (``r >= 0``), the sign flip applied
@@ -112,7 +110,9 @@ def predict_measurement(
 
 
 @njit(cache=True)
-def init_landmark(z: FloatArray, R: FloatArray, pose: FloatArray, out_mean: FloatArray, out_cov: FloatArray) -> None:
+def init_landmark(
+    z: FloatArray, R: FloatArray, pose: FloatArray, out_mean: FloatArray, out_cov: FloatArray
+) -> None:
     """Write the world line and covariance of a robot-frame measurement ``z (2,)``, ``R (2, 2)``."""
     a = z[1] + pose[2]
     a = (a + math.pi) % (2.0 * math.pi) - math.pi

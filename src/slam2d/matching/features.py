@@ -110,7 +110,11 @@ def _segment_kernel(
             # break the sequence where consecutive points are far apart (another surface)
             a = 0
             for k in range(1, n + 1):
-                if k == n or np.hypot(pts[idx[k], 0] - pts[idx[k - 1], 0], pts[idx[k], 1] - pts[idx[k - 1], 1]) > max_gap:
+                if (
+                    k == n
+                    or np.hypot(pts[idx[k], 0] - pts[idx[k - 1], 0], pts[idx[k], 1] - pts[idx[k - 1], 1])
+                    > max_gap
+                ):
                     if k - a >= min_points:
                         n_r = _split_range(pts, idx, a, k, split_dist, ranges, n_r)
                     a = k

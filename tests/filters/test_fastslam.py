@@ -1,0 +1,81 @@
+"""Multiscan landmark SLAM: landmarks against the true walls, determinism, bad input."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from slam2d.config import build_config
+from slam2d.errors import ConfigError, EstimatorError
+from slam2d.filters.fastslam import MultiscanSlam
+from slam2d.pipeline import make_estimator, run_estimator
+from slam2d.sim.sparse_world import rectilinear_floor, simulate_world
+from slam2d.types import Frame
+
+SPARSE = ["sim.beams=5", "sim.max_range=5.0"]
+EXACT_ODOM = ["sim.odom_alpha1=0", "sim.odom_alpha2=0", "sim.odom_alpha3=0", "sim.odom_alpha4=0"]
+
+
+def _faces(occ: np.ndarray, origin: float, res: float, axis: int, min_cells: int = 20) -> np.ndarray:
+    """Coordinates (m) of cell boundaries where at least ``min_cells`` cells change occupancy."""
+    change = occ[1:, :] != occ[:-1, :] if axis == 0 else occ[:, 1:] != occ[:, :-1]
+    counts = change.sum(axis=1 - axis)
+    idx = np.flatnonzero(counts >= min_cells) + 1
+    return origin + idx * res
+
+
+def test_landmarks_lie_on_true_walls_with_good_odometry() -> None:
+    """Exact odometry and a filter told it is good (alphas 0.001): every well-determined landmark
+    of the best particle is a true wall face: angle within 2 deg of a multiple of 90 deg, offset
+    within 12 cm of a face of the truth grid (at the floor centre line). This checks extraction, association and the landmark
+    EKFs; with the filter assuming the simulator's noise the landmarks inherit each multiscan's
+    keyframe uncertainty (about 4 deg per 2.5 m) instead."""
+    small = [f"motion.alpha{i}=0.001" for i in range(1, 5)]
+    cfg = build_config(None, [*SPARSE, *EXACT_ODOM, *small, "sim.steps=600", "multiscan.n_particles=20"])
+    world = rectilinear_floor(np.random.default_rng(0))
+    sim = simulate_world(world, cfg.sim)
+    est = MultiscanSlam(cfg)
+    run_estimator(est, sim.frames)
+    best = int(np.argmax(est.logw))
+    n = int(est.maps.count[best])
+    mean = est.maps.mean[best, :n]
+    sd_a = np.sqrt(est.maps.cov[best, :n, 1, 1])
+    good = sd_a < math.radians(1.0)
+    assert good.sum() >= 6
+    s = world.spec
+    ys = _faces(world.occupied, s.origin_y, s.resolution, 0)
+    xs = _faces(world.occupied, s.origin_x, s.resolution, 1)
+    for r, a in mean[good]:
+        k = round(a / (math.pi / 2))
+        assert abs(a - k * math.pi / 2) < math.radians(2.0)
+        # x cos a + y sin a = r, evaluated at the floor's centre line (x = 8 m or y = 5 m)
+        face = (r - 8.0 * math.cos(a)) / math.sin(a) if k % 2 else (r - 5.0 * math.sin(a)) / math.cos(a)
+        ref = ys if k % 2 else xs
+        assert np.min(np.abs(ref - face)) < 0.12, (r, a)
+
+
+def test_same_seed_same_result_and_seed_matters() -> None:
+    cfg = build_config(None, [*SPARSE, "sim.steps=300", "multiscan.n_particles=20", "estimator=multiscan"])
+    sim = simulate_world(rectilinear_floor(np.random.default_rng(1)), cfg.sim)
+    a = run_estimator(make_estimator(cfg), sim.frames).result.trajectory.poses
+    b = run_estimator(make_estimator(cfg), sim.frames).result.trajectory.poses
+    np.testing.assert_array_equal(a, b)
+    other = build_config(None, [*SPARSE, "sim.steps=300", "multiscan.n_particles=20", "multiscan.seed=5"])
+    c = run_estimator(MultiscanSlam(other), sim.frames).result.trajectory.poses
+    assert not np.array_equal(a, c)
+
+
+def test_bad_config_and_bad_odometry_are_clear_errors() -> None:
+    with pytest.raises(ConfigError, match=r"multiscan\.n_particles"):
+        build_config(None, ["multiscan.n_particles=0"])
+    with pytest.raises(ConfigError, match=r"multiscan\.proposal"):
+        build_config(None, ["multiscan.proposal=magic"])
+    cfg = build_config(None, [*SPARSE, "sim.steps=20"])
+    sim = simulate_world(rectilinear_floor(np.random.default_rng(0)), cfg.sim)
+    est = MultiscanSlam(cfg)
+    est.update(sim.frames[0])
+    bad = Frame(1, sim.frames[1].scan, np.array([np.nan, 0.0, 0.0]))
+    with pytest.raises(EstimatorError, match="non-finite odometry"):
+        est.update(bad)
