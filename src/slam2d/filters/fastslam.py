@@ -16,7 +16,8 @@ last pose). Per multiscan:
    with TLS covariance), per particle;
 2. associate each line with the landmark of smallest Mahalanobis distance² below ``gate``
    (several lines of one multiscan may update one landmark: two beams tracing one wall),
-   EKF-update it, else start a new landmark; the particle's log-weight gains the innovation log-likelihoods (and a gate-edge likelihood per new landmark);
+   EKF-update it, else start a new landmark; the particle's log-weight gains the innovation
+   log-likelihoods (and a gate-edge likelihood per new landmark);
 3. with ``rectilinear``, infer and enforce parallel/orthogonal constraints
    (:mod:`slam2d.filters.constraints`);
 4. ``proposal=block``: redraw the last ``lag`` multiscans' poses from their joint posterior and
