@@ -30,8 +30,8 @@ def test_landmarks_lie_on_true_walls_with_good_odometry() -> None:
     """Exact odometry and a filter told it is good (alphas 0.001): every well-determined landmark
     of the best particle is a true wall face: angle within 2 deg of a multiple of 90 deg, offset
     within 12 cm of a face of the truth grid (at the floor centre line). This checks extraction,
-    association and the landmark EKFs; with the filter assuming the simulator's noise the landmarks inherit each multiscan's
-    keyframe uncertainty (about 4 deg per 2.5 m) instead."""
+    association and the landmark EKFs; with the filter assuming the simulator's noise the
+    landmarks inherit each multiscan's keyframe uncertainty (about 4 deg per 2.5 m) instead."""
     small = [f"motion.alpha{i}=0.001" for i in range(1, 5)]
     cfg = build_config(None, [*SPARSE, *EXACT_ODOM, *small, "sim.steps=600", "multiscan.n_particles=20"])
     world = rectilinear_floor(np.random.default_rng(0))
