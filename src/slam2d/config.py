@@ -311,6 +311,9 @@ class MultiscanConfig(_Model):
     alpha_floor_deg: float = Field(
         1.0, ge=0.0, le=20.0, description="std added to every line's angle (unmodelled fit biases), deg"
     )
+    shape_noise: bool = Field(
+        True, description="count the odometry's error within a multiscan (Brownian bridge) as line noise"
+    )
     gate: float = Field(9.21, gt=0.0, description="association gate, Mahalanobis distance² (2 dof; 99 %)")
     neff_threshold: float = Field(0.5, gt=0.0, le=1.0, description="resample when N_eff < this * N")
     resampler: Literal["stratified", "systematic", "multinomial"] = "stratified"

@@ -47,7 +47,9 @@ from slam2d.filters.fixed_lag import (
     LagMultiscan,
     LagWindow,
     LineModel,
+    block_normaliser,
     block_proposal,
+    bridge_noise,
     moved_poses,
     roughen,
     write_moved,
@@ -81,15 +83,18 @@ def _associate_update(
     rectilinear: bool,
     rect_gate: float,
     rect_max_std: float,
-) -> tuple[FloatArray, IntArray, IntArray]:
+) -> tuple[FloatArray, FloatArray, IntArray, BoolArray, IntArray]:
     """Associate, update and create landmarks for every line; lines are grouped by particle.
 
-    Returns the log-likelihood increment per particle ``(N,)``, the landmark index per line
-    ``(L,)`` and per particle the number of new landmarks ``(N,)``.
+    Returns per particle the log-likelihood of the lines matched with earlier landmarks ``(N,)``
+    and the new-landmark terms ``(N,)``; per line the landmark index ``(L,)`` and whether it was
+    matched with an earlier landmark ``(L,)``; per particle the number of new landmarks ``(N,)``.
     """
     n_part = count.shape[0]
     n_lines = part.shape[0]
     inc = np.zeros(n_part)
+    inc_new = np.zeros(n_part)
+    scored = np.zeros(n_lines, dtype=np.bool_)
     assoc = np.full(n_lines, -1, dtype=np.int64)
     n_new = np.zeros(n_part, dtype=np.int64)
     scratch_m = np.zeros(2)
@@ -100,19 +105,31 @@ def _associate_update(
         j_end = i
         while j_end < n_lines and part[j_end] == p:
             j_end += 1
+        n0 = count[p]
         for li in range(i, j_end):
-            best = -1
-            best_d2 = gate
+            # landmarks from earlier multiscans score the particle; lines of this multiscan that
+            # see one wall twice (two beams) are merged into the landmark the first one started,
+            # without scoring (their agreement says little about this particle's pose)
+            best_old = -1
+            best_new = -1
+            d2_old = gate
+            d2_new = gate
             for k in range(count[p]):
                 scratch_m[:] = mean[p, k]
                 scratch_c[:, :] = cov[p, k]
                 d2, _ = ekf_update(scratch_m, scratch_c, z[li], R[li], ref[p], False)
-                if d2 < best_d2:
-                    best_d2 = d2
-                    best = k
+                if k < n0 and d2 < d2_old:
+                    d2_old = d2
+                    best_old = k
+                elif k >= n0 and d2 < d2_new:
+                    d2_new = d2
+                    best_new = k
+            best = best_old if best_old >= 0 else best_new
             if best >= 0:
                 _, ll = ekf_update(mean[p, best], cov[p, best], z[li], R[li], ref[p], True)
-                inc[p] += ll
+                if best < n0:
+                    inc[p] += ll
+                    scored[li] = True
                 n_obs[p, best] += 1
                 k = best
             else:
@@ -124,14 +141,14 @@ def _associate_update(
                 n_new[p] += 1
                 # a new landmark scores like a match at the edge of the gate (innovation cov 2R)
                 det = 4.0 * (R[li, 0, 0] * R[li, 1, 1] - R[li, 0, 1] ** 2)
-                inc[p] += -0.5 * gate - math.log(2.0 * math.pi) - 0.5 * math.log(max(det, 1e-300))
+                inc_new[p] += -0.5 * gate - math.log(2.0 * math.pi) - 0.5 * math.log(max(det, 1e-300))
             assoc[li] = k
             if rectilinear:
                 rectilinear_step(
                     mean[p], cov[p], constrained[p], count[p], k, rect_state[p], rect_gate, rect_max_std
                 )
         i = j_end
-    return inc, assoc, n_new
+    return inc, inc_new, assoc, scored, n_new
 
 
 def _weighted_belief(poses: FloatArray, w: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -161,9 +178,8 @@ class MultiscanSlam:
         self._odom: list[FloatArray] = []
         self.maps = LandmarkMaps.empty(n)
         self.rect_state = np.zeros((n, 3))  # beta, beta_var, has_beta
-        self.model = LineModel(c.sigma_floor, c.max_points_info, math.radians(c.alpha_floor_deg))
+        self.model = LineModel(c.sigma_floor, c.max_points_info, math.radians(c.alpha_floor_deg), c.shape_noise)
         self.lag = LagWindow(max(c.lag, 1))
-        self.block_ratio = np.zeros(n)
         m = cfg.motion
         self.acc = RelativePoseAccumulator(m.alphas, (m.min_std_xy, m.min_std_theta))
         # the current multiscan: robot-frame beam end points per scan
@@ -201,42 +217,80 @@ class MultiscanSlam:
         self.poses = self.poses[idx]
         self.maps = self.maps.take(idx)
         self.rect_state = self.rect_state[idx]
-        self.block_ratio = self.block_ratio[idx]
         self.lag.take(idx)
         self.logw = np.zeros(self.c.n_particles)
         self.n_resamples += 1
 
     # -- the multiscan update ---------------------------------------------------------------
-    def _extract(
-        self, start: int, stop: int
-    ) -> tuple[FloatArray, BoolArray, IntArray, FloatArray, IntArray, LineFit]:
-        """Points of the multiscan in each particle's keyframe frame and the lines found in them."""
-        c = self.c
+    def _keyframe_points(self, start: int, stop: int) -> tuple[FloatArray, BoolArray, IntArray, FloatArray]:
+        """The multiscan's robot-frame points in sequence order (beam-major, time within a beam),
+        their mask, their trajectory index, and their positions in each particle's keyframe frame
+        ``(N, P, 2)`` with their scans' poses in that frame ``(N, P, 3)`` stacked last."""
         pts_r = np.stack(self._win_pts)  # (m, B, 2) robot frame
         valid_r = np.stack(self._win_valid)  # (m, B)
         m, b = valid_r.shape
-        # sequence order: beam-major, time within a beam
         points = np.ascontiguousarray(pts_r.transpose(1, 0, 2).reshape(b * m, 2))
         valid = valid_r.T.reshape(b * m)
         step = np.tile(np.arange(start, stop), b)
-        poses = self._traj[:, start:stop]  # (N, m, 3)
-        ref = poses[:, -1]
-        rel = geometry.between(ref[:, None, :], poses[:, step - start])  # (N, P, 3)
+        return points, valid, step, self._in_keyframe(points, step, stop)
+
+    def _in_keyframe(self, points: FloatArray, step: IntArray, stop: int) -> FloatArray:
+        """``(N, P, 5)``: each point (x, y) and its scan pose (x, y, theta) in the keyframe frame."""
+        ref = self._traj[:, stop - 1]
+        rel = geometry.between(ref[:, None, :], self._traj[:, step])  # (N, P, 3)
         cs, sn = np.cos(rel[..., 2]), np.sin(rel[..., 2])
         px, py = points[:, 0], points[:, 1]
         pts = np.stack([rel[..., 0] + cs * px - sn * py, rel[..., 1] + sn * px + cs * py], axis=-1)
+        return np.concatenate([pts, rel], axis=-1)
+
+    def _lines(self, kf: FloatArray, seg: IntArray, n_seg: int, step: IntArray, stop: int) -> LineFit:
+        """Lines of the segments ``seg`` with their covariances (fit + multiscan shape noise)."""
+        c = self.c
+        fit = fit_lines(kf[..., :2], seg, n_seg, c.sigma_floor, c.max_points_info, self.model.alpha_floor)
+        if self.model.bridge:
+            frac = (step - self._anchor) / max(stop - 1 - self._anchor, 1)
+            fit = bridge_noise(fit, seg, n_seg, frac, kf[..., 2:4], self.acc.cov, float(self.acc.pose[2]))
+        return fit
+
+    def _extract(self, start: int, stop: int) -> tuple[FloatArray, BoolArray, IntArray, FloatArray, IntArray, int]:
+        """Segments of the multiscan in each particle's keyframe frame (poor fits dropped)."""
+        c = self.c
+        points, valid, step, kf = self._keyframe_points(start, stop)
+        b = self._win_pts[0].shape[0]
+        m = stop - start
         seq_start = np.arange(b + 1, dtype=np.int64) * m
-        seg = segment_sequences(pts, valid, seq_start, c.split_dist, c.max_gap, c.min_points, c.min_length)
-        n_seg = int(seg.max()) + 1 if seg.size else 0
-        fit = fit_lines(pts, seg, max(n_seg, 1), c.sigma_floor, c.max_points_info, self.model.alpha_floor)
-        # drop poor fits: their points get no segment
+        seg = segment_sequences(kf[..., :2], valid, seq_start, c.split_dist, c.max_gap, c.min_points, c.min_length)
+        n_seg = max(int(seg.max()) + 1 if seg.size else 0, 1)
+        fit = fit_lines(kf[..., :2], seg, n_seg, c.sigma_floor, c.max_points_info)
         bad = fit.rms > c.max_rms
         if np.any(bad):
-            kill = np.zeros((self.c.n_particles, max(n_seg, 1)), dtype=bool)
+            kill = np.zeros((c.n_particles, n_seg), dtype=bool)
             kill[fit.particle[bad], fit.segment[bad]] = True
             seg = np.where((seg >= 0) & kill[np.arange(seg.shape[0])[:, None], np.maximum(seg, 0)], -1, seg)
-            fit = fit_lines(pts, seg, max(n_seg, 1), c.sigma_floor, c.max_points_info, self.model.alpha_floor)
-        return points, valid, step, ref, seg, fit
+        seg = np.where(valid[None, :], seg, -1)
+        return points, valid, step, kf, seg, n_seg
+
+    def _associate(self, fit: LineFit, stop: int) -> tuple[FloatArray, FloatArray, IntArray, BoolArray, IntArray]:
+        c = self.c
+        need = int(self.maps.count.max()) + (int(np.bincount(fit.particle, minlength=1).max()) if len(fit) else 0)
+        self.maps.reserve(need)
+        mp = self.maps
+        return _associate_update(  # type: ignore[no-any-return]
+            mp.mean,
+            mp.cov,
+            mp.count,
+            mp.n_obs,
+            mp.constrained,
+            self.rect_state,
+            np.ascontiguousarray(self._traj[:, stop - 1]),
+            fit.particle,
+            np.ascontiguousarray(fit.params),
+            np.ascontiguousarray(fit.covs),
+            c.gate,
+            c.rectilinear,
+            c.rect_gate,
+            math.radians(c.rect_max_std_deg),
+        )
 
     def _sample_multiscan(self, start: int, stop: int) -> FloatArray:
         """Draw every particle's keyframe from the odometry between anchor and keyframe and its
@@ -269,45 +323,35 @@ class MultiscanSlam:
         c = self.c
         start, stop = self._win_start, self._n
         chol = self._sample_multiscan(start, stop)
-        points, valid, step, ref, seg, fit = self._extract(start, stop)
-        n_seg = max(int(seg.max()) + 1 if seg.size else 0, 1)
-        need = int(self.maps.count.max()) + (
-            int(np.bincount(fit.particle, minlength=1).max()) if len(fit) else 0
-        )
-        self.maps.reserve(need)
-        mp = self.maps
-        inc, assoc_lines, n_new = _associate_update(
-            mp.mean,
-            mp.cov,
-            mp.count,
-            mp.n_obs,
-            mp.constrained,
-            self.rect_state,
-            np.ascontiguousarray(ref),
-            fit.particle,
-            np.ascontiguousarray(fit.params),
-            np.ascontiguousarray(fit.covs),
-            c.gate,
-            c.rectilinear,
-            c.rect_gate,
-            math.radians(c.rect_max_std_deg),
-        )
+        points, valid, step, kf, seg, n_seg = self._extract(start, stop)
+        fit = self._lines(kf, seg, n_seg, step, stop)
+        block = c.proposal == "block" and len(fit) > 0
+        if block:
+            prior_maps = self.maps.take(np.arange(c.n_particles))
+            prior_rect = self.rect_state.copy()
+        inc, inc_new, assoc_lines, scored, n_new = self._associate(fit, stop)
+        assoc = np.full((c.n_particles, n_seg), -1, dtype=np.int64)
+        assoc[fit.particle[scored], fit.segment[scored]] = assoc_lines[scored]
+        item = LagMultiscan(self._anchor, start, stop, points, step, seg, assoc, self.acc.pose.copy(), chol)
+        self.lag.push(item)
+        if block:
+            # redraw the lag block from its posterior under the map before this multiscan, then
+            # update the landmarks from the redrawn poses (FastSLAM 2.0 order)
+            self.maps, self.rect_state = prior_maps, prior_rect
+            older = LagWindow(max(len(self.lag) - 1, 1))
+            for it in list(self.lag.items)[:-1]:
+                older.push(it)
+            log_z_prev = block_normaliser(self._traj, older, self.maps, self.model) if len(older) else 0.0
+            log_z = block_proposal(self.rng, self._traj, self.lag, self.maps, self.model)
+            kf = self._in_keyframe(points, step, stop)
+            fit = self._lines(kf, seg, n_seg, step, stop)
+            _, inc_new, assoc_lines, scored, n_new = self._associate(fit, stop)
+            self.logw += log_z - log_z_prev + inc_new
+        else:
+            self.logw += inc + inc_new
         self.n_multiscans += 1
         self.n_lines += len(fit)
         self.n_new += int(n_new.sum())
-        assoc = np.full((c.n_particles, n_seg), -1, dtype=np.int64)
-        assoc[fit.particle, fit.segment] = assoc_lines
-        delta = self.acc.pose.copy()
-        keep = valid[None, :] & (seg >= 0)
-        self.lag.push(
-            LagMultiscan(self._anchor, start, stop, points, step, np.where(keep, seg, -1), assoc, delta, chol)
-        )
-        if c.proposal == "block" and len(fit):
-            ratio = block_proposal(self.rng, self._traj, self.lag, self.maps, self.model)
-            self.logw += ratio - self.block_ratio
-            self.block_ratio = ratio
-        else:
-            self.logw += inc
         self.logw -= self.logw.max()
         w = normalize_log_weights(self.logw)
         if n_eff(w) < c.neff_threshold * c.n_particles:

@@ -9,9 +9,9 @@ odometry and measurements to improve the last ``L`` multiscans' poses of each pa
   invariant, so the weights are unchanged.
 * **Block proposal** (``block``): redraw the lag block from a Gaussian approximation of that same
   joint posterior (one Gauss-Newton step from the current block, covariance ``(J^T J)^-1``) and
-  correct the weight by the importance ratio ``target / proposal`` (the ratio of the block it
-  replaces is divided out, Doucet, Briers & Senecal's block sampling with the previous proposal
-  as the backward kernel, approximately).
+  weight by the ratio of the Laplace estimates of the block target's integral now and over the
+  previous block (Doucet, Briers & Senecal's block sampling with the optimal backward kernel,
+  approximated; with ``L = 1`` this is the FastSLAM 2.0 proposal and weight).
 
 The block is parametrised by the relative poses ``delta_j = between(K_{j-1}, K_j)`` between the
 *keyframes* (each multiscan's last pose; ``K_0``, the pose before the lag, stays fixed). The poses
@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numba import njit
@@ -36,13 +36,21 @@ from numpy.typing import NDArray
 
 from slam2d import geometry
 from slam2d.maps.landmarks import LandmarkMaps, predict_measurement
-from slam2d.matching.features import fit_lines
+from slam2d.matching.features import LineFit, fit_lines
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 BoolArray = NDArray[np.bool_]
 
-__all__ = ["LagMultiscan", "LagWindow", "block_proposal", "lag_log_target", "roughen"]
+__all__ = [
+    "LagMultiscan",
+    "LagWindow",
+    "block_normaliser",
+    "block_proposal",
+    "bridge_noise",
+    "lag_log_target",
+    "roughen",
+]
 
 
 @dataclass(eq=False)
@@ -70,6 +78,10 @@ class LagMultiscan:
     assoc: IntArray
     odom_delta: FloatArray
     odom_chol: FloatArray
+
+    @property
+    def odom_cov(self) -> FloatArray:
+        return np.asarray(self.odom_chol @ self.odom_chol.T, dtype=np.float64)
 
     def take(self, idx: IntArray) -> LagMultiscan:
         return LagMultiscan(
@@ -110,6 +122,7 @@ class LineModel:
     sigma_floor: float
     max_points_info: int
     alpha_floor: float
+    bridge: bool = True
 
 
 def keyframe_deltas(traj: FloatArray, window: LagWindow) -> FloatArray:
@@ -146,6 +159,57 @@ def write_moved(traj: FloatArray, window: LagWindow, moved: list[FloatArray], wh
     """Store moved poses into ``traj`` for the particles selected by ``which (N,)``."""
     for it, poses in zip(window.items, moved, strict=True):
         traj[which, it.anchor + 1 : it.stop] = poses[which, 1:]
+
+
+def bridge_noise(
+    fit: LineFit,
+    seg: IntArray,
+    n_segments: int,
+    frac: FloatArray,
+    scan_xy: FloatArray,
+    odom_cov: FloatArray,
+    odom_turn: float,
+) -> LineFit:
+    """Add to every line's covariance the uncertainty of the multiscan's shape.
+
+    A particle's multiscan follows the odometry between its two keyframes, corrected linearly; the
+    true path deviates from that like a Brownian bridge: a scan at fraction ``f`` of the
+    multiscan has a pose error of covariance ``f (1 - f) Sigma`` relative to the interpolation
+    (``Sigma = odom_cov``: the odometry covariance between the keyframes, anchor frame; rotated
+    by ``-odom_turn`` into the keyframe frame). The error is common to all particles, so it is
+    measurement noise: a scan pose error ``(dx, dy, dtheta)`` at ``c`` (keyframe frame) moves a
+    line by ``dr = dx cos a + dy sin a - dtheta (c . t)``, ``dalpha = dtheta`` (``t`` the line's
+    direction). Per line the mean ``f (1 - f)`` and mean ``c`` of its points are used.
+
+    Args:
+        fit: lines of the particles (keyframe frame).
+        seg: ``(N, P)`` segment ids of the points; ``n_segments`` as passed to :func:`fit_lines`.
+        frac: ``(P,)`` fraction of the multiscan at each point's scan.
+        scan_xy: ``(N, P, 2)`` position of each point's scan pose in the keyframe frame (m).
+        odom_cov: ``(3, 3)``; odom_turn: rotation (rad) from anchor to keyframe.
+    """
+    n = seg.shape[0]
+    used = seg >= 0
+    key = (np.arange(n)[:, None] * n_segments + seg)[used]
+    want = fit.particle * n_segments + fit.segment
+    size = n * n_segments
+    cnt = np.bincount(key, minlength=size)[want].astype(np.float64)
+    b = np.bincount(key, np.broadcast_to(frac * (1.0 - frac), seg.shape)[used], size)[want] / cnt
+    cx = np.bincount(key, scan_xy[..., 0][used], size)[want] / cnt
+    cy = np.bincount(key, scan_xy[..., 1][used], size)[want] / cnt
+    c, s = math.cos(-odom_turn), math.sin(-odom_turn)
+    rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    sig = rot @ odom_cov @ rot.T
+    a = fit.params[:, 1]
+    ca, sa = np.cos(a), np.sin(a)
+    lever = -(cx * -sa + cy * ca)
+    jac = np.zeros((len(fit), 2, 3))
+    jac[:, 0, 0] = ca
+    jac[:, 0, 1] = sa
+    jac[:, 0, 2] = lever
+    jac[:, 1, 2] = 1.0
+    extra = np.einsum("lij,jk,lmk->lim", jac, sig, jac) * b[:, None, None]
+    return replace(fit, covs=fit.covs + extra)
 
 
 @njit(cache=True)
@@ -212,6 +276,9 @@ def _measurement_terms(
         pts = np.stack([rel[..., 0] + c * px - s * py, rel[..., 1] + s * px + c * py], axis=-1)
         n_seg = it.assoc.shape[1]
         fit = fit_lines(pts, it.seg, n_seg, model.sigma_floor, model.max_points_info, model.alpha_floor)
+        if model.bridge:
+            frac = (it.step - it.anchor) / max(it.stop - 1 - it.anchor, 1)
+            fit = bridge_noise(fit, it.seg, n_seg, frac, rel[..., :2], it.odom_cov, float(it.odom_delta[2]))
         lmk = it.assoc[fit.particle, fit.segment]
         ll, white = _line_terms(maps.mean, maps.cov, fit.particle, lmk, fit.params, fit.covs, ref)
         total += np.bincount(fit.particle, ll, n)
@@ -289,20 +356,11 @@ def _residual_vector(
     return np.concatenate(blocks, axis=1)
 
 
-def block_proposal(
-    rng: np.random.Generator,
-    traj: FloatArray,
-    window: LagWindow,
-    maps: LandmarkMaps,
-    model: LineModel,
-    step: float = 1e-4,
-) -> FloatArray:
-    """Redraw every particle's lag block from a Gaussian fit of its posterior, in place.
-
-    One Gauss-Newton step (finite-difference Jacobian of the whitened residuals w.r.t. the
-    ``3 L`` keyframe relative poses) gives the mean, ``(J^T J)^-1`` the covariance. Returns the
-    importance log-ratio ``log target(new) - log proposal(new)`` ``(N,)`` of the drawn blocks.
-    """
+def _laplace(
+    traj: FloatArray, window: LagWindow, maps: LandmarkMaps, model: LineModel, step: float
+) -> tuple[FloatArray, FloatArray, FloatArray, tuple[int, ...]]:
+    """One Gauss-Newton step from the current block: mode ``(N, 3L)``, the Cholesky factor of
+    ``J^T J`` ``(N, 3L, 3L)``, the Laplace log-normaliser ``(N,)`` and the block shape."""
     n = traj.shape[0]
     deltas = keyframe_deltas(traj, window)
     dim = deltas.shape[1] * 3
@@ -317,15 +375,43 @@ def block_proposal(
     jtj = np.einsum("nri,nrj->nij", jac, jac) + 1e-9 * np.eye(dim)
     jtr = np.einsum("nri,nr->ni", jac, r0)
     mode = flat - np.linalg.solve(jtj, jtr[..., None])[..., 0]
-    # sample x = mode + L^-T xi with J^T J = L L^T  (covariance (J^T J)^-1)
+    mode_b = mode.reshape(deltas.shape)
+    mode_b[..., 2] = geometry.wrap_angle(mode_b[..., 2])
     chol = np.linalg.cholesky(jtj)
-    xi = rng.standard_normal((n, dim))
+    # log Z = log target(mode) + (dim / 2) log 2 pi - 0.5 log det(J^T J)
+    log_half_det = np.sum(np.log(np.diagonal(chol, axis1=1, axis2=2)), axis=1)
+    log_z = lag_log_target(traj, window, maps, model, mode_b) + 0.5 * dim * math.log(2.0 * math.pi) - log_half_det
+    return mode, chol, log_z, deltas.shape
+
+
+def block_normaliser(
+    traj: FloatArray, window: LagWindow, maps: LandmarkMaps, model: LineModel, step: float = 1e-4
+) -> FloatArray:
+    """Laplace estimate ``(N,)`` of the log of the block target's integral over the block poses."""
+    return _laplace(traj, window, maps, model, step)[2]
+
+
+def block_proposal(
+    rng: np.random.Generator,
+    traj: FloatArray,
+    window: LagWindow,
+    maps: LandmarkMaps,
+    model: LineModel,
+    step: float = 1e-4,
+) -> FloatArray:
+    """Redraw every particle's lag block from a Gaussian fit of its posterior, in place.
+
+    One Gauss-Newton step (finite-difference Jacobian of the whitened residuals w.r.t. the
+    ``3 L`` keyframe relative poses) gives the mean, ``(J^T J)^-1`` the covariance. Returns the
+    Laplace estimate ``(N,)`` of the log of the block target's integral (the incremental weight
+    is its ratio to the same integral over the previous block, :func:`block_normaliser`).
+    """
+    n = traj.shape[0]
+    mode, chol, log_z, shape = _laplace(traj, window, maps, model, step)
+    xi = rng.standard_normal(mode.shape)
     offs = np.linalg.solve(np.swapaxes(chol, 1, 2), xi[..., None])[..., 0]
-    new = (mode + offs).reshape(deltas.shape)
+    new = (mode + offs).reshape(shape)
     new[..., 2] = geometry.wrap_angle(new[..., 2])
-    # log q(new) = -0.5 |xi|^2 + log det(L) + const (the same const as in the target is dropped)
-    log_q = -0.5 * np.sum(xi**2, axis=1) + np.sum(np.log(np.diagonal(chol, axis1=1, axis2=2)), axis=1)
-    log_t = lag_log_target(traj, window, maps, model, new)
     moved = moved_poses(traj, window, new)
     write_moved(traj, window, moved, np.ones(n, dtype=bool))
-    return np.asarray(log_t - log_q)
+    return np.asarray(log_z)
