@@ -325,7 +325,7 @@ class MultiscanConfig(_Model):
     )
     moves: int = Field(3, ge=1, le=100, description="roughening: Metropolis-Hastings moves per multiscan")
     roughening_scale: float = Field(
-        0.5, gt=0.0, description="roughening: proposal std as a fraction of the odometry std of each step"
+        1.0, gt=0.0, description="roughening: random-walk step as a multiple of the block posterior's std"
     )
     rectilinear: bool = Field(False, description="infer and enforce parallel/orthogonal landmark constraints")
     rect_gate: float = Field(

@@ -374,3 +374,21 @@ def nees(errors: ArrayLike, covs: ArrayLike) -> FloatArray:
     x = np.linalg.solve(s, e[..., None])[..., 0]
     out: FloatArray = np.einsum("...i,...i->...", e, x)
     return out
+
+
+def trajectory_nees(
+    truth: Trajectory, stamps: ArrayLike, means: ArrayLike, covs: ArrayLike, tol: float = 1e-4
+) -> FloatArray:
+    """Pose NEES ``(K,)`` of a filter's beliefs against the truth (unaligned, world frame).
+
+    ``stamps (K,)`` s, ``means (K, 3)`` and ``covs (K, 3, 3)`` are the filter's pose beliefs (for a
+    particle filter: the weighted mean and covariance of the cloud). The angle error is wrapped.
+    A consistent filter has NEES ~ chi-square with 3 degrees of freedom (mean 3); a singular
+    covariance (a collapsed cloud) gets a 1e-12 floor on its diagonal, so it scores very large.
+    """
+    st = np.asarray(stamps, dtype=np.float64)
+    ref = _lookup(truth, st, tol, "truth")
+    err = np.asarray(means, dtype=np.float64).reshape(-1, 3) - ref
+    err[:, 2] = geometry.wrap_angle(err[:, 2])
+    s = np.asarray(covs, dtype=np.float64).reshape(-1, 3, 3) + 1e-12 * np.eye(3)
+    return nees(err, s)

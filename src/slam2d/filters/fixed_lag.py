@@ -4,7 +4,7 @@ Most particle filters never revisit a pose once sampled. Two cheap ways of using
 odometry and measurements to improve the last ``L`` multiscans' poses of each particle:
 
 * **Fixed-lag roughening** (``roughening``): Metropolis-Hastings moves on the lag block with a
-  Gaussian random-walk proposal (roughening noise), targeting the block's posterior given the
+  Gaussian random-walk proposal (roughening noise shaped by the target's curvature), targeting the block's posterior given the
   previous pose, the recent odometry and the recent line measurements. The target is left
   invariant, so the weights are unchanged.
 * **Block proposal** (``block``): redraw the lag block from a Gaussian approximation of that same
@@ -314,22 +314,27 @@ def roughen(
     model: LineModel,
     moves: int,
     scale: float,
+    step: float = 1e-4,
 ) -> float:
     """Metropolis-Hastings moves of every particle's lag block, in place; returns the acceptance rate.
 
-    The proposal adds ``scale * chol(Sigma_j) @ N(0, I)`` to each keyframe relative pose.
+    The random-walk proposal adds ``scale * N(0, (J^T J)^-1)`` to the ``3 L`` keyframe relative
+    poses, with ``J^T J`` the Gauss-Newton curvature of the block target at the particle's
+    current block (so the moves are as wide as the posterior in every direction). The proposal is
+    symmetric only approximately (the curvature is taken at the start of the moves and kept).
     """
     if len(window) == 0 or moves <= 0:
         return float("nan")
     n = traj.shape[0]
     deltas = keyframe_deltas(traj, window)
+    _, chol, _, shape = _laplace(traj, window, maps, model, step)
+    chol_t = np.swapaxes(chol, 1, 2)
     cur = lag_log_target(traj, window, maps, model, deltas)
     accepted = 0
     for _ in range(moves):
-        noise = rng.standard_normal(deltas.shape)
-        prop = deltas.copy()
-        for j, it in enumerate(window.items):
-            prop[:, j] += scale * noise[:, j] @ it.odom_chol.T
+        xi = rng.standard_normal((n, chol.shape[1]))
+        offs = np.linalg.solve(chol_t, xi[..., None])[..., 0]
+        prop = deltas + scale * offs.reshape(shape)
         prop[..., 2] = geometry.wrap_angle(prop[..., 2])
         new = lag_log_target(traj, window, maps, model, prop)
         ok = np.log(rng.random(n)) < new - cur

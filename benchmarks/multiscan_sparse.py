@@ -1,0 +1,134 @@
+"""Multiscan landmark SLAM with a 5-beam ring: proposals and rectilinearity compared (seed 000).
+
+Runs on the simulated rectilinear floor (:mod:`slam2d.sim.sparse_world`; 5 beams at -90..90 deg,
+5 m range, the simulator's default odometry noise, which the filter's motion model is set to):
+
+1. plain / roughening / block proposals at the same particle count, several sim seeds: ATE
+   (unaligned and SE(2)-aligned) against odometry's, mean and median pose NEES (chi-square
+   expectation 3), wall time;
+2. rectilinearity off / on over particle counts: mean ATE over the seeds.
+
+Usage::
+
+    PYTHONPATH=src python benchmarks/multiscan_sparse.py [--steps 1200] [--seeds 0 1 2 3]
+        [--particles 100] [--counts 10 20 50 100 200] [--proposal roughening]
+
+Prints two tables; every figure is measured in this run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from slam2d.analysis.metrics import ate, trajectory_nees
+from slam2d.config import build_config
+from slam2d.filters.fastslam import MultiscanSlam
+from slam2d.pipeline import run_estimator
+from slam2d.sim.simulate import SimResult
+from slam2d.sim.sparse_world import rectilinear_floor, simulate_world
+from slam2d.types import Trajectory
+
+SPARSE = [
+    "sim.beams=5",
+    "sim.max_range=5.0",
+    "motion.alpha1=0.05",
+    "motion.alpha2=0.02",
+    "motion.alpha3=0.05",
+    "motion.alpha4=0.01",
+]
+
+
+@dataclass
+class Row:
+    ate: float
+    ate_odo: float
+    ate_al: float
+    ate_odo_al: float
+    nees_mean: float
+    nees_median: float
+    wall_s: float
+
+
+def simulate(seed: int, steps: int) -> SimResult:
+    cfg = build_config(None, [*SPARSE, f"sim.steps={steps}", f"sim.seed={seed}"])
+    return simulate_world(rectilinear_floor(np.random.default_rng(seed)), cfg.sim)
+
+
+def run_one(sim: SimResult, overrides: list[str]) -> Row:
+    cfg = build_config(None, [*SPARSE, *overrides])
+    est = MultiscanSlam(cfg)
+    t0 = time.perf_counter()
+    res = run_estimator(est, sim.frames).result
+    wall = time.perf_counter() - t0
+    odo = Trajectory(sim.truth.stamps, np.array([f.odom for f in sim.frames]))
+    st, mu, cv = est.beliefs()
+    nz = trajectory_nees(sim.truth, st, mu, cv)
+    return Row(
+        ate=ate(res.trajectory, sim.truth, align=False)["trans_rmse_m"],
+        ate_odo=ate(odo, sim.truth, align=False)["trans_rmse_m"],
+        ate_al=ate(res.trajectory, sim.truth, align=True)["trans_rmse_m"],
+        ate_odo_al=ate(odo, sim.truth, align=True)["trans_rmse_m"],
+        nees_mean=float(nz.mean()),
+        nees_median=float(np.median(nz)),
+        wall_s=wall,
+    )
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--steps", type=int, default=1200)
+    ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3])
+    ap.add_argument("--particles", type=int, default=100)
+    ap.add_argument("--counts", type=int, nargs="+", default=[10, 20, 50, 100, 200])
+    ap.add_argument("--proposal", default="roughening", help="proposal for the rectilinearity table")
+    args = ap.parse_args()
+    sims = {s: simulate(s, args.steps) for s in args.seeds}
+
+    print(f"## Proposals, {args.particles} particles, {args.steps} scans, sim seeds {args.seeds}\n")
+    print("| proposal | seed | ATE m | odometry m | ratio | aligned ATE m | aligned odometry m | NEES mean | NEES median | s |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    summary: dict[str, list[Row]] = {}
+    for proposal in ("plain", "roughening", "block"):
+        for s, sim in sims.items():
+            r = run_one(sim, [f"multiscan.proposal={proposal}", f"multiscan.n_particles={args.particles}"])
+            summary.setdefault(proposal, []).append(r)
+            print(
+                f"| {proposal} | {s} | {r.ate:.3f} | {r.ate_odo:.3f} | {r.ate / r.ate_odo:.2f} | {r.ate_al:.3f} | "
+                f"{r.ate_odo_al:.3f} | {r.nees_mean:.3g} | {r.nees_median:.3g} | {r.wall_s:.1f} |"
+            )
+    print("\n| proposal | mean ATE m | mean ratio | mean aligned ATE m | mean NEES (all seeds) | mean of median NEES |")
+    print("|---|---|---|---|---|---|")
+    for proposal, rows in summary.items():
+        print(
+            f"| {proposal} | {np.mean([r.ate for r in rows]):.3f} | {np.mean([r.ate / r.ate_odo for r in rows]):.2f} | "
+            f"{np.mean([r.ate_al for r in rows]):.3f} | {np.mean([r.nees_mean for r in rows]):.3g} | "
+            f"{np.mean([r.nees_median for r in rows]):.3g} |"
+        )
+
+    print(f"\n## Rectilinearity over particle counts ({args.proposal} proposal), mean over seeds {args.seeds}\n")
+    print("| particles | unconstrained ATE m | aligned | rectilinear ATE m | aligned |")
+    print("|---|---|---|---|---|")
+    for n in args.counts:
+        cells = []
+        for rect in ("false", "true"):
+            rows = [
+                run_one(
+                    sim,
+                    [
+                        f"multiscan.proposal={args.proposal}",
+                        f"multiscan.n_particles={n}",
+                        f"multiscan.rectilinear={rect}",
+                    ],
+                )
+                for sim in sims.values()
+            ]
+            cells.append(f"{np.mean([r.ate for r in rows]):.3f} | {np.mean([r.ate_al for r in rows]):.3f}")
+        print(f"| {n} | {cells[0]} | {cells[1]} |")
+
+
+if __name__ == "__main__":
+    main()
