@@ -89,7 +89,10 @@ def main() -> None:
     sims = {s: simulate(s, args.steps) for s in args.seeds}
 
     print(f"## Proposals, {args.particles} particles, {args.steps} scans, sim seeds {args.seeds}\n")
-    print("| proposal | seed | ATE m | odometry m | ratio | aligned ATE m | aligned odometry m | NEES mean | NEES median | s |")
+    print(
+        "| proposal | seed | ATE m | odometry m | ratio | aligned ATE m | aligned odometry m "
+        "| NEES mean | NEES median | s |"
+    )
     print("|---|---|---|---|---|---|---|---|---|---|")
     summary: dict[str, list[Row]] = {}
     for proposal in ("plain", "roughening", "block"):
@@ -97,19 +100,27 @@ def main() -> None:
             r = run_one(sim, [f"multiscan.proposal={proposal}", f"multiscan.n_particles={args.particles}"])
             summary.setdefault(proposal, []).append(r)
             print(
-                f"| {proposal} | {s} | {r.ate:.3f} | {r.ate_odo:.3f} | {r.ate / r.ate_odo:.2f} | {r.ate_al:.3f} | "
-                f"{r.ate_odo_al:.3f} | {r.nees_mean:.3g} | {r.nees_median:.3g} | {r.wall_s:.1f} |"
+                f"| {proposal} | {s} | {r.ate:.3f} | {r.ate_odo:.3f} | {r.ate / r.ate_odo:.2f} "
+                f"| {r.ate_al:.3f} | {r.ate_odo_al:.3f} | {r.nees_mean:.3g} | {r.nees_median:.3g} "
+                f"| {r.wall_s:.1f} |"
             )
-    print("\n| proposal | mean ATE m | mean ratio | mean aligned ATE m | mean NEES (all seeds) | mean of median NEES |")
-    print("|---|---|---|---|---|---|")
+    print(
+        "\n| proposal | mean ATE m | mean odometry m | ratio of means | mean aligned ATE m "
+        "| mean NEES (all seeds) | mean of median NEES |"
+    )
+    print("|---|---|---|---|---|---|---|")
     for proposal, rows in summary.items():
+        m_ate = float(np.mean([r.ate for r in rows]))
+        m_odo = float(np.mean([r.ate_odo for r in rows]))
         print(
-            f"| {proposal} | {np.mean([r.ate for r in rows]):.3f} | {np.mean([r.ate / r.ate_odo for r in rows]):.2f} | "
-            f"{np.mean([r.ate_al for r in rows]):.3f} | {np.mean([r.nees_mean for r in rows]):.3g} | "
-            f"{np.mean([r.nees_median for r in rows]):.3g} |"
+            f"| {proposal} | {m_ate:.3f} | {m_odo:.3f} | {m_ate / m_odo:.2f} "
+            f"| {np.mean([r.ate_al for r in rows]):.3f} | {np.mean([r.nees_mean for r in rows]):.3g} "
+            f"| {np.mean([r.nees_median for r in rows]):.3g} |"
         )
 
-    print(f"\n## Rectilinearity over particle counts ({args.proposal} proposal), mean over seeds {args.seeds}\n")
+    print(
+        f"\n## Rectilinearity over particle counts ({args.proposal} proposal), mean over seeds {args.seeds}\n"
+    )
     print("| particles | unconstrained ATE m | aligned | rectilinear ATE m | aligned |")
     print("|---|---|---|---|---|")
     for n in args.counts:

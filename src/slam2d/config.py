@@ -315,13 +315,16 @@ class MultiscanConfig(_Model):
         True, description="count the odometry's error within a multiscan (Brownian bridge) as line noise"
     )
     gate: float = Field(9.21, gt=0.0, description="association gate, Mahalanobis distance² (2 dof; 99 %)")
+    pose_gate: bool = Field(
+        False, description="widen the association gate by the multiscan's odometry uncertainty"
+    )
     neff_threshold: float = Field(0.5, gt=0.0, le=1.0, description="resample when N_eff < this * N")
     resampler: Literal["stratified", "systematic", "multinomial"] = "stratified"
     proposal: Literal["plain", "roughening", "block"] = Field(
-        "plain", description="plain FastSLAM, fixed-lag roughening or the block proposal"
+        "roughening", description="plain FastSLAM, fixed-lag roughening or the block proposal"
     )
     lag: int = Field(
-        3, ge=1, le=50, description="multiscans moved by roughening / redrawn by the block proposal"
+        1, ge=1, le=50, description="multiscans moved by roughening / redrawn by the block proposal"
     )
     moves: int = Field(3, ge=1, le=100, description="roughening: Metropolis-Hastings moves per multiscan")
     roughening_scale: float = Field(

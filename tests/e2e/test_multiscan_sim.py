@@ -1,22 +1,28 @@
-"""Multiscan SLAM with a 5-beam ring on the simulated rectilinear floor, and through the CLI."""
+"""Multiscan SLAM with a 5-beam ring on the simulated rectilinear floor, and through the CLI.
+
+The floor is :func:`slam2d.sim.sparse_world.rectilinear_floor` (16 m x 10 m, corridor and six
+rooms, long walls only); 5 beams at -90, -45, 0, 45, 90 deg with 5 m range; the simulator's default
+odometry noise, which the filter's motion model is set to. One set of runs (sim seeds 0-2, 1200
+scans) is shared by the tests.
+"""
 
 from __future__ import annotations
 
+from functools import cache
 from pathlib import Path
 
 import numpy as np
 from typer.testing import CliRunner
 
-from slam2d.analysis.metrics import ate
+from slam2d.analysis.metrics import ate, trajectory_nees
 from slam2d.cli import app
 from slam2d.config import build_config
 from slam2d.filters.fastslam import MultiscanSlam
 from slam2d.pipeline import run_estimator
-from slam2d.sim.simulate import write_simulation
+from slam2d.sim.simulate import SimResult, write_simulation
 from slam2d.sim.sparse_world import rectilinear_floor, simulate_world
 from slam2d.types import Trajectory
 
-# 5 beams at -90, -45, 0, 45, 90 deg, 5 m range; the filter's motion noise is the simulator's.
 SPARSE = [
     "sim.beams=5",
     "sim.max_range=5.0",
@@ -25,22 +31,56 @@ SPARSE = [
     "motion.alpha3=0.05",
     "motion.alpha4=0.01",
 ]
+SEEDS = (0, 1, 2)
 
 
-def test_multiscan_beats_odometry_on_rectilinear_floor() -> None:
-    """ATE <= 1/3 of odometry's, sim seed 3, 1200 scans, 100 particles (measured 0.29 m vs 1.73 m).
+@cache
+def _sim(seed: int) -> SimResult:
+    cfg = build_config(None, [*SPARSE, "sim.steps=1200", f"sim.seed={seed}"])
+    return simulate_world(rectilinear_floor(np.random.default_rng(seed)), cfg.sim)
 
-    Not a general result: over sim seeds 0-3 the ratio is 1.16, 0.41, 0.25, 0.17
-    (docs/multiscan_slam.md), so the bar holds on 2 of 4 seeds only.
-    """
-    cfg = build_config(None, [*SPARSE, "sim.steps=1200", "sim.seed=3"])
-    sim = simulate_world(rectilinear_floor(np.random.default_rng(3)), cfg.sim)
-    res = run_estimator(MultiscanSlam(cfg), sim.frames).result
+
+@cache
+def _run(seed: int, overrides: tuple[str, ...]) -> tuple[float, float, float]:
+    """(ATE m, odometry ATE m, mean pose NEES) of one run, unaligned."""
+    sim = _sim(seed)
+    est = MultiscanSlam(build_config(None, [*SPARSE, *overrides]))
+    res = run_estimator(est, sim.frames).result
     odo = Trajectory(sim.truth.stamps, np.array([f.odom for f in sim.frames]))
-    est_err = ate(res.trajectory, sim.truth, align=False)["trans_rmse_m"]
-    odo_err = ate(odo, sim.truth, align=False)["trans_rmse_m"]
-    assert odo_err > 1.0
-    assert est_err <= odo_err / 3.0
+    nz = trajectory_nees(sim.truth, *est.beliefs())
+    return (
+        ate(res.trajectory, sim.truth, align=False)["trans_rmse_m"],
+        ate(odo, sim.truth, align=False)["trans_rmse_m"],
+        float(nz.mean()),
+    )
+
+
+def test_multiscan_beats_odometry_threefold() -> None:
+    """Mean ATE over sim seeds 0-2 <= 1/3 of odometry's (default filter: 100 particles, fixed-lag
+    roughening). Measured 0.31 m vs 2.09 m; per seed 0.27, 0.21, 0.07 of odometry."""
+    runs = [_run(s, ()) for s in SEEDS]
+    est = np.mean([r[0] for r in runs])
+    odo = np.mean([r[1] for r in runs])
+    assert odo > 1.0
+    assert est <= odo / 3.0
+    assert all(r[0] < r[1] for r in runs)
+
+
+def test_roughening_is_more_consistent_than_plain() -> None:
+    """Fixed-lag roughening brings the mean pose NEES (chi-square, 3 dof: expectation 3) far
+    closer to 3 than the plain filter on the same runs (measured ~170 vs ~7e10)."""
+    rough = np.mean([_run(s, ())[2] for s in SEEDS])
+    plain = np.mean([_run(s, ("multiscan.proposal=plain",))[2] for s in SEEDS])
+    assert abs(rough - 3.0) < abs(plain - 3.0)
+    assert rough < 0.01 * plain
+
+
+def test_rectilinearity_helps_few_particles() -> None:
+    """With 20 particles, rectilinearity constraints lower the mean ATE over the seeds."""
+    few = ("multiscan.n_particles=20",)
+    free = np.mean([_run(s, few)[0] for s in SEEDS])
+    rect = np.mean([_run(s, (*few, "multiscan.rectilinear=true"))[0] for s in SEEDS])
+    assert rect < 0.8 * free
 
 
 def test_cli_run_multiscan_with_five_beams(tmp_path: Path) -> None:
@@ -50,23 +90,8 @@ def test_cli_run_multiscan_with_five_beams(tmp_path: Path) -> None:
     paths = write_simulation(sim, tmp_path / "sim")
     out = tmp_path / "out"
     runner = CliRunner()
-    r = runner.invoke(
-        app,
-        [
-            "run",
-            str(paths["log"]),
-            "--estimator",
-            "multiscan",
-            "--beams",
-            "5",
-            "-o",
-            str(out),
-            "--truth",
-            str(paths["truth"]),
-            "--set",
-            "multiscan.n_particles=20",
-        ],
-    )
+    args = ["run", str(paths["log"]), "--estimator", "multiscan", "--beams", "5", "-o", str(out)]
+    r = runner.invoke(app, [*args, "--truth", str(paths["truth"]), "--set", "multiscan.n_particles=20"])
     assert r.exit_code == 0, r.output
     assert (out / "trajectory.tum").exists() and (out / "map.png").exists()
     lines = [ln for ln in (out / "trajectory.tum").read_text().splitlines() if ln and not ln.startswith("#")]

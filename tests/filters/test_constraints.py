@@ -28,9 +28,13 @@ def test_orthogonal_walls_are_constrained_and_a_slanted_one_is_not() -> None:
         cov[k] = np.diag([0.01**2, sd_a**2])
     constrained = np.zeros(4, dtype=np.bool_)
     state = np.zeros(3)
-    for k in range(3):
-        rectilinear_step(mean, cov, constrained, 3, k, state, 6.63, math.radians(3.0))
+    scores = [
+        rectilinear_step(mean, cov, constrained, 3, k, state, 6.63, math.radians(3.0)) for k in range(3)
+    ]
     assert constrained.tolist() == [True, True, False, False]
+    # the second wall lines up with the first: a positive log-likelihood ratio against a uniform
+    # angle; the first defines the frame and the slanted one is not scored
+    assert scores[0] == 0.0 and scores[1] > 2.0 and scores[2] == 0.0
     # exactly orthogonal after enforcement
     assert abs(quarter_residual(mean[1, 1] - mean[0, 1], 0.0)) < 1e-12
     # fused orientation: mean of +0.8 and -0.6 deg -> +0.1 deg error, smaller than either

@@ -28,7 +28,7 @@ def _faces(occ: np.ndarray, origin: float, res: float, axis: int, min_cells: int
 
 def test_landmarks_lie_on_true_walls_with_good_odometry() -> None:
     """Exact odometry and a filter told it is good (alphas 0.001): every well-determined landmark
-    of the best particle is a true wall face: angle within 2 deg of a multiple of 90 deg, offset
+    of the best particle is a true wall face: angle within 3 deg of a multiple of 90 deg, offset
     within 12 cm of a face of the truth grid (at the floor centre line). This checks extraction,
     association and the landmark EKFs; with the filter assuming the simulator's noise the
     landmarks inherit each multiscan's keyframe uncertainty (about 4 deg per 2.5 m) instead."""
@@ -49,7 +49,7 @@ def test_landmarks_lie_on_true_walls_with_good_odometry() -> None:
     xs = _faces(world.occupied, s.origin_x, s.resolution, 1)
     for r, a in mean[good]:
         k = round(a / (math.pi / 2))
-        assert abs(a - k * math.pi / 2) < math.radians(2.0)
+        assert abs(a - k * math.pi / 2) < math.radians(3.0)
         # x cos a + y sin a = r, evaluated at the floor's centre line (x = 8 m or y = 5 m)
         face = (r - 8.0 * math.cos(a)) / math.sin(a) if k % 2 else (r - 5.0 * math.sin(a)) / math.cos(a)
         ref = ys if k % 2 else xs

@@ -82,7 +82,7 @@ def rectilinear_step(
     state: FloatArray,
     gate: float,
     max_std: float,
-) -> None:
+) -> float:
     """Infer/enforce the constraint for landmark ``k`` of one particle after it was updated.
 
     Args:
@@ -92,27 +92,37 @@ def rectilinear_step(
         state: ``(3,)`` ``[beta, beta_var, has_beta]`` of the particle, modified in place.
         gate: Mahalanobis distance² (1 dof) for declaring a landmark rectilinear.
         max_std: only landmarks with an angle std below this (rad) are tested.
+
+    Returns:
+        the log-likelihood ratio of the landmark's angle under "rectilinear" (Gaussian around
+        ``beta + k pi/2`` with variance ``P_aa + beta_var``) against a uniform angle, when an
+        unconstrained landmark joins the rectilinear frame (else 0): it scores a particle whose
+        heading makes a newly seen wall line up with the old ones.
     """
     beta, bvar, has = state[0], state[1], state[2] > 0.5
     p_aa = cov[k, 1, 1]
+    score = 0.0
     if constrained[k]:
         # the EKF update of a constrained landmark is an update of the shared orientation
         beta = quarter_residual(mean[k, 1], 0.0)
         bvar = max(p_aa, 1e-12)
     else:
         if p_aa > max_std * max_std:
-            return
+            return 0.0
         if not has:
             beta = quarter_residual(mean[k, 1], 0.0)
             bvar = p_aa
             has = True
         else:
             d = quarter_residual(mean[k, 1], beta)
-            if d * d / (p_aa + bvar) >= gate:
-                return
+            var = p_aa + bvar
+            if d * d / var >= gate:
+                return 0.0
+            score = -0.5 * d * d / var - 0.5 * math.log(2.0 * math.pi * var) + math.log(HALF_PI)
             gain = bvar / (bvar + p_aa)
             beta = quarter_residual(beta + gain * d, 0.0)
             bvar = (1.0 - gain) * bvar
         constrained[k] = True
     state[0], state[1], state[2] = beta, bvar, 1.0 if has else 0.0
     _pin_all(mean, cov, constrained, count, beta, bvar)
+    return score

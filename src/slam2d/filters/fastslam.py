@@ -55,7 +55,7 @@ from slam2d.filters.fixed_lag import (
     write_moved,
 )
 from slam2d.filters.particles import n_eff, normalize_log_weights, resample
-from slam2d.maps.landmarks import LandmarkMaps, ekf_update, init_landmark
+from slam2d.maps.landmarks import LandmarkMaps, ekf_update, gate_distance, init_landmark
 from slam2d.maps.occupancy import OccupancyGrid
 from slam2d.matching.features import LineFit, fit_lines, segment_sequences
 from slam2d.motion.covariance import RelativePoseAccumulator
@@ -79,6 +79,7 @@ def _associate_update(
     part: IntArray,
     z: FloatArray,
     R: FloatArray,
+    pose_cov: FloatArray,
     gate: float,
     rectilinear: bool,
     rect_gate: float,
@@ -97,8 +98,6 @@ def _associate_update(
     scored = np.zeros(n_lines, dtype=np.bool_)
     assoc = np.full(n_lines, -1, dtype=np.int64)
     n_new = np.zeros(n_part, dtype=np.int64)
-    scratch_m = np.zeros(2)
-    scratch_c = np.zeros((2, 2))
     i = 0
     while i < n_lines:
         p = part[i]
@@ -115,9 +114,7 @@ def _associate_update(
             d2_old = gate
             d2_new = gate
             for k in range(count[p]):
-                scratch_m[:] = mean[p, k]
-                scratch_c[:, :] = cov[p, k]
-                d2, _ = ekf_update(scratch_m, scratch_c, z[li], R[li], ref[p], False)
+                d2 = gate_distance(mean[p, k], cov[p, k], z[li], R[li], ref[p], pose_cov[p])
                 if k < n0 and d2 < d2_old:
                     d2_old = d2
                     best_old = k
@@ -144,9 +141,11 @@ def _associate_update(
                 inc_new[p] += -0.5 * gate - math.log(2.0 * math.pi) - 0.5 * math.log(max(det, 1e-300))
             assoc[li] = k
             if rectilinear:
-                rectilinear_step(
+                lr = rectilinear_step(
                     mean[p], cov[p], constrained[p], count[p], k, rect_state[p], rect_gate, rect_max_std
                 )
+                if k >= n0:
+                    inc_new[p] += lr
         i = j_end
     return inc, inc_new, assoc, scored, n_new
 
@@ -178,7 +177,9 @@ class MultiscanSlam:
         self._odom: list[FloatArray] = []
         self.maps = LandmarkMaps.empty(n)
         self.rect_state = np.zeros((n, 3))  # beta, beta_var, has_beta
-        self.model = LineModel(c.sigma_floor, c.max_points_info, math.radians(c.alpha_floor_deg), c.shape_noise)
+        self.model = LineModel(
+            c.sigma_floor, c.max_points_info, math.radians(c.alpha_floor_deg), c.shape_noise
+        )
         self.lag = LagWindow(max(c.lag, 1))
         m = cfg.motion
         self.acc = RelativePoseAccumulator(m.alphas, (m.min_std_xy, m.min_std_theta))
@@ -252,14 +253,18 @@ class MultiscanSlam:
             fit = bridge_noise(fit, seg, n_seg, frac, kf[..., 2:4], self.acc.cov, float(self.acc.pose[2]))
         return fit
 
-    def _extract(self, start: int, stop: int) -> tuple[FloatArray, BoolArray, IntArray, FloatArray, IntArray, int]:
+    def _extract(
+        self, start: int, stop: int
+    ) -> tuple[FloatArray, BoolArray, IntArray, FloatArray, IntArray, int]:
         """Segments of the multiscan in each particle's keyframe frame (poor fits dropped)."""
         c = self.c
         points, valid, step, kf = self._keyframe_points(start, stop)
         b = self._win_pts[0].shape[0]
         m = stop - start
         seq_start = np.arange(b + 1, dtype=np.int64) * m
-        seg = segment_sequences(kf[..., :2], valid, seq_start, c.split_dist, c.max_gap, c.min_points, c.min_length)
+        seg = segment_sequences(
+            kf[..., :2], valid, seq_start, c.split_dist, c.max_gap, c.min_points, c.min_length
+        )
         n_seg = max(int(seg.max()) + 1 if seg.size else 0, 1)
         fit = fit_lines(kf[..., :2], seg, n_seg, c.sigma_floor, c.max_points_info)
         bad = fit.rms > c.max_rms
@@ -270,12 +275,17 @@ class MultiscanSlam:
         seg = np.where(valid[None, :], seg, -1)
         return points, valid, step, kf, seg, n_seg
 
-    def _associate(self, fit: LineFit, stop: int) -> tuple[FloatArray, FloatArray, IntArray, BoolArray, IntArray]:
+    def _associate(
+        self, fit: LineFit, stop: int, pose_cov: FloatArray
+    ) -> tuple[FloatArray, FloatArray, IntArray, BoolArray, IntArray]:
+        """Associate/update/create landmarks; ``pose_cov (N, 3, 3)`` widens the association gate."""
         c = self.c
-        need = int(self.maps.count.max()) + (int(np.bincount(fit.particle, minlength=1).max()) if len(fit) else 0)
+        need = int(self.maps.count.max()) + (
+            int(np.bincount(fit.particle, minlength=1).max()) if len(fit) else 0
+        )
         self.maps.reserve(need)
         mp = self.maps
-        return _associate_update(  # type: ignore[no-any-return]
+        return _associate_update(
             mp.mean,
             mp.cov,
             mp.count,
@@ -286,6 +296,7 @@ class MultiscanSlam:
             fit.particle,
             np.ascontiguousarray(fit.params),
             np.ascontiguousarray(fit.covs),
+            np.ascontiguousarray(pose_cov),
             c.gate,
             c.rectilinear,
             c.rect_gate,
@@ -319,17 +330,32 @@ class MultiscanSlam:
         write_moved(self._traj, win, moved_poses(self._traj, win, drawn[:, None, :]), np.ones(n, dtype=bool))
         return np.asarray(chol)
 
+    def _keyframe_prior_cov(self) -> FloatArray:
+        """``(N, 3, 3)`` covariance of the multiscan's odometry, rotated into the world frame of
+        each particle's anchor pose."""
+        th = self._traj[:, self._anchor, 2]
+        rot = np.zeros((th.shape[0], 3, 3))
+        rot[:, 0, 0] = rot[:, 1, 1] = np.cos(th)
+        rot[:, 0, 1] = -np.sin(th)
+        rot[:, 1, 0] = np.sin(th)
+        rot[:, 2, 2] = 1.0
+        return np.asarray(np.einsum("nij,jk,nlk->nil", rot, self.acc.cov, rot))
+
     def _multiscan_update(self, stamp: float) -> None:
         c = self.c
         start, stop = self._win_start, self._n
         chol = self._sample_multiscan(start, stop)
-        points, valid, step, kf, seg, n_seg = self._extract(start, stop)
+        points, _valid, step, kf, seg, n_seg = self._extract(start, stop)
         fit = self._lines(kf, seg, n_seg, step, stop)
         block = c.proposal == "block" and len(fit) > 0
         if block:
             prior_maps = self.maps.take(np.arange(c.n_particles))
             prior_rect = self.rect_state.copy()
-        inc, inc_new, assoc_lines, scored, n_new = self._associate(fit, stop)
+        # associate under the keyframe's prior uncertainty (the odometry over the multiscan, in the
+        # world frame of each particle's anchor), so a particle whose draw is off still finds
+        # its landmarks (and is then weighted down or, with block/roughening, moved)
+        pose_cov = self._keyframe_prior_cov() if c.pose_gate else np.zeros((c.n_particles, 3, 3))
+        inc, inc_new, assoc_lines, scored, n_new = self._associate(fit, stop, pose_cov)
         assoc = np.full((c.n_particles, n_seg), -1, dtype=np.int64)
         assoc[fit.particle[scored], fit.segment[scored]] = assoc_lines[scored]
         item = LagMultiscan(self._anchor, start, stop, points, step, seg, assoc, self.acc.pose.copy(), chol)
@@ -345,7 +371,7 @@ class MultiscanSlam:
             log_z = block_proposal(self.rng, self._traj, self.lag, self.maps, self.model)
             kf = self._in_keyframe(points, step, stop)
             fit = self._lines(kf, seg, n_seg, step, stop)
-            _, inc_new, assoc_lines, scored, n_new = self._associate(fit, stop)
+            _, inc_new, assoc_lines, scored, n_new = self._associate(fit, stop, np.zeros_like(pose_cov))
             self.logw += log_z - log_z_prev + inc_new
         else:
             self.logw += inc + inc_new

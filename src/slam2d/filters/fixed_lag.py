@@ -4,8 +4,9 @@ Most particle filters never revisit a pose once sampled. Two cheap ways of using
 odometry and measurements to improve the last ``L`` multiscans' poses of each particle:
 
 * **Fixed-lag roughening** (``roughening``): Metropolis-Hastings moves on the lag block with a
-  Gaussian random-walk proposal (roughening noise shaped by the target's curvature), targeting the block's posterior given the
-  previous pose, the recent odometry and the recent line measurements. The target is left
+  Gaussian random-walk proposal (roughening noise shaped by the target's curvature), targeting
+  the block's posterior given the previous pose, the recent odometry and the recent line
+  measurements. The target is left
   invariant, so the weights are unchanged.
 * **Block proposal** (``block``): redraw the lag block from a Gaussian approximation of that same
   joint posterior (one Gauss-Newton step from the current block, covariance ``(J^T J)^-1``) and
@@ -385,7 +386,9 @@ def _laplace(
     chol = np.linalg.cholesky(jtj)
     # log Z = log target(mode) + (dim / 2) log 2 pi - 0.5 log det(J^T J)
     log_half_det = np.sum(np.log(np.diagonal(chol, axis1=1, axis2=2)), axis=1)
-    log_z = lag_log_target(traj, window, maps, model, mode_b) + 0.5 * dim * math.log(2.0 * math.pi) - log_half_det
+    log_z = (
+        lag_log_target(traj, window, maps, model, mode_b) + 0.5 * dim * math.log(2.0 * math.pi) - log_half_det
+    )
     return mode, chol, log_z, deltas.shape
 
 

@@ -177,3 +177,34 @@ def ekf_update(
         cov[1, 0] = n01
         cov[1, 1] = n11
     return d2, ll
+
+
+@njit(cache=True)
+def gate_distance(
+    mean: FloatArray, cov: FloatArray, z: FloatArray, R: FloatArray, pose: FloatArray, pose_cov: FloatArray
+) -> float:
+    """Mahalanobis distance² of ``z`` to the landmark with the pose's uncertainty ``pose_cov (3, 3)``
+    (world frame) added to the innovation covariance (association before the pose is refined)."""
+    r, a, sign, d = predict_measurement(mean, pose)
+    c = math.cos(mean[1])
+    s = math.sin(mean[1])
+    # H_l = [[sign, sign d], [0, 1]];  H_x = [[-sign c, -sign s, 0], [0, 0, -1]]
+    h01 = sign * d
+    p00, p01, p11 = cov[0, 0], cov[0, 1], cov[1, 1]
+    s00 = p00 + 2.0 * h01 * sign * p01 + h01 * h01 * p11 + R[0, 0]
+    s01 = sign * p01 + h01 * p11 + R[0, 1]
+    s11 = p11 + R[1, 1]
+    hx0 = -sign * c
+    hx1 = -sign * s
+    q00 = hx0 * hx0 * pose_cov[0, 0] + 2.0 * hx0 * hx1 * pose_cov[0, 1] + hx1 * hx1 * pose_cov[1, 1]
+    q01 = -(hx0 * pose_cov[0, 2] + hx1 * pose_cov[1, 2])
+    q11 = pose_cov[2, 2]
+    s00 += q00
+    s01 += q01
+    s11 += q11
+    det = s00 * s11 - s01 * s01
+    if det <= 0.0:
+        return np.inf
+    v0 = z[0] - r
+    v1 = (z[1] - a + math.pi) % (2.0 * math.pi) - math.pi
+    return (s11 * v0 * v0 - 2.0 * s01 * v0 * v1 + s00 * v1 * v1) / det
