@@ -27,12 +27,15 @@ def _faces(occ: np.ndarray, origin: float, res: float, axis: int, min_cells: int
 
 
 def test_landmarks_lie_on_true_walls_with_good_odometry() -> None:
-    """Exact odometry and a filter told it is good (alphas 0.001): every well-determined landmark
-    of the best particle is a true wall face: angle within 3 deg of a multiple of 90 deg, offset
-    within 12 cm of a face of the truth grid (at the floor centre line). This checks extraction,
+    """Exact odometry and a filter told it is good (alphas 1e-6, tiny floors): every
+    well-determined landmark of the best particle is a true wall face: angle within 1.5 deg of a multiple of 90 deg, offset
+    within 6 cm of a face of the truth grid (at the robot's mean position). This checks extraction,
     association and the landmark EKFs; with the filter assuming the simulator's noise the
     landmarks inherit each multiscan's keyframe uncertainty (about 4 deg per 2.5 m) instead."""
-    small = [f"motion.alpha{i}=0.001" for i in range(1, 5)]
+    small = [f"motion.alpha{i}=1e-6" for i in range(1, 5)] + [
+        "motion.min_std_xy=1e-5",
+        "motion.min_std_theta=1e-5",
+    ]
     cfg = build_config(None, [*SPARSE, *EXACT_ODOM, *small, "sim.steps=600", "multiscan.n_particles=20"])
     world = rectilinear_floor(np.random.default_rng(0))
     sim = simulate_world(world, cfg.sim)
@@ -47,13 +50,14 @@ def test_landmarks_lie_on_true_walls_with_good_odometry() -> None:
     s = world.spec
     ys = _faces(world.occupied, s.origin_y, s.resolution, 0)
     xs = _faces(world.occupied, s.origin_x, s.resolution, 1)
+    cx, cy = sim.truth.poses[:, :2].mean(axis=0)
     for r, a in mean[good]:
         k = round(a / (math.pi / 2))
-        assert abs(a - k * math.pi / 2) < math.radians(3.0)
-        # x cos a + y sin a = r, evaluated at the floor's centre line (x = 8 m or y = 5 m)
-        face = (r - 8.0 * math.cos(a)) / math.sin(a) if k % 2 else (r - 5.0 * math.sin(a)) / math.cos(a)
+        assert abs(a - k * math.pi / 2) < math.radians(1.5)
+        # x cos a + y sin a = r, evaluated at the mean position of the robot
+        face = (r - cx * math.cos(a)) / math.sin(a) if k % 2 else (r - cy * math.sin(a)) / math.cos(a)
         ref = ys if k % 2 else xs
-        assert np.min(np.abs(ref - face)) < 0.12, (r, a)
+        assert np.min(np.abs(ref - face)) < 0.06, (r, a)
 
 
 def test_same_seed_same_result_and_seed_matters() -> None:
