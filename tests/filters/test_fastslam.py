@@ -28,8 +28,9 @@ def _faces(occ: np.ndarray, origin: float, res: float, axis: int, min_cells: int
 
 def test_landmarks_lie_on_true_walls_with_good_odometry() -> None:
     """Exact odometry and a filter told it is good (alphas 1e-6, tiny floors): every
-    well-determined landmark of the best particle is a true wall face: angle within 1.5 deg of a multiple of 90 deg, offset
-    within 6 cm of a face of the truth grid (at the robot's mean position). This checks extraction,
+    well-determined landmark of the best particle is a true wall face: angle within 1.5 deg of a
+    multiple of 90 deg, offset within 6 cm of a face of the truth grid (at the robot's mean
+    position). This checks extraction,
     association and the landmark EKFs; with the filter assuming the simulator's noise the
     landmarks inherit each multiscan's keyframe uncertainty (about 4 deg per 2.5 m) instead."""
     small = [f"motion.alpha{i}=1e-6" for i in range(1, 5)] + [
