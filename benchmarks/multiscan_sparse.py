@@ -11,9 +11,10 @@ Runs on the simulated rectilinear floor (:mod:`slam2d.sim.sparse_world`; 5 beams
 Usage::
 
     PYTHONPATH=src python benchmarks/multiscan_sparse.py [--steps 1200] [--seeds 0 1 2 3]
-        [--particles 100] [--counts 10 20 50 100 200] [--proposal roughening]
+        [--filter-seeds 0 100] [--particles 100] [--counts 10 20 50 100 200] [--proposal roughening]
 
-Prints two tables; every figure is measured in this run.
+Prints two tables; every figure is measured in this run. Each figure is a mean over the filter
+seeds (``multiscan.seed``): one filter seed is too noisy to rank configurations.
 """
 
 from __future__ import annotations
@@ -58,7 +59,13 @@ def simulate(seed: int, steps: int) -> SimResult:
     return simulate_world(rectilinear_floor(np.random.default_rng(seed)), cfg.sim)
 
 
-def run_one(sim: SimResult, overrides: list[str]) -> Row:
+def run_one(sim: SimResult, overrides: list[str], filter_seeds: list[int]) -> Row:
+    """The mean over ``filter_seeds`` of one configuration's figures on one simulation."""
+    rows = [_run_one(sim, [*overrides, f"multiscan.seed={fs}"]) for fs in filter_seeds]
+    return Row(*(float(np.mean([getattr(r, f) for r in rows])) for f in Row.__dataclass_fields__))
+
+
+def _run_one(sim: SimResult, overrides: list[str]) -> Row:
     cfg = build_config(None, [*SPARSE, *overrides])
     est = MultiscanSlam(cfg)
     t0 = time.perf_counter()
@@ -82,13 +89,17 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--steps", type=int, default=1200)
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3])
+    ap.add_argument("--filter-seeds", type=int, nargs="+", default=[0, 100])
     ap.add_argument("--particles", type=int, default=100)
     ap.add_argument("--counts", type=int, nargs="+", default=[10, 20, 50, 100, 200])
     ap.add_argument("--proposal", default="roughening", help="proposal for the rectilinearity table")
     args = ap.parse_args()
     sims = {s: simulate(s, args.steps) for s in args.seeds}
 
-    print(f"## Proposals, {args.particles} particles, {args.steps} scans, sim seeds {args.seeds}\n")
+    print(
+        f"## Proposals, {args.particles} particles, {args.steps} scans, sim seeds {args.seeds}, "
+        f"means over filter seeds {args.filter_seeds}\n"
+    )
     print(
         "| proposal | seed | ATE m | odometry m | ratio | aligned ATE m | aligned odometry m "
         "| NEES mean | NEES median | s |"
@@ -97,7 +108,11 @@ def main() -> None:
     summary: dict[str, list[Row]] = {}
     for proposal in ("plain", "roughening", "block"):
         for s, sim in sims.items():
-            r = run_one(sim, [f"multiscan.proposal={proposal}", f"multiscan.n_particles={args.particles}"])
+            r = run_one(
+                sim,
+                [f"multiscan.proposal={proposal}", f"multiscan.n_particles={args.particles}"],
+                args.filter_seeds,
+            )
             summary.setdefault(proposal, []).append(r)
             print(
                 f"| {proposal} | {s} | {r.ate:.3f} | {r.ate_odo:.3f} | {r.ate / r.ate_odo:.2f} "
@@ -134,6 +149,7 @@ def main() -> None:
                         f"multiscan.n_particles={n}",
                         f"multiscan.rectilinear={rect}",
                     ],
+                    args.filter_seeds,
                 )
                 for sim in sims.values()
             ]

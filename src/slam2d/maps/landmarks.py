@@ -6,10 +6,9 @@ the origin needs no special case). A measurement is the same line in a robot fra
 reference pose of a multiscan): ``r_z >= 0`` (the robot is never on the wall), ``alpha_z``.
 
 The per-particle maps are padded arrays, vectorised over particles: ``mean (N, K, 2)``,
-``cov (N, K, 2, 2)``, ``count (N,)`` (landmarks ``[0, count)`` are live). Each particle also
-carries its rectilinear frame (seed 000's constrained SLAM, see :mod:`slam2d.filters.constraints`):
-``beta (N,)`` rad in [-pi/4, pi/4), ``beta_var (N,)`` rad², ``has_beta (N,)``, and the per-landmark
-flag ``constrained (N, K)``.
+``cov (N, K, 2, 2)``, ``count (N,)`` (landmarks ``[0, count)`` are live), ``n_obs (N, K)`` and
+the per-landmark flag ``constrained (N, K)`` of seed 000's rectilinearity constraints (the
+particles' rectilinear frames are kept by the filter, see :mod:`slam2d.filters.constraints`).
 """
 
 from __future__ import annotations
@@ -37,9 +36,6 @@ class LandmarkMaps:
     count: IntArray
     n_obs: IntArray
     constrained: BoolArray
-    beta: FloatArray
-    beta_var: FloatArray
-    has_beta: BoolArray
 
     @classmethod
     def empty(cls, n_particles: int, capacity: int = 16) -> LandmarkMaps:
@@ -50,9 +46,6 @@ class LandmarkMaps:
             count=np.zeros(n, dtype=np.int64),
             n_obs=np.zeros((n, k), dtype=np.int64),
             constrained=np.zeros((n, k), dtype=np.bool_),
-            beta=np.zeros(n),
-            beta_var=np.zeros(n),
-            has_beta=np.zeros(n, dtype=np.bool_),
         )
 
     @property
@@ -81,9 +74,6 @@ class LandmarkMaps:
             count=self.count[idx],
             n_obs=self.n_obs[idx],
             constrained=self.constrained[idx],
-            beta=self.beta[idx],
-            beta_var=self.beta_var[idx],
-            has_beta=self.has_beta[idx],
         )
 
 
