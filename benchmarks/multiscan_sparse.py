@@ -134,7 +134,8 @@ def main() -> None:
         )
 
     print(
-        f"\n## Rectilinearity over particle counts ({args.proposal} proposal), mean over seeds {args.seeds}\n"
+        f"\n## Rectilinearity over particle counts ({args.proposal} proposal), mean over sim seeds "
+        f"{args.seeds} and filter seeds {args.filter_seeds}\n"
     )
     print("| particles | unconstrained ATE m | aligned | rectilinear ATE m | aligned |")
     print("|---|---|---|---|---|")

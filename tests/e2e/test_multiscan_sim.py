@@ -41,8 +41,8 @@ def _sim(seed: int) -> SimResult:
 
 
 @cache
-def _run(seed: int, overrides: tuple[str, ...]) -> tuple[float, float, float]:
-    """(ATE m, odometry ATE m, mean pose NEES) of one run, unaligned."""
+def _run(seed: int, overrides: tuple[str, ...]) -> tuple[float, float, float, float, float]:
+    """(ATE m, odometry ATE m, mean pose NEES, aligned ATE m, aligned odometry ATE m) of one run."""
     sim = _sim(seed)
     est = MultiscanSlam(build_config(None, [*SPARSE, *overrides]))
     res = run_estimator(est, sim.frames).result
@@ -52,17 +52,22 @@ def _run(seed: int, overrides: tuple[str, ...]) -> tuple[float, float, float]:
         ate(res.trajectory, sim.truth, align=False)["trans_rmse_m"],
         ate(odo, sim.truth, align=False)["trans_rmse_m"],
         float(nz.mean()),
+        ate(res.trajectory, sim.truth, align=True)["trans_rmse_m"],
+        ate(odo, sim.truth, align=True)["trans_rmse_m"],
     )
 
 
 def test_multiscan_beats_odometry_threefold() -> None:
-    """Mean ATE over sim seeds 0-2 <= 1/3 of odometry's (default filter: 100 particles, fixed-lag
-    roughening). Measured 0.31 m vs 2.09 m; per seed 0.27, 0.21, 0.07 of odometry."""
+    """Mean ATE over sim seeds 0-2 <= 1/3 of odometry's, unaligned and SE(2)-aligned (default
+    filter: 100 particles, fixed-lag roughening). Measured unaligned 0.31 m vs 2.09 m, aligned
+    0.13 m vs 0.95 m. (Over sim seeds 0-7 and two filter seeds the unaligned ratio is 0.40, the
+    aligned one 0.24: docs/multiscan_slam.md.)"""
     runs = [_run(s, ()) for s in SEEDS]
-    est = np.mean([r[0] for r in runs])
-    odo = np.mean([r[1] for r in runs])
+    est, odo = np.mean([r[0] for r in runs]), np.mean([r[1] for r in runs])
+    est_al, odo_al = np.mean([r[3] for r in runs]), np.mean([r[4] for r in runs])
     assert odo > 1.0
     assert est <= odo / 3.0
+    assert est_al <= odo_al / 3.0
     assert all(r[0] < r[1] for r in runs)
 
 
