@@ -5,7 +5,18 @@ from __future__ import annotations
 import numpy as np
 
 from slam2d import geometry
-from slam2d.filters.fixed_lag import LagMultiscan, LagWindow, keyframe_deltas, moved_poses, write_moved
+from slam2d.filters.fixed_lag import (
+    LagMultiscan,
+    LagWindow,
+    LineModel,
+    block_proposal,
+    keyframe_deltas,
+    lag_log_target,
+    moved_poses,
+    roughen,
+    write_moved,
+)
+from slam2d.maps.landmarks import LandmarkMaps
 
 
 def _window(traj: np.ndarray, bounds: list[tuple[int, int, int]]) -> LagWindow:
@@ -58,3 +69,51 @@ def test_keyframe_move_puts_the_keyframe_where_asked_and_interpolates() -> None:
     # the particle not selected is untouched, and the anchor never moves
     np.testing.assert_allclose(traj[1, 10], [1.0, 0.0, 0.0], atol=1e-12)
     np.testing.assert_allclose(traj[0, 0], [0.0, 0.0, 0.0], atol=1e-12)
+
+
+def _wall_window(n_particles: int, y_err: float) -> tuple[np.ndarray, LagWindow, LandmarkMaps, LineModel]:
+    """One multiscan of 21 scans driving along +x at y = 0 beside a wall y = 1 (known landmark),
+    seen by a left beam; the particles' keyframe is ``y_err`` m off the truth (odometry exact)."""
+    steps = 21
+    truth = np.stack([np.arange(steps) * 0.1, np.zeros(steps), np.zeros(steps)], axis=1)
+    traj = np.repeat(truth[None], n_particles, axis=0)
+    # keyframe off by y_err, the poses in between follow linearly
+    traj[:, :, 1] += y_err * np.arange(steps) / (steps - 1)
+    points = np.tile([[0.0, 1.0]], (steps - 1, 1))  # the wall 1 m to the left of every scan
+    step = np.arange(1, steps)
+    seg = np.zeros((n_particles, steps - 1), dtype=np.int64)
+    assoc = np.zeros((n_particles, 1), dtype=np.int64)
+    cov = np.diag([0.05**2, 0.05**2, np.radians(2.0) ** 2])
+    item = LagMultiscan(0, 1, steps, points, step, seg, assoc, truth[-1] - truth[0], np.linalg.cholesky(cov))
+    win = LagWindow(1)
+    win.push(item)
+    maps = LandmarkMaps.empty(n_particles, 1)
+    maps.mean[:, 0] = (1.0, np.pi / 2)
+    maps.cov[:, 0] = np.diag([1e-6, 1e-8])
+    maps.count[:] = 1
+    return traj, win, maps, LineModel(0.01, 20, 0.0, False)
+
+
+def test_block_proposal_redraws_the_keyframe_onto_the_wall_evidence() -> None:
+    """A keyframe 0.1 m off (odometry says 0, the wall says 0): the block proposal draws it back
+    to within 2 cm, and the target rises."""
+    traj, win, maps, model = _wall_window(50, 0.1)
+    before = lag_log_target(traj, win, maps, model, keyframe_deltas(traj, win))
+    log_z = block_proposal(np.random.default_rng(0), traj, win, maps, model)
+    after = lag_log_target(traj, win, maps, model, keyframe_deltas(traj, win))
+    assert np.all(np.isfinite(log_z))
+    assert np.abs(traj[:, -1, 1]).mean() < 0.02
+    assert np.mean(after) > np.mean(before)
+
+
+def test_roughening_moves_towards_the_posterior() -> None:
+    """Metropolis-Hastings moves from 0.1 m off go uphill: the mean target rises
+    and the keyframes move towards the wall evidence. (The random walk is as wide as the sharp
+    posterior, a few mm, so from 50 sigma away it walks, it does not jump.)"""
+    traj, win, maps, model = _wall_window(50, 0.1)
+    before = lag_log_target(traj, win, maps, model, keyframe_deltas(traj, win))
+    rate = roughen(np.random.default_rng(1), traj, win, maps, model, moves=10, scale=1.0)
+    after = lag_log_target(traj, win, maps, model, keyframe_deltas(traj, win))
+    assert 0.05 < rate < 1.0
+    assert np.mean(after) > np.mean(before) + 10.0
+    assert np.abs(traj[:, -1, 1]).mean() < 0.09
