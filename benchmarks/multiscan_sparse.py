@@ -12,6 +12,7 @@ Usage::
 
     PYTHONPATH=src python benchmarks/multiscan_sparse.py [--steps 1200] [--seeds 0 1 2 3]
         [--filter-seeds 0 100] [--particles 100] [--counts 10 20 50 100 200] [--proposal roughening]
+        [--set multiscan.multiscan=70 ...] [--skip-rect]
 
 Prints two tables; every figure is measured in this run. Each figure is a mean over the filter
 seeds (``multiscan.seed``): one filter seed is too noisy to rank configurations.
@@ -93,7 +94,13 @@ def main() -> None:
     ap.add_argument("--particles", type=int, default=100)
     ap.add_argument("--counts", type=int, nargs="+", default=[10, 20, 50, 100, 200])
     ap.add_argument("--proposal", default="roughening", help="proposal for the rectilinearity table")
+    ap.add_argument(
+        "--set", dest="sets", action="append", default=[], help="extra config override (repeatable)"
+    )
+    ap.add_argument("--skip-rect", action="store_true", help="only the proposals table")
     args = ap.parse_args()
+    global SPARSE
+    SPARSE = [*SPARSE, *args.sets]
     sims = {s: simulate(s, args.steps) for s in args.seeds}
 
     print(
@@ -133,6 +140,8 @@ def main() -> None:
             f"| {np.mean([r.nees_median for r in rows]):.3g} |"
         )
 
+    if args.skip_rect:
+        return
     print(
         f"\n## Rectilinearity over particle counts ({args.proposal} proposal), mean over sim seeds "
         f"{args.seeds} and filter seeds {args.filter_seeds}\n"
