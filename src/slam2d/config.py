@@ -178,6 +178,24 @@ class GraphConfig(_Model):
     track_gap: int = Field(60, ge=1, description="... made within this many nodes")
     track_distance: float = Field(0.3, gt=0.0, description="ICP pair distance for scan tracking (m)")
     track_cell: float = Field(0.05, gt=0.0, description="scan points are fused to one per cell this size (m)")
+    track_point_std: float = Field(
+        0.05,
+        ge=0.0,
+        description="scan tracking weighs the odometry's prediction (motion.* noise) against the scan "
+        "as if each scan point had this residual std (m); it holds what the scan does not constrain, "
+        "e.g. a corridor's axis. 0 turns the motion prior off",
+    )
+    track_prior_min_std_xy: float = Field(
+        0.05, gt=0.0, description="floor of the prediction's x/y std in that prior (m): odometry glitches"
+    )
+    track_prior_min_std_deg: float = Field(2.0, gt=0.0, description="... and of its yaw std (deg)")
+    track_prior_ratio: float = Field(
+        0.1,
+        ge=0.0,
+        lt=1.0,
+        description="the prior acts only along translation directions whose ICP information is below "
+        "this fraction of the strongest direction's (0: along every direction)",
+    )
     max_points: int = Field(
         600, ge=10, description="map registrations use at most this many source points (loop closures twice)"
     )

@@ -74,9 +74,10 @@ def test_graph_mit_csail_relations(data_dir: Path, tmp_path: Path) -> None:
     report = _run(data_dir, "mit-csail.clf", "mit-csail.relations", tmp_path, ["--estimator", "graph"])
     m = report["metrics"]["relations"]
     assert m["n"] == 1172 and report["processed_scans"] == 1988
-    # Issue 4's bar is 0.03 m (Cartographer 0.0319 m, our RBPF 0.036 m). Measured 0.0336 m / 0.46 deg:
-    # the bar is not met; this asserts what is reached, with room for platform float differences.
-    assert m["trans_mean_m"] <= 0.04
+    # Issue 4's bar is 0.03 m (Cartographer 0.0319 m, our RBPF 0.036 m). Measured here 0.0292 m /
+    # 0.48 deg; 1 mm of room for floating-point differences of another CPU (numba vectorises for
+    # the host). Without the tracking's motion prior it was 0.0336 m.
+    assert m["trans_mean_m"] <= 0.031
     assert m["rot_mean_deg"] <= 0.6
     assert report["estimator_stats"]["loop_closures"] > 50
 
@@ -86,6 +87,6 @@ def test_graph_intel_relations(data_dir: Path, tmp_path: Path) -> None:
     report = _run(data_dir, "intel.bag", "intel.relations", tmp_path, ["--estimator", "graph"])
     m = report["metrics"]["relations"]
     assert m["n"] == 2984 and report["processed_scans"] == 13631
-    # Issue 4's bar: 0.03 m / 0.6 deg (Cartographer 0.0229 m / 0.453 deg). Measured 0.0268 m / 0.485 deg.
+    # Issue 4's bar: 0.03 m / 0.6 deg (Cartographer 0.0229 m / 0.453 deg). Measured 0.0217 m / 0.476 deg.
     assert m["trans_mean_m"] <= 0.03
     assert m["rot_mean_deg"] <= 0.6

@@ -268,3 +268,47 @@ def test_compiled_point_to_line_equals_the_reference_icp() -> None:
             assert fast.iterations == ref.iterations and fast.inlier_ratio == ref.inlier_ratio
             np.testing.assert_allclose(fast.covariance, ref.covariance, rtol=1e-9)
             assert np.hypot(*(fast.pose[:2] - true[:2])) < 0.01
+
+
+def _corridor(rng: np.random.Generator, bumps: list[float]) -> np.ndarray:
+    """Two walls at y = +-1 m along x in [-8, 8] m, 2 cm apart, with 10 cm-wide 3 cm-deep
+    recesses at ``bumps`` (x, m) in the upper wall: the only (weak) hold along the axis."""
+    x = np.arange(-8.0, 8.0, 0.02)
+    upper = np.column_stack([x, np.full_like(x, 1.0)])
+    for b in bumps:
+        upper[np.abs(x - b) < 0.05, 1] += 0.03
+    lower = np.column_stack([x, np.full_like(x, -1.0)])
+    return np.vstack([upper, lower]) + rng.normal(0.0, 0.003, (2 * x.shape[0], 2))
+
+
+def test_motion_prior_holds_a_corridor_axis_and_leaves_constrained_directions_alone() -> None:
+    """With the prior limited to weak directions (prior_ratio), a corridor's axis stays at the
+    prediction while the ICP still corrects across it; in a room the prior changes nothing."""
+    from slam2d import geometry
+    from slam2d.matching.icp import estimate_normals, icp_point_to_line
+    from slam2d.matching.nearest import PointGrid
+
+    rng = np.random.default_rng(9)
+    target = _corridor(rng, [0.0])
+    true = np.array([0.0, 0.04, np.deg2rad(0.5)])
+    # the scan sees the recess 0.25 m further on than the map has it (changed clutter): without
+    # the prior ICP slides along the axis to make them meet
+    source = geometry.transform_points(geometry.inverse(true), _corridor(rng, [0.25]))
+    tn = estimate_normals(target, 8)
+    grid = PointGrid(target)
+    predicted = np.array([0.0, 0.0, 0.0])
+    prior = (predicted, 0.05**2 * np.linalg.inv(np.diag([0.05, 0.05, np.deg2rad(2.0)]) ** 2))
+    free = icp_point_to_line(source, target, tn, grid, predicted, 0.3)
+    held = icp_point_to_line(source, target, tn, grid, predicted, 0.3, prior=prior, prior_ratio=0.1)
+    assert abs(free.pose[0]) > 0.05  # slid towards the recess
+    assert abs(held.pose[0]) < 0.02  # held at the prediction
+    for res in (free, held):
+        assert abs(res.pose[1] - true[1]) < 0.005 and abs(res.pose[2] - true[2]) < np.deg2rad(0.1)
+    # a room constrains every direction: the restricted prior is not applied at all
+    room = np.vstack([target, np.column_stack([np.full(100, 8.0), np.linspace(-1, 1, 100)])])
+    room = np.vstack([room, np.column_stack([np.full(100, -8.0), np.linspace(-1, 1, 100)])])
+    src = geometry.transform_points(geometry.inverse(true), room[::2])
+    rg, rn = PointGrid(room), estimate_normals(room, 8)
+    a = icp_point_to_line(src, room, rn, rg, predicted, 0.3)
+    b = icp_point_to_line(src, room, rn, rg, predicted, 0.3, prior=prior, prior_ratio=0.1)
+    np.testing.assert_array_equal(a.pose, b.pose)

@@ -45,6 +45,7 @@ from slam2d.maps.occupancy import OccupancyGrid
 from slam2d.matching.icp import IcpResult, estimate_normals, icp_point_to_line
 from slam2d.matching.nearest import PointGrid
 from slam2d.motion.covariance import RelativePoseAccumulator
+from slam2d.motion.odometry import odometry_pose_covariance
 from slam2d.sensors.preprocess import prepare_scan
 from slam2d.types import Frame, Trajectory
 
@@ -106,6 +107,8 @@ class GraphSlam:
         self.loop_rejections: Counter[str] = Counter()
         self.track_rejections: Counter[str] = Counter()
         self._since_loop = 0.0  # metres driven since the last accepted loop closure
+        self._track_ok = True  # the last scan was tracked (else its prediction's error carries on)
+        self._pred_cov = np.zeros((3, 3))
 
     # -- pieces ---------------------------------------------------------------------------
     def _scan_points(self, frame: Frame) -> FloatArray:
@@ -116,18 +119,39 @@ class GraphSlam:
         self._scan_beams.append((pts_all, hit_mask, scan.T_robot_laser))
         return geometry.transform_points(scan.T_robot_laser, prepared.hits)
 
-    def _track(self, src: FloatArray, predicted: FloatArray) -> FloatArray:
-        """World pose of the scan ``src`` (robot frame): ICP on the target, else ``predicted``."""
+    def _track(self, src: FloatArray, predicted: FloatArray, pred_cov: FloatArray) -> FloatArray:
+        """World pose of the scan ``src`` (robot frame): ICP on the target, else ``predicted``.
+
+        ``pred_cov`` ``(3, 3)`` (world frame) is the prediction's covariance: with
+        ``graph.track_point_std > 0`` the ICP minimises the point-to-line residuals plus the
+        prediction as a Gaussian prior (each point weighed as if its residual std were
+        ``track_point_std``), so the directions the scan does not constrain keep the odometry.
+        """
         t = self._target
         g = self.gc
+        self._track_ok = False
         if t is None or t.points.shape[0] < 10 or src.shape[0] < 10:
             self.n_track_fail += 1
             return predicted
+        prior = None
+        if g.track_point_std > 0.0:
+            lo = np.diag(
+                [g.track_prior_min_std_xy, g.track_prior_min_std_xy, np.deg2rad(g.track_prior_min_std_deg)]
+            )
+            prior = (predicted, g.track_point_std**2 * np.linalg.inv(pred_cov + lo**2))
 
         def run(start: FloatArray, distance: float) -> IcpResult:
             assert t is not None
             return icp_point_to_line(
-                src, t.points, t.normals, t.grid, start, distance, max_iterations=g.icp_iterations
+                src,
+                t.points,
+                t.normals,
+                t.grid,
+                start,
+                distance,
+                max_iterations=g.icp_iterations,
+                prior=prior,
+                prior_ratio=g.track_prior_ratio,
             )
 
         def check(res: IcpResult) -> Verdict:
@@ -150,6 +174,7 @@ class GraphSlam:
             self.n_track_fail += 1
             self.track_rejections[v.reason] += 1
             return predicted
+        self._track_ok = True
         return res.pose
 
     def _build_target(self, position: FloatArray) -> None:
@@ -371,8 +396,16 @@ class GraphSlam:
         else:
             self._odom.add(self._prev_odom, odom)
             step = geometry.between(self._prev_odom, odom)
-            predicted = geometry.compose(self._active_world, geometry.compose(self._rel, step))
-            world = self._track(src, predicted)
+            previous = geometry.compose(self._active_world, self._rel)
+            predicted = geometry.compose(previous, step)
+            m = self.cfg.motion
+            _, step_cov = odometry_pose_covariance(
+                previous, self._prev_odom, odom, m.alphas, (m.min_std_xy, m.min_std_theta)
+            )
+            # the prediction's uncertainty grows over scans the tracking had to skip
+            floor = np.diag([m.min_std_xy**2, m.min_std_xy**2, m.min_std_theta**2])
+            self._pred_cov = step_cov + floor + (0.0 if self._track_ok else self._pred_cov)
+            world = self._track(src, predicted, self._pred_cov)
             self._rel = geometry.between(self._active_world, world)
             g = self.gc
             if float(np.hypot(self._rel[0], self._rel[1])) > g.node_distance or abs(

@@ -634,18 +634,23 @@ def _p2l_step(
     idx: NDArray[np.int64],
     dist: FloatArray,
     snrm: FloatArray,
-    theta: float,
+    pose: FloatArray,
     cos_min: float,
     mad_k: float,
     min_distance: float,
+    prior_pose: FloatArray,
+    prior_w: FloatArray,
+    prior_ratio: float = 0.0,
 ) -> tuple[FloatArray, NDArray[np.bool_]]:
     """Select pairs (finite distance, normals within ``acos(cos_min)``, MAD rule) and solve the
-    damped Gauss-Newton point-to-line increment about the inliers' centroid."""
+    damped Gauss-Newton point-to-line increment about the inliers' centroid, with the prior
+    ``(pose - prior_pose)^T prior_w (pose - prior_pose)`` added to the cost when ``prior_w`` is
+    not zero (a motion prior: it holds the directions the scan does not constrain)."""
     n = p.shape[0]
     m = tgt.shape[0]
     ok = np.zeros(n, dtype=np.bool_)
-    c = math.cos(theta)
-    s = math.sin(theta)
+    c = math.cos(pose[2])
+    s = math.sin(pose[2])
     use_normals = snrm.shape[0] == n
     cnt = 0
     for i in range(n):
@@ -702,6 +707,30 @@ def _p2l_step(
             g[a] += jac[a] * r
             for b in range(3):
                 h[a, b] += jac[a] * jac[b]
+    if prior_w[0, 0] + prior_w[1, 1] + prior_w[2, 2] > 0.0:
+        # the new pose is pose + A d to first order, d = (t, dtheta) about the centroid
+        amat = np.eye(3)
+        amat[0, 2] = -(pose[1] - cy)
+        amat[1, 2] = pose[0] - cx
+        e0 = pose - prior_pose
+        e0[2] = math.atan2(math.sin(e0[2]), math.cos(e0[2]))
+        w = prior_w
+        if prior_ratio > 0.0:
+            # only along translation directions the scan hardly constrains (a corridor's axis)
+            vals, vecs = np.linalg.eigh(h[:2, :2])
+            w = np.zeros((3, 3))
+            for k in range(2):
+                if vals[k] < prior_ratio * vals[1]:
+                    v = np.zeros(3)
+                    v[0] = vecs[0, k]
+                    v[1] = vecs[1, k]
+                    wk = v @ prior_w @ v
+                    for a in range(3):
+                        for b in range(3):
+                            w[a, b] += wk * v[a] * v[b]
+        aw = amat.T @ w
+        h += aw @ amat
+        g += aw @ e0
     lam = 1e-6 * (h[0, 0] + h[1, 1] + h[2, 2]) / 3.0 + 1e-12
     for a in range(3):
         h[a, a] += lam
@@ -729,6 +758,9 @@ def _p2l_loop(
     max_iterations: int,
     tol_xy: float,
     tol_theta: float,
+    prior_pose: FloatArray,
+    prior_w: FloatArray,
+    prior_ratio: float,
 ) -> tuple[FloatArray, NDArray[np.bool_], NDArray[np.int64], int, bool]:
     """The whole point-to-line ICP loop on a :class:`PointGrid` target: pose, inlier mask,
     matches, iterations and the converged flag (the same steps as the Python loop below)."""
@@ -743,7 +775,21 @@ def _p2l_loop(
         iterations = it + 1
         p = _transform(pose, src)
         dist, idx = grid_query(p, sorted_pts, order, start, xmin, ymin, nx, ny, bucket, max_distance)
-        delta, ok = _p2l_step(p, tgt, tnrm, idx, dist, snrm, pose[2], cos_min, mad_k, min_distance)
+        delta, ok = _p2l_step(
+            p,
+            tgt,
+            tnrm,
+            idx,
+            dist,
+            snrm,
+            pose,
+            cos_min,
+            mad_k,
+            min_distance,
+            prior_pose,
+            prior_w,
+            prior_ratio,
+        )
         if ok.sum() < 6:
             break
         pose = _compose(delta, pose)
@@ -767,6 +813,8 @@ def icp_point_to_line(
     source_normals: FloatArray | None = None,
     max_angle: float = float(np.deg2rad(60.0)),
     max_points: int | None = None,
+    prior: tuple[FloatArray, FloatArray] | None = None,
+    prior_ratio: float = 0.0,
 ) -> IcpResult:
     """Point-to-line ICP with the inner loop compiled: the same algorithm as :func:`icp` with
     ``rejection=[DistanceRejection(max_distance) or NormalRejection(max_angle, max_distance),
@@ -776,6 +824,13 @@ def icp_point_to_line(
     gives the same result as with the kd-tree). Frames, units and the
     result are as :func:`icp`. ``max_points``: an evenly spaced subset of at most this many
     source points is registered (the inlier ratio then refers to the subset).
+    ``prior``: ``(pose (3,), W (3, 3))`` adds ``(x - pose)^T W (x - pose)`` to the sum of squared
+    point-to-line residuals (m²), a Gaussian prior on the result ``x`` (target frame) with
+    information ``W`` in those units: ``W = sigma_p² Sigma⁻¹`` for a prior covariance ``Sigma``
+    and an effective per-point residual std ``sigma_p`` (m). The result's covariance stays the
+    scan's own. ``prior_ratio > 0`` applies the prior only along the translation directions
+    whose Hessian eigenvalue is below ``prior_ratio`` times the largest (where the scan hardly
+    constrains the pose: a corridor's axis), so elsewhere the scan alone decides.
     """
     src = np.ascontiguousarray(source, dtype=np.float64)
     if max_points is not None and src.shape[0] > max_points:
@@ -790,6 +845,12 @@ def icp_point_to_line(
     )
     cos_min = float(np.cos(max_angle))
     pose = np.asarray(initial, dtype=np.float64).copy()
+    ratio = float(prior_ratio)
+    if prior is None:
+        pp, pw = np.zeros(3), np.zeros((3, 3))
+    else:
+        pp = np.ascontiguousarray(prior[0], dtype=np.float64).reshape(3)
+        pw = np.ascontiguousarray(prior[1], dtype=np.float64).reshape(3, 3)
     if isinstance(target_tree, PointGrid):
         pose, ok, idx, iterations, converged = _p2l_loop(
             src,
@@ -805,6 +866,9 @@ def icp_point_to_line(
             int(max_iterations),
             float(tolerance[0]),
             float(tolerance[1]),
+            pp,
+            pw,
+            ratio,
         )
         return _result(pose, src, tgt, tnrm, np.flatnonzero(ok), idx, iterations, converged, False)
     n = src.shape[0]
@@ -817,7 +881,7 @@ def icp_point_to_line(
         p = _transform(pose, src)
         dist, idx = target_tree.query(p, k=1, distance_upper_bound=max_distance)
         delta, ok = _p2l_step(
-            p, tgt, tnrm, idx.astype(np.int64), dist, snrm, float(pose[2]), cos_min, mad_k, min_distance
+            p, tgt, tnrm, idx.astype(np.int64), dist, snrm, pose, cos_min, mad_k, min_distance, pp, pw, ratio
         )
         if int(ok.sum()) < 6:
             break
