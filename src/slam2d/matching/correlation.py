@@ -421,6 +421,45 @@ def block_bounds(
 
 
 @njit(cache=True)
+def _bnb(
+    score: NDArray[np.float32],
+    cells_x: NDArray[np.int64],
+    cells_y: NDArray[np.int64],
+    half: int,
+    bounds: FloatArray,
+    norm: float,
+    start: float,
+    far_yaw: NDArray[np.bool_],
+    far_xy: NDArray[np.bool_],
+) -> tuple[int, float]:
+    """Branch and bound over the blocks in descending order of ``bounds``: the first maximum
+    (C order) of the volume / ``norm`` above ``start``, over every shift (``far_yaw`` empty) or
+    over the shifts with ``far_yaw[a] or far_xy[jy, jx]``. Returns ``(flat index, value)``."""
+    w = 2 * half + 1
+    b = BLOCK
+    nb = bounds.shape[1]
+    flat = bounds.ravel()
+    masked = far_yaw.shape[0] > 0
+    best = start
+    best_flat = 0
+    for o in np.argsort(-flat):
+        if flat[o] < best:
+            break
+        a = o // (nb * nb)
+        by = (o // nb) % nb
+        bx = o % nb
+        for jy in range(by * b, min(by * b + b, w)):
+            for jx in range(bx * b, min(bx * b + b, w)):
+                if masked and not (far_yaw[a] or far_xy[jy, jx]):
+                    continue
+                v = _shift_sum(score, cells_x[a], cells_y[a], jx - half, jy - half) / norm
+                k = (a * w + jy) * w + jx
+                if v > best or (v == best and k < best_flat):
+                    best = v
+                    best_flat = k
+    return best_flat, best
+
+
 def bnb_best(
     score: NDArray[np.float32],
     cells_x: NDArray[np.int64],
@@ -434,28 +473,11 @@ def bnb_best(
     until a bound falls below the best value. Returns ``(a, jy, jx, best)``, the first maximum in
     C order (as ``np.argmax`` on the whole volume)."""
     w = 2 * half + 1
-    b = BLOCK
-    nb = bounds.shape[1]
-    flat = bounds.ravel()
-    best = -1.0
-    best_flat = 0
-    for o in np.argsort(-flat):
-        if flat[o] < best:
-            break
-        a = o // (nb * nb)
-        by = (o // nb) % nb
-        bx = o % nb
-        for jy in range(by * b, min(by * b + b, w)):
-            for jx in range(bx * b, min(bx * b + b, w)):
-                v = _shift_sum(score, cells_x[a], cells_y[a], jx - half, jy - half) / norm
-                k = (a * w + jy) * w + jx
-                if v > best or (v == best and k < best_flat):
-                    best = v
-                    best_flat = k
-    return best_flat // (w * w), (best_flat // w) % w, best_flat % w, best
+    none = np.zeros(0, dtype=np.bool_)
+    k, best = _bnb(score, cells_x, cells_y, half, bounds, norm, -1.0, none, np.zeros((0, 0), dtype=np.bool_))
+    return k // (w * w), (k // w) % w, k % w, best
 
 
-@njit(cache=True)
 def bnb_second(
     score: NDArray[np.float32],
     cells_x: NDArray[np.int64],
@@ -468,21 +490,4 @@ def bnb_second(
 ) -> float:
     """The largest value of the volume (divided by ``norm``) over the shifts marked distinct,
     ``far_yaw[a] or far_xy[jy, jx]`` (0 if there is none), by the same branch and bound."""
-    w = 2 * half + 1
-    b = BLOCK
-    nb = bounds.shape[1]
-    flat = bounds.ravel()
-    second = 0.0
-    for o in np.argsort(-flat):
-        if flat[o] <= second:
-            break
-        a = o // (nb * nb)
-        by = (o // nb) % nb
-        bx = o % nb
-        for jy in range(by * b, min(by * b + b, w)):
-            for jx in range(bx * b, min(bx * b + b, w)):
-                if far_yaw[a] or far_xy[jy, jx]:
-                    v = _shift_sum(score, cells_x[a], cells_y[a], jx - half, jy - half) / norm
-                    if v > second:
-                        second = v
-    return second
+    return _bnb(score, cells_x, cells_y, half, bounds, norm, 0.0, far_yaw, far_xy)[1]
