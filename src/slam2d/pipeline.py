@@ -38,9 +38,12 @@ class RunOutcome:
 
 
 def make_estimator(cfg: SlamConfig) -> Estimator:
-    """The estimator named by ``cfg.estimator`` (with ``maps.map_type: tsdf``, wrapped so that its
-    result also carries the TSDF of its trajectory)."""
+    """The estimator named by ``cfg.estimator`` (with ``maps.map_type: tsdf``: the RBPF matches
+    against per-particle TSDFs; the others are wrapped so that their result also carries the
+    TSDF of their trajectory)."""
     est = _make_estimator(cfg)
+    if cfg.maps.map_type == "tsdf" and cfg.estimator == "rbpf":
+        return est  # the RBPF's particles carry TSDFs; its result is the best particle's
     if cfg.maps.map_type == "tsdf":
         from slam2d.maps.rebuild import TsdfMapping
 

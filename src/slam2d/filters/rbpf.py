@@ -15,6 +15,12 @@ Each particle carries a trajectory and its own occupancy map (copy-on-write tile
 3. adaptive resampling when ``N_eff < neff_threshold * N``; maps are shared, not copied;
 4. the scan is written into every particle's map at its pose.
 
+With ``maps.map_type: tsdf`` the particles' maps are TSDFs (:mod:`slam2d.maps.tiled_tsdf`, the same
+copy-on-write tiles), scans are scored and matched against them
+(:mod:`slam2d.matching.tsdf_likelihood`: the end point's distance read from the interpolated
+``|TSDF|``), the final relocalisation searches the TSDF's evidence field ``1 - |TSDF|`` and the
+output map is the best particle's TSDF (its three-state reading as ``map.*``).
+
 The final trajectory comes from the best particle's ancestry (not the best particle of each
 step); scans between processed ones get the ancestor's pose composed with the odometry since.
 """
@@ -31,9 +37,13 @@ from slam2d.config import SlamConfig
 from slam2d.errors import EstimatorError
 from slam2d.estimator import Estimate, SlamResult
 from slam2d.filters.particles import n_eff, normalize_log_weights, resample
+from slam2d.maps.grid import GridSpec
 from slam2d.maps.occupancy import OccupancyGrid
 from slam2d.maps.tiled import TiledMaps
+from slam2d.maps.tiled_tsdf import TiledTsdf
+from slam2d.maps.tsdf import TsdfGrid
 from slam2d.matching.likelihood import proposal_kernel, propose, scan_likelihood
+from slam2d.matching.tsdf_likelihood import tsdf_propose, tsdf_scan_likelihood
 from slam2d.motion.odometry import decompose, motion_stds, sample_motion_model_odometry
 from slam2d.sensors.preprocess import prepare_scan, subsample
 from slam2d.types import Frame, LaserScan, Trajectory
@@ -61,6 +71,7 @@ class RaoBlackwellizedPF:
         self.poses = np.zeros((n, 3))
         self.logw = np.zeros(n)
         self.maps: TiledMaps | None = None
+        self.use_tsdf = cfg.maps.map_type == "tsdf"
         self._prev_odom: FloatArray | None = None
         self._last_odom: FloatArray | None = None  # odometry at the last processed scan
         self._var = np.zeros(3)  # motion variance (x, y, theta) accumulated since then
@@ -129,23 +140,45 @@ class RaoBlackwellizedPF:
         mp = self.maps
         std = np.sqrt(self._var + np.array([rc.min_std_xy, rc.min_std_xy, rc.min_std_theta]) ** 2)
         predicted = self.poses.copy()
-        _, mean, cov, log_eta, frac = propose(
-            mp.pool,
-            mp.tables,
-            mp.origin_x,
-            mp.origin_y,
-            mp.cfg.resolution,
-            pts,
-            predicted,
-            std,
-            rc.sigma,
-            rc.occ_threshold,
-            rc.linear_step,
-            rc.angular_step,
-            rc.refinements,
-            rc.gain,
-            self._kernel,
-        )
+        if isinstance(mp, TiledTsdf):
+            mc = self.cfg.maps
+            _, mean, cov, log_eta, frac = tsdf_propose(
+                mp.values,
+                mp.weights,
+                mp.tables,
+                mp.origin_x,
+                mp.origin_y,
+                mp.cfg.resolution,
+                pts,
+                predicted,
+                std,
+                rc.sigma,
+                mc.tsdf_truncation,
+                mc.tsdf_min_weight,
+                rc.linear_step,
+                rc.angular_step,
+                rc.refinements,
+                rc.gain,
+                self._kernel,
+            )
+        else:
+            _, mean, cov, log_eta, frac = propose(
+                mp.pool,
+                mp.tables,
+                mp.origin_x,
+                mp.origin_y,
+                mp.cfg.resolution,
+                pts,
+                predicted,
+                std,
+                rc.sigma,
+                rc.occ_threshold,
+                rc.linear_step,
+                rc.angular_step,
+                rc.refinements,
+                rc.gain,
+                self._kernel,
+            )
         ok = frac >= rc.min_match_fraction
         # The proposal means are the per-step estimates reported on the output trajectory; the
         # particles themselves move to samples drawn around them.
@@ -163,6 +196,25 @@ class RaoBlackwellizedPF:
         for k in np.flatnonzero(~ok):
             self.n_fallback += 1
             p = self.poses[k]
+            if isinstance(mp, TiledTsdf):
+                mc = self.cfg.maps
+                _, ll, _ = tsdf_scan_likelihood(
+                    mp.values,
+                    mp.weights,
+                    mp.tables[k],
+                    mp.origin_x,
+                    mp.origin_y,
+                    mp.cfg.resolution,
+                    pts,
+                    p[0],
+                    p[1],
+                    p[2],
+                    rc.sigma,
+                    mc.tsdf_truncation,
+                    mc.tsdf_min_weight,
+                )
+                self.logw[k] += rc.gain * ll
+                continue
             _, ll, _ = scan_likelihood(
                 mp.pool,
                 mp.tables[k],
@@ -185,7 +237,11 @@ class RaoBlackwellizedPF:
         n = self.rc.n_particles
         if self._prev_odom is None:
             self.poses[:] = odom
-            self.maps = TiledMaps(self.cfg.grid, n, center=(float(odom[0]), float(odom[1])))
+            center = (float(odom[0]), float(odom[1]))
+            if self.use_tsdf:
+                self.maps = TiledTsdf(self.cfg.grid, self.cfg.maps, n, center=center)
+            else:
+                self.maps = TiledMaps(self.cfg.grid, n, center=center)
             first_pts, pts_all, hit_mask = self._points(frame)
             if pts_all.shape[0] == 0:
                 raise EstimatorError(f"scan {frame.index} at t={frame.stamp:.6f} has no usable beams")
@@ -250,16 +306,19 @@ class RaoBlackwellizedPF:
         """Polish every scan's pose against the final map (the best particle's), within a small
         window around its ancestry pose and with a prior that keeps it there where the scan
         says little; the map itself is not changed."""
+        return self._relocalize_on(grid.score, grid.spec, poses)
+
+    def _relocalize_on(self, score: NDArray[np.float32], spec: GridSpec, poses: FloatArray) -> FloatArray:
+        """:meth:`_relocalize` on any score field ``score`` ``(H, W)`` on ``spec``."""
         from slam2d.matching.correlation import match_poses
 
-        score = grid.score
         p = self.cfg.pf
         yaw = np.deg2rad(np.arange(-4, 5) * 0.25)
         out = poses.copy()
         for i, pts in enumerate(self._frame_pts):
             if pts.shape[0] >= 10:
                 cand, _ = match_poses(
-                    score, grid.spec, pts, poses[i : i + 1], yaw, 2, 0.03, np.deg2rad(1.0), p.temperature
+                    score, spec, pts, poses[i : i + 1], yaw, 2, 0.03, np.deg2rad(1.0), p.temperature
                 )
                 out[i] = cand[0]
         return out
@@ -280,9 +339,16 @@ class RaoBlackwellizedPF:
         deltas = np.array(self._frame_delta, dtype=np.float64).reshape(-1, 3)
         poses = geometry.compose(step_poses[steps], deltas)
         spec = self.maps.spec
-        grid = OccupancyGrid(self.cfg.grid, spec, self.maps.logodds(best))
-        if self.rc.relocalize:
-            poses = self._relocalize(grid, poses)
+        tsdf: TsdfGrid | None = None
+        if isinstance(self.maps, TiledTsdf):
+            tsdf = self.maps.tsdf(best)
+            grid = tsdf.as_occupancy(self.cfg.grid)
+            if self.rc.relocalize:
+                poses = self._relocalize_on(tsdf.evidence(), tsdf.spec, poses)
+        else:
+            grid = OccupancyGrid(self.cfg.grid, spec, self.maps.logodds(best))
+            if self.rc.relocalize:
+                poses = self._relocalize(grid, poses)
         stats = {
             "scans": len(self._stamps),
             "processed": self.n_processed,
@@ -291,4 +357,4 @@ class RaoBlackwellizedPF:
             "particles": self.rc.n_particles,
             "peak_map_bytes": self.peak_map_bytes,
         }
-        return SlamResult(Trajectory(np.array(self._stamps), poses), grid, stats)
+        return SlamResult(Trajectory(np.array(self._stamps), poses), grid, stats, tsdf)

@@ -1,11 +1,12 @@
 """Per-particle occupancy maps that share storage: copy-on-write tiles.
 
-All particles' maps live in one pool of ``64 x 64`` log-odds tiles. A particle's map is just a
-table ``(tiles_y, tiles_x)`` of tile indices into the pool; index 0 is the shared all-unknown
-tile and is never written. Resampling copies the small tables, not the grids. Before a particle
-writes a scan, the tiles the scan touches are made private to it (copied if shared). Tile
-reference counts are recomputed from the tables after every resampling, so tiles no particle
-uses any more return to the free list.
+All particles' maps live in one pool of ``64 x 64`` tiles with one or more float32 channels
+(log-odds: one; the TSDF of :mod:`slam2d.maps.tiled_tsdf`: value and weight). A particle's map is
+just a table ``(tiles_y, tiles_x)`` of tile indices into the pool (the same index in every
+channel); index 0 is the shared all-unknown (all-zero) tile and is never written. Resampling
+copies the small tables, not the grids. Before a particle writes a scan, the tiles the scan
+touches are made private to it (copied if shared). Tile reference counts are recomputed from the
+tables after every resampling, so tiles no particle uses any more return to the free list.
 
 Geometry: cell ``(ix, iy)`` of the common lattice lies in tile ``(ix >> 6, iy >> 6)`` at
 ``(iy & 63, ix & 63)``; the lattice's cell (0, 0) has its lower-left corner at world
@@ -86,19 +87,35 @@ def _integrate_tiled(
 
 
 class TiledMaps:
-    """The maps of ``n`` particles over one pool of copy-on-write tiles."""
+    """The maps of ``n`` particles over one pool of copy-on-write tiles.
 
-    def __init__(self, cfg: GridConfig, n: int, center: tuple[float, float] = (0.0, 0.0), tiles: int = 4):
+    ``pools`` holds ``channels`` arrays ``(capacity, 64, 64)`` float32 that share the tile indices;
+    ``pool`` is channel 0 (the log-odds of :meth:`integrate`).
+    """
+
+    def __init__(
+        self,
+        cfg: GridConfig,
+        n: int,
+        center: tuple[float, float] = (0.0, 0.0),
+        tiles: int = 4,
+        channels: int = 1,
+    ):
         self.cfg = cfg
         r = cfg.resolution
         self.origin_x = float(np.floor(center[0] / r) * r - tiles * TILE * r / 2)
         self.origin_y = float(np.floor(center[1] / r) * r - tiles * TILE * r / 2)
         self.tables = np.zeros((n, tiles, tiles), dtype=np.int32)
-        self.pool = np.zeros((64, TILE, TILE), dtype=np.float32)
+        self.pools = [np.zeros((64, TILE, TILE), dtype=np.float32) for _ in range(channels)]
         self.refcount = np.zeros(64, dtype=np.int64)
         self._free: list[int] = list(range(63, 0, -1))
 
     # -- geometry ----------------------------------------------------------------------
+    @property
+    def pool(self) -> NDArray[np.float32]:
+        """Channel 0 of the tile pool, ``(capacity, 64, 64)``."""
+        return self.pools[0]
+
     @property
     def n(self) -> int:
         return int(self.tables.shape[0])
@@ -136,7 +153,7 @@ class TiledMaps:
     def _alloc(self, count: int) -> NDArray[np.int64]:
         while len(self._free) < count:
             cap = self.pool.shape[0]
-            self.pool = np.concatenate([self.pool, np.zeros_like(self.pool)])
+            self.pools = [np.concatenate([p, np.zeros_like(p)]) for p in self.pools]
             self.refcount = np.concatenate([self.refcount, np.zeros(cap, dtype=np.int64)])
             self._free.extend(range(2 * cap - 1, cap - 1, -1))
         out = np.array([self._free.pop() for _ in range(count)], dtype=np.int64)
@@ -151,7 +168,8 @@ class TiledMaps:
             return
         old = idx[need]
         new = self._alloc(int(need.sum()))
-        self.pool[new] = self.pool[old]
+        for p in self.pools:
+            p[new] = p[old]
         np.subtract.at(self.refcount, old[old > 0], 1)
         self.refcount[new] = 1
         idx[need] = new
@@ -188,13 +206,17 @@ class TiledMaps:
 
     def logodds(self, k: int) -> NDArray[np.float32]:
         """Particle ``k``'s map as one dense ``(H, W)`` log-odds array (for output)."""
+        return self.dense(k, 0)
+
+    def dense(self, k: int, channel: int) -> NDArray[np.float32]:
+        """Channel ``channel`` of particle ``k``'s map as one dense ``(H, W)`` array on :attr:`spec`."""
         table = self.tables[k]
         th, tw = table.shape
-        tiles = self.pool[table]  # (th, tw, 64, 64)
+        tiles = self.pools[channel][table]  # (th, tw, 64, 64)
         dense = tiles.transpose(0, 2, 1, 3).reshape(th * TILE, tw * TILE)
         return np.ascontiguousarray(dense)
 
     def memory_bytes(self) -> int:
         """Bytes of tile storage in use (tiles referenced by some particle) plus the tables."""
         used = int(np.count_nonzero(self.refcount))
-        return used * TILE * TILE * 4 + int(self.tables.nbytes)
+        return used * TILE * TILE * 4 * len(self.pools) + int(self.tables.nbytes)

@@ -25,12 +25,56 @@ from numba import njit
 from numpy.typing import NDArray
 
 from slam2d import geometry
-from slam2d.config import MapsConfig
+from slam2d.config import GridConfig, MapsConfig
 from slam2d.maps.grid import GridSpec, grow_to_cover
+from slam2d.maps.occupancy import OccupancyGrid
 from slam2d.maps.raycast import line_into
 
 FloatArray = NDArray[np.float64]
 CHUNK = 64
+
+
+@njit(cache=True, inline="always")
+def beam_band(
+    ox: float,
+    oy: float,
+    res: float,
+    sx: float,
+    sy: float,
+    px: float,
+    py: float,
+    trunc: float,
+    buf: NDArray[np.int64],
+) -> tuple[int, float, float, float]:
+    """The cells of the band ``r - t .. r + t`` of the beam from ``(sx, sy)`` to the return
+    ``(px, py)`` (world, m) on the lattice with cell (0, 0) at ``(ox, oy)``: written into ``buf``
+    as ``(ix, iy)`` rows. Returns ``(n, r, ux, uy)``: cells written, range, beam direction
+    (``n`` = 0 for a zero-length beam). ``buf`` needs ``int(2 t / res) + 4`` rows."""
+    ex = px - sx
+    ey = py - sy
+    r = math.sqrt(ex * ex + ey * ey)
+    if r <= 0.0:
+        return 0, r, 0.0, 0.0
+    ux = ex / r
+    uy = ey / r
+    s0 = max(r - trunc, 0.0)
+    s1 = r + trunc
+    x0 = int(math.floor((sx + s0 * ux - ox) / res))
+    y0 = int(math.floor((sy + s0 * uy - oy) / res))
+    x1 = int(math.floor((sx + s1 * ux - ox) / res))
+    y1 = int(math.floor((sy + s1 * uy - oy) / res))
+    return line_into(x0, y0, x1, y1, buf), r, ux, uy
+
+
+@njit(cache=True, inline="always")
+def band_sdf(
+    ox: float, oy: float, res: float, sx: float, sy: float, ix: int, iy: int, r: float, ux: float, uy: float
+) -> float:
+    """Signed distance (m) of cell ``(ix, iy)``'s centre along the beam of range ``r``, direction
+    ``(ux, uy)`` from ``(sx, sy)``: > 0 in front of the return."""
+    cx = ox + (ix + 0.5) * res - sx
+    cy = oy + (iy + 0.5) * res - sy
+    return r - (cx * ux + cy * uy)
 
 
 @njit(cache=True)
@@ -56,28 +100,13 @@ def integrate_tsdf(
     for k in range(ends.shape[0]):
         if not hits[k]:
             continue
-        ex = ends[k, 0] - sx
-        ey = ends[k, 1] - sy
-        r = math.sqrt(ex * ex + ey * ey)
-        if r <= 0.0:
-            continue
-        ux = ex / r
-        uy = ey / r
-        s0 = max(r - trunc, 0.0)
-        s1 = r + trunc
-        x0 = int(math.floor((sx + s0 * ux - ox) / res))
-        y0 = int(math.floor((sy + s0 * uy - oy) / res))
-        x1 = int(math.floor((sx + s1 * ux - ox) / res))
-        y1 = int(math.floor((sy + s1 * uy - oy) / res))
-        n = line_into(x0, y0, x1, y1, buf)
+        n, r, ux, uy = beam_band(ox, oy, res, sx, sy, ends[k, 0], ends[k, 1], trunc, buf)
         for j in range(n):
             ix = buf[j, 0]
             iy = buf[j, 1]
             if ix < 0 or ix >= w or iy < 0 or iy >= h:
                 continue
-            cx = ox + (ix + 0.5) * res - sx
-            cy = oy + (iy + 0.5) * res - sy
-            sdf = r - (cx * ux + cy * uy)
+            sdf = band_sdf(ox, oy, res, sx, sy, ix, iy, r, ux, uy)
             if sdf > trunc or sdf < -trunc:
                 continue
             wold = weights[iy, ix]
@@ -201,6 +230,21 @@ class TsdfGrid:
         c = c[self.spec.contains(c)]
         mask[c[:, 1], c[:, 0]] = True
         return mask
+
+    def evidence(self) -> NDArray[np.float32]:
+        """``(H, W)`` float32 surface evidence ``1 - |TSDF|`` on observed cells, 0 elsewhere: 1 on the
+        surface, falling linearly to 0 at the truncation distance (the score field that the
+        correlative window search and the Gauss-Newton refinement maximise, Cartographer's TSDF
+        matching cost ``|TSDF|`` turned into a score)."""
+        ev = np.where(self.observed(), 1.0 - np.minimum(np.abs(self.values), 1.0), 0.0)
+        return ev.astype(np.float32)
+
+    def as_occupancy(self, cfg: GridConfig) -> OccupancyGrid:
+        """The :meth:`three_state` reading as a log-odds grid (``l_max`` on surface cells, ``l_min``
+        on free cells, 0 unknown): the ``map.*`` output of an estimator whose map is this TSDF."""
+        state = self.three_state()
+        lo = np.where(state == 1, cfg.l_max, np.where(state == 0, cfg.l_min, 0.0)).astype(np.float32)
+        return OccupancyGrid(cfg, self.spec, lo)
 
     def three_state(self) -> NDArray[np.int8]:
         """``(H, W)`` int8 occupancy read from the TSDF: 1 on the surface cells, 0 on the other

@@ -84,6 +84,28 @@ def scan_likelihood(
     return score, loglik, matched
 
 
+@njit(cache=True, inline="always")
+def climb_move(best: FloatArray, move: int, ls: float, a_s: float) -> tuple[float, float, float]:
+    """Hill-climbing move ``move`` (0-5: +x, -x, +y, -y, +theta, -theta) of steps ``ls`` (m) /
+    ``a_s`` (rad) from ``best`` (3,)."""
+    x = best[0]
+    y = best[1]
+    t = best[2]
+    if move == 0:
+        x += ls
+    elif move == 1:
+        x -= ls
+    elif move == 2:
+        y += ls
+    elif move == 3:
+        y -= ls
+    elif move == 4:
+        t += a_s
+    else:
+        t -= a_s
+    return x, y, t
+
+
 @njit(cache=True)
 def hill_climb(
     pool: NDArray[np.float32],
@@ -112,21 +134,7 @@ def hill_climb(
         cand = best.copy()
         cand_score = best_score
         for move in range(6):
-            x = best[0]
-            y = best[1]
-            t = best[2]
-            if move == 0:
-                x += ls
-            elif move == 1:
-                x -= ls
-            elif move == 2:
-                y += ls
-            elif move == 3:
-                y -= ls
-            elif move == 4:
-                t += a_s
-            else:
-                t -= a_s
+            x, y, t = climb_move(best, move, ls, a_s)
             sc, _, _ = scan_likelihood(
                 pool, table, origin_x, origin_y, resolution, pts, x, y, t, sigma, occ_threshold
             )
@@ -143,6 +151,68 @@ def hill_climb(
             a_s *= 0.5
             r += 1
     return best, best_score
+
+
+@njit(cache=True, inline="always")
+def proposal_pose(
+    pose: FloatArray, kernel: FloatArray, j: int, resolution: float, angular_step: float
+) -> tuple[float, float, float]:
+    """Candidate ``j`` of the improved proposal around ``pose`` (3,): ``kernel[j]`` in cells /
+    quarter angular steps."""
+    cx = pose[0] + kernel[j, 0] * resolution
+    cy = pose[1] + kernel[j, 1] * resolution
+    ct = pose[2] + kernel[j, 2] * angular_step * 0.25
+    return cx, cy, ct
+
+
+@njit(cache=True, inline="always")
+def motion_log_prior(cx: float, cy: float, ct: float, predicted: FloatArray, motion_std: FloatArray) -> float:
+    """Log of the (unnormalised) Gaussian motion prior of pose ``(cx, cy, ct)`` around ``predicted``."""
+    ex = (cx - predicted[0]) / motion_std[0]
+    ey = (cy - predicted[1]) / motion_std[1]
+    et = math.atan2(math.sin(ct - predicted[2]), math.cos(ct - predicted[2])) / motion_std[2]
+    return -0.5 * (ex * ex + ey * ey + et * et)
+
+
+@njit(cache=True, inline="always")
+def fit_gaussian(cand: FloatArray, logw: FloatArray, theta0: float) -> tuple[FloatArray, FloatArray, float]:
+    """Gaussian fitted to the candidate poses ``cand`` ``(K, 3)`` with log-weights ``logw`` ``(K,)``
+    (yaw averaged relative to ``theta0``): ``(mean (3,), cov (3, 3), log of the weights' sum)``."""
+    kk = cand.shape[0]
+    mx = logw.max()
+    tot = 0.0
+    mu0 = 0.0
+    mu1 = 0.0
+    mu2 = 0.0
+    for j in range(kk):
+        w = math.exp(logw[j] - mx)
+        tot += w
+        mu0 += w * cand[j, 0]
+        mu1 += w * cand[j, 1]
+        mu2 += w * (cand[j, 2] - theta0)
+    mu0 /= tot
+    mu1 /= tot
+    mu2 = mu2 / tot + theta0
+    c = np.zeros((3, 3))
+    for j in range(kk):
+        w = math.exp(logw[j] - mx) / tot
+        d0 = cand[j, 0] - mu0
+        d1 = cand[j, 1] - mu1
+        d2 = cand[j, 2] - mu2
+        c[0, 0] += w * d0 * d0
+        c[0, 1] += w * d0 * d1
+        c[0, 2] += w * d0 * d2
+        c[1, 1] += w * d1 * d1
+        c[1, 2] += w * d1 * d2
+        c[2, 2] += w * d2 * d2
+    c[1, 0] = c[0, 1]
+    c[2, 0] = c[0, 2]
+    c[2, 1] = c[1, 2]
+    mean = np.empty(3)
+    mean[0] = mu0
+    mean[1] = mu1
+    mean[2] = math.atan2(math.sin(mu2), math.cos(mu2))
+    return mean, c, mx + math.log(tot)
 
 
 @njit(cache=True, parallel=True)
@@ -202,53 +272,18 @@ def propose(
         )
         frac[k] = matched / max(m, 1)
         for j in range(kk):
-            cx = pose[0] + kernel[j, 0] * resolution
-            cy = pose[1] + kernel[j, 1] * resolution
-            ct = pose[2] + kernel[j, 2] * angular_step * 0.25
+            cx, cy, ct = proposal_pose(pose, kernel, j, resolution, angular_step)
             cand[j, 0] = cx
             cand[j, 1] = cy
             cand[j, 2] = ct
             _, ll, _ = scan_likelihood(
                 pool, table, origin_x, origin_y, resolution, pts, cx, cy, ct, sigma, occ_threshold
             )
-            ex = (cx - predicted[k, 0]) / motion_std[0]
-            ey = (cy - predicted[k, 1]) / motion_std[1]
-            et = math.atan2(math.sin(ct - predicted[k, 2]), math.cos(ct - predicted[k, 2])) / motion_std[2]
-            logw[j] = gain * ll - 0.5 * (ex * ex + ey * ey + et * et)
-        mx = logw.max()
-        tot = 0.0
-        mu0 = 0.0
-        mu1 = 0.0
-        mu2 = 0.0
-        for j in range(kk):
-            w = math.exp(logw[j] - mx)
-            tot += w
-            mu0 += w * cand[j, 0]
-            mu1 += w * cand[j, 1]
-            mu2 += w * (cand[j, 2] - pose[2])
-        mu0 /= tot
-        mu1 /= tot
-        mu2 = mu2 / tot + pose[2]
-        c = np.zeros((3, 3))
-        for j in range(kk):
-            w = math.exp(logw[j] - mx) / tot
-            d0 = cand[j, 0] - mu0
-            d1 = cand[j, 1] - mu1
-            d2 = cand[j, 2] - mu2
-            c[0, 0] += w * d0 * d0
-            c[0, 1] += w * d0 * d1
-            c[0, 2] += w * d0 * d2
-            c[1, 1] += w * d1 * d1
-            c[1, 2] += w * d1 * d2
-            c[2, 2] += w * d2 * d2
-        c[1, 0] = c[0, 1]
-        c[2, 0] = c[0, 2]
-        c[2, 1] = c[1, 2]
-        mean[k, 0] = mu0
-        mean[k, 1] = mu1
-        mean[k, 2] = math.atan2(math.sin(mu2), math.cos(mu2))
-        cov[k] = c
-        log_eta[k] = mx + math.log(tot)
+            logw[j] = gain * ll + motion_log_prior(cx, cy, ct, predicted[k], motion_std)
+        mk, ck, ek = fit_gaussian(cand, logw, pose[2])
+        mean[k] = mk
+        cov[k] = ck
+        log_eta[k] = ek
     return match, mean, cov, log_eta, frac
 
 

@@ -1,0 +1,167 @@
+"""Per-particle TSDF maps on copy-on-write tiles (the RBPF's map with ``maps.map_type: tsdf``).
+
+:class:`TiledTsdf` is a :class:`~slam2d.maps.tiled.TiledMaps` with two channels per tile: the
+normalised TSDF value in [-1, 1] (> 0 in front of the surface) and its weight (observations,
+capped at ``maps.tsdf_max_weight``). A scan is integrated as :func:`slam2d.maps.tsdf.integrate_tsdf`
+does it for one dense grid (the same band cells and the same weighted running average, seed 003
+§3.3.2), but only the tiles the bands touch are made private to the particle. Geometry and tile
+sharing are :mod:`slam2d.maps.tiled`'s.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+from numpy.typing import NDArray
+
+from slam2d.config import GridConfig, MapsConfig
+from slam2d.maps.tiled import TILE_MASK, TILE_SHIFT, TiledMaps
+from slam2d.maps.tsdf import TsdfGrid, band_sdf, beam_band
+
+FloatArray = NDArray[np.float64]
+
+
+@njit(cache=True)
+def _mark_band_tiles(
+    ox: float,
+    oy: float,
+    res: float,
+    sx: float,
+    sy: float,
+    ends: FloatArray,
+    hits: NDArray[np.bool_],
+    trunc: float,
+    touched: NDArray[np.bool_],
+) -> None:
+    """Flag every tile that a return's band ``r - t .. r + t`` passes through."""
+    th, tw = touched.shape
+    buf = np.empty((int(2.0 * trunc / res) + 4, 2), dtype=np.int64)
+    for k in range(ends.shape[0]):
+        if not hits[k]:
+            continue
+        n, _, _, _ = beam_band(ox, oy, res, sx, sy, ends[k, 0], ends[k, 1], trunc, buf)
+        for j in range(n):
+            tx = buf[j, 0] >> TILE_SHIFT
+            ty = buf[j, 1] >> TILE_SHIFT
+            if 0 <= tx < tw and 0 <= ty < th:
+                touched[ty, tx] = True
+
+
+@njit(cache=True)
+def _integrate_tsdf_tiled(
+    values: NDArray[np.float32],
+    weights: NDArray[np.float32],
+    table: NDArray[np.int32],
+    ox: float,
+    oy: float,
+    res: float,
+    sx: float,
+    sy: float,
+    ends: FloatArray,
+    hits: NDArray[np.bool_],
+    trunc: float,
+    max_weight: float,
+) -> int:
+    """:func:`slam2d.maps.tsdf.integrate_tsdf` on the tiles ``table`` of the pools ``values`` /
+    ``weights`` ``(capacity, 64, 64)``; cells in tile 0 (shared, unknown) or outside are skipped."""
+    th, tw = table.shape
+    buf = np.empty((int(2.0 * trunc / res) + 4, 2), dtype=np.int64)
+    count = 0
+    for k in range(ends.shape[0]):
+        if not hits[k]:
+            continue
+        n, r, ux, uy = beam_band(ox, oy, res, sx, sy, ends[k, 0], ends[k, 1], trunc, buf)
+        for j in range(n):
+            ix = buf[j, 0]
+            iy = buf[j, 1]
+            if ix < 0 or iy < 0:
+                continue
+            tx = ix >> TILE_SHIFT
+            ty = iy >> TILE_SHIFT
+            if tx >= tw or ty >= th:
+                continue
+            t = table[ty, tx]
+            if t == 0:
+                continue
+            sdf = band_sdf(ox, oy, res, sx, sy, ix, iy, r, ux, uy)
+            if sdf > trunc or sdf < -trunc:
+                continue
+            cy = iy & TILE_MASK
+            cx = ix & TILE_MASK
+            wold = weights[t, cy, cx]
+            values[t, cy, cx] = (wold * values[t, cy, cx] + sdf / trunc) / (wold + 1.0)
+            wn = wold + 1.0
+            weights[t, cy, cx] = wn if wn < max_weight else max_weight
+            count += 1
+    return count
+
+
+class TiledTsdf(TiledMaps):
+    """The TSDFs of ``n`` particles: channel 0 the value, channel 1 the weight, per tile."""
+
+    VALUE = 0
+    WEIGHT = 1
+
+    def __init__(
+        self,
+        cfg: GridConfig,
+        maps_cfg: MapsConfig,
+        n: int,
+        center: tuple[float, float] = (0.0, 0.0),
+        tiles: int = 4,
+    ):
+        super().__init__(cfg, n, center, tiles, channels=2)
+        self.maps_cfg = maps_cfg
+        self.truncation = float(maps_cfg.tsdf_truncation)
+
+    @property
+    def values(self) -> NDArray[np.float32]:
+        """Value channel of the pool ``(capacity, 64, 64)``."""
+        return self.pools[self.VALUE]
+
+    @property
+    def weights(self) -> NDArray[np.float32]:
+        """Weight channel of the pool ``(capacity, 64, 64)``."""
+        return self.pools[self.WEIGHT]
+
+    def integrate(self, k: int, origin: FloatArray, endpoints: FloatArray, hits: NDArray[np.bool_]) -> None:
+        """Integrate the returns of one scan into particle ``k``'s TSDF (world metres; ``hits``
+        False = no return, ignored)."""
+        ends = np.ascontiguousarray(endpoints, dtype=np.float64).reshape(-1, 2)
+        h = np.ascontiguousarray(hits, dtype=np.bool_)
+        sel = ends[h]
+        if sel.shape[0] == 0:
+            return
+        t = self.truncation + self.cfg.resolution
+        self.ensure_covers(np.vstack([sel - t, sel + t, origin[None, :2]]))
+        touched = np.zeros(self.tables.shape[1:], dtype=np.bool_)
+        r = self.cfg.resolution
+        sx, sy = float(origin[0]), float(origin[1])
+        _mark_band_tiles(self.origin_x, self.origin_y, r, sx, sy, ends, h, self.truncation, touched)
+        self.make_private(k, touched)
+        _integrate_tsdf_tiled(
+            self.values,
+            self.weights,
+            self.tables[k],
+            self.origin_x,
+            self.origin_y,
+            r,
+            sx,
+            sy,
+            ends,
+            h,
+            self.truncation,
+            float(self.maps_cfg.tsdf_max_weight),
+        )
+
+    def tsdf(self, k: int) -> TsdfGrid:
+        """Particle ``k``'s TSDF as one dense :class:`TsdfGrid` on :attr:`spec` (for output)."""
+        m = self.maps_cfg
+        return TsdfGrid(
+            self.spec,
+            m.tsdf_truncation,
+            m.tsdf_max_weight,
+            m.tsdf_min_weight,
+            self.dense(k, self.VALUE),
+            self.dense(k, self.WEIGHT),
+        )
