@@ -12,7 +12,7 @@ import pytest
 from slam2d.analysis.metrics import ate
 from slam2d.analysis.surfaces import surface_agreement
 from slam2d.config import GridConfig, MapsConfig, build_config
-from slam2d.estimator import SlamResult
+from slam2d.estimator import Estimate, SlamResult
 from slam2d.maps.tiled_tsdf import TiledTsdf
 from slam2d.maps.tsdf import TsdfGrid
 from slam2d.pipeline import make_estimator, run_estimator
@@ -33,9 +33,12 @@ def _run(sets: list[str]) -> Run:
     cfg = build_config(None, sets)
     sim = simulate(cfg.sim)
     processed: list[int] = []
-    out = run_estimator(
-        make_estimator(cfg), sim.frames, on_progress=lambda i, e: processed.append(i - 1) if e.matched else None
-    )
+
+    def on_progress(i: int, e: Estimate) -> None:
+        if e.matched:
+            processed.append(i - 1)
+
+    out = run_estimator(make_estimator(cfg), sim.frames, on_progress=on_progress)
     return Run(sim, out.result, processed)
 
 
