@@ -157,6 +157,11 @@ class RBPFConfig(_Model):
     relocalize: bool = Field(
         True, description="polish every scan's output pose against the final (best particle's) map"
     )
+    tsdf_project_normals: bool = Field(
+        True,
+        description="with maps.map_type=tsdf: project the particles' TSDF distances onto the scan normals"
+        " (Cartographer's project_sdf_distance_to_scan_normal)",
+    )
 
 
 class GraphConfig(_Model):
@@ -305,13 +310,17 @@ class SimConfig(_Model):
 class MapsConfig(_Model):
     """Map representations beside the log-odds grid (seed 003 §3.3, §4.3): TSDF, MAP grid, hit counts.
 
-    ``map_type: tsdf`` makes the rbpf and graph estimators also build a TSDF from their final
-    trajectory (written as map_tsdf.*); their scan matching and map.* stay on the occupancy grid.
+    ``map_type: tsdf``: the rbpf's particles carry TSDF maps, which it integrates, scores and
+    matches scans against (map.* and map_tsdf.* are the best particle's TSDF); the other
+    estimators also build a TSDF from their final trajectory (written as map_tsdf.*) while their
+    scan matching and map.* stay on the occupancy grid.
     The ``map_*`` fields are the forward sensor model of the MAP grid (ranges in metres).
     """
 
     map_type: Literal["occupancy", "tsdf"] = Field(
-        "occupancy", description="occupancy: the log-odds map only; tsdf: also a TSDF from the trajectory"
+        "occupancy",
+        description="occupancy: the log-odds map only; tsdf: the rbpf matches against per-particle TSDFs,"
+        " the other estimators also build a TSDF from the trajectory",
     )
     tsdf_truncation: float = Field(0.1, gt=0.0, description="TSDF truncation distance t (m)")
     tsdf_max_weight: float = Field(

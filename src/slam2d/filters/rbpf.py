@@ -40,7 +40,7 @@ from slam2d.filters.particles import n_eff, normalize_log_weights, resample
 from slam2d.maps.grid import GridSpec
 from slam2d.maps.occupancy import OccupancyGrid
 from slam2d.maps.tiled import TiledMaps
-from slam2d.maps.tiled_tsdf import TiledTsdf
+from slam2d.maps.tiled_tsdf import TiledTsdf, incidence_cosines
 from slam2d.maps.tsdf import TsdfGrid
 from slam2d.matching.likelihood import proposal_kernel, propose, scan_likelihood
 from slam2d.matching.tsdf_likelihood import tsdf_propose, tsdf_scan_likelihood
@@ -129,10 +129,21 @@ class RaoBlackwellizedPF:
 
     def _integrate(self, pts_all: FloatArray, hit_mask: NDArray[np.bool_], T_rl: FloatArray) -> None:
         assert self.maps is not None
-        for k in range(self.poses.shape[0]):
-            T_wl = geometry.compose(self.poses[k], T_rl)
-            self.maps.integrate(k, T_wl[:2], geometry.transform_points(T_wl, pts_all), hit_mask)
+        if isinstance(self.maps, TiledTsdf):
+            cosines = self._cosines(pts_all, hit_mask)
+            for k in range(self.poses.shape[0]):
+                T_wl = geometry.compose(self.poses[k], T_rl)
+                ends = geometry.transform_points(T_wl, pts_all)
+                self.maps.integrate(k, T_wl[:2], ends, hit_mask, cosines)
+        else:
+            for k in range(self.poses.shape[0]):
+                T_wl = geometry.compose(self.poses[k], T_rl)
+                self.maps.integrate(k, T_wl[:2], geometry.transform_points(T_wl, pts_all), hit_mask)
         self.peak_map_bytes = max(self.peak_map_bytes, self.maps.memory_bytes())
+
+    def _cosines(self, pts_laser: FloatArray, hit_mask: NDArray[np.bool_]) -> FloatArray | None:
+        """Incidence cosines of a scan's returns for the TSDF's normal projection (or ``None``)."""
+        return incidence_cosines(pts_laser, hit_mask) if self.rc.tsdf_project_normals else None
 
     def _process(self, pts: FloatArray) -> None:
         assert self.maps is not None
@@ -247,7 +258,11 @@ class RaoBlackwellizedPF:
                 raise EstimatorError(f"scan {frame.index} at t={frame.stamp:.6f} has no usable beams")
             # Write the first scan once and share its tiles among all particles.
             T_wl = geometry.compose(odom, frame.scan.T_robot_laser)
-            self.maps.integrate(0, T_wl[:2], geometry.transform_points(T_wl, pts_all), hit_mask)
+            ends = geometry.transform_points(T_wl, pts_all)
+            if isinstance(self.maps, TiledTsdf):
+                self.maps.integrate(0, T_wl[:2], ends, hit_mask, self._cosines(pts_all, hit_mask))
+            else:
+                self.maps.integrate(0, T_wl[:2], ends, hit_mask)
             self.maps.resample(np.zeros(n, dtype=np.int64))
             self._steps.append(_Step(self.poses.copy(), np.zeros(n, dtype=np.int64)))
             self._last_odom = odom.copy()

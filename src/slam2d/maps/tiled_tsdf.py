@@ -6,6 +6,13 @@ capped at ``maps.tsdf_max_weight``). A scan is integrated as :func:`slam2d.maps.
 does it for one dense grid (the same band cells and the same weighted running average, seed 003
 §3.3.2), but only the tiles the bands touch are made private to the particle. Geometry and tile
 sharing are :mod:`slam2d.maps.tiled`'s.
+
+Optionally (``cos_incidence``, Cartographer's ``project_sdf_distance_to_scan_normal``) the signed
+distance along the beam is projected onto the surface normal, ``sdf = (r - d) cos(a)`` with ``a``
+the angle between the beam and the normal at the return (:func:`incidence_cosines`), and the band
+is lengthened along the beam to ``t / cos(a)`` so that it spans ``+-t`` along the normal: the
+TSDF then holds perpendicular distances whatever the viewpoint, and a wall seen at a grazing
+angle gets a band as wide as one seen head-on (``cos(a)`` is floored at :data:`MIN_COS`).
 """
 
 from __future__ import annotations
@@ -17,8 +24,32 @@ from numpy.typing import NDArray
 from slam2d.config import GridConfig, MapsConfig
 from slam2d.maps.tiled import TILE_MASK, TILE_SHIFT, TiledMaps
 from slam2d.maps.tsdf import TsdfGrid, band_sdf, beam_band
+from slam2d.matching.icp import estimate_normals
 
 FloatArray = NDArray[np.float64]
+
+MIN_COS = 0.3
+"""Floor of the incidence cosine: the band along a grazing beam is at most ``t / 0.3`` long."""
+NORMAL_NEIGHBOURS = 7
+"""Returns (with itself) over which a return's normal is fitted (PCA, :func:`estimate_normals`)."""
+
+
+def incidence_cosines(points: FloatArray, hits: NDArray[np.bool_]) -> FloatArray:
+    """``(M,)`` cosine of the angle between each beam and the surface normal at its return, for end
+    points ``(M, 2)`` in the sensor frame (sensor at the origin); floored at :data:`MIN_COS`, 1 for
+    no-return beams and where fewer than 3 returns exist."""
+    out = np.ones(points.shape[0])
+    sel = np.flatnonzero(hits)
+    if sel.shape[0] < 3:
+        return out
+    p = np.asarray(points, dtype=np.float64)[sel]
+    nrm = estimate_normals(p, k=NORMAL_NEIGHBOURS)
+    r = np.linalg.norm(p, axis=1)
+    ok = r > 0
+    c = np.ones(sel.shape[0])
+    c[ok] = np.abs(np.einsum("ni,ni->n", nrm[ok], p[ok])) / r[ok]
+    out[sel] = np.clip(c, MIN_COS, 1.0)
+    return out
 
 
 @njit(cache=True)
@@ -30,16 +61,18 @@ def _mark_band_tiles(
     sy: float,
     ends: FloatArray,
     hits: NDArray[np.bool_],
+    cosines: FloatArray,
     trunc: float,
     touched: NDArray[np.bool_],
 ) -> None:
-    """Flag every tile that a return's band ``r - t .. r + t`` passes through."""
+    """Flag every tile that a return's band ``r - t / cos .. r + t / cos`` passes through."""
     th, tw = touched.shape
-    buf = np.empty((int(2.0 * trunc / res) + 4, 2), dtype=np.int64)
+    buf = np.empty((int(2.0 * trunc / (MIN_COS * res)) + 4, 2), dtype=np.int64)
     for k in range(ends.shape[0]):
         if not hits[k]:
             continue
-        n, _, _, _ = beam_band(ox, oy, res, sx, sy, ends[k, 0], ends[k, 1], trunc, buf)
+        half = trunc / cosines[k]
+        n, _, _, _ = beam_band(ox, oy, res, sx, sy, ends[k, 0], ends[k, 1], half, buf)
         for j in range(n):
             tx = buf[j, 0] >> TILE_SHIFT
             ty = buf[j, 1] >> TILE_SHIFT
@@ -59,18 +92,21 @@ def _integrate_tsdf_tiled(
     sy: float,
     ends: FloatArray,
     hits: NDArray[np.bool_],
+    cosines: FloatArray,
     trunc: float,
     max_weight: float,
 ) -> int:
     """:func:`slam2d.maps.tsdf.integrate_tsdf` on the tiles ``table`` of the pools ``values`` /
-    ``weights`` ``(capacity, 64, 64)``; cells in tile 0 (shared, unknown) or outside are skipped."""
+    ``weights`` ``(capacity, 64, 64)``, the distances along beam ``k`` scaled by ``cosines[k]`` (all
+    1: exactly the dense kernel's update); cells in tile 0 (shared, unknown) or outside are skipped."""
     th, tw = table.shape
-    buf = np.empty((int(2.0 * trunc / res) + 4, 2), dtype=np.int64)
+    buf = np.empty((int(2.0 * trunc / (MIN_COS * res)) + 4, 2), dtype=np.int64)
     count = 0
     for k in range(ends.shape[0]):
         if not hits[k]:
             continue
-        n, r, ux, uy = beam_band(ox, oy, res, sx, sy, ends[k, 0], ends[k, 1], trunc, buf)
+        ck = cosines[k]
+        n, r, ux, uy = beam_band(ox, oy, res, sx, sy, ends[k, 0], ends[k, 1], trunc / ck, buf)
         for j in range(n):
             ix = buf[j, 0]
             iy = buf[j, 1]
@@ -83,7 +119,7 @@ def _integrate_tsdf_tiled(
             t = table[ty, tx]
             if t == 0:
                 continue
-            sdf = band_sdf(ox, oy, res, sx, sy, ix, iy, r, ux, uy)
+            sdf = band_sdf(ox, oy, res, sx, sy, ix, iy, r, ux, uy) * ck
             if sdf > trunc or sdf < -trunc:
                 continue
             cy = iy & TILE_MASK
@@ -124,20 +160,34 @@ class TiledTsdf(TiledMaps):
         """Weight channel of the pool ``(capacity, 64, 64)``."""
         return self.pools[self.WEIGHT]
 
-    def integrate(self, k: int, origin: FloatArray, endpoints: FloatArray, hits: NDArray[np.bool_]) -> None:
+    def integrate(
+        self,
+        k: int,
+        origin: FloatArray,
+        endpoints: FloatArray,
+        hits: NDArray[np.bool_],
+        cos_incidence: FloatArray | None = None,
+    ) -> None:
         """Integrate the returns of one scan into particle ``k``'s TSDF (world metres; ``hits``
-        False = no return, ignored)."""
+        False = no return, ignored); ``cos_incidence`` ``(M,)`` in [:data:`MIN_COS`, 1]
+        (:func:`incidence_cosines`) projects the distances onto the surface normals, ``None``
+        keeps them along the beams."""
         ends = np.ascontiguousarray(endpoints, dtype=np.float64).reshape(-1, 2)
         h = np.ascontiguousarray(hits, dtype=np.bool_)
         sel = ends[h]
         if sel.shape[0] == 0:
             return
-        t = self.truncation + self.cfg.resolution
+        if cos_incidence is None:
+            cosines = np.ones(ends.shape[0])
+            t = self.truncation + self.cfg.resolution
+        else:
+            cosines = np.clip(np.ascontiguousarray(cos_incidence, dtype=np.float64), MIN_COS, 1.0)
+            t = self.truncation / MIN_COS + self.cfg.resolution
         self.ensure_covers(np.vstack([sel - t, sel + t, origin[None, :2]]))
         touched = np.zeros(self.tables.shape[1:], dtype=np.bool_)
         r = self.cfg.resolution
         sx, sy = float(origin[0]), float(origin[1])
-        _mark_band_tiles(self.origin_x, self.origin_y, r, sx, sy, ends, h, self.truncation, touched)
+        _mark_band_tiles(self.origin_x, self.origin_y, r, sx, sy, ends, h, cosines, self.truncation, touched)
         self.make_private(k, touched)
         _integrate_tsdf_tiled(
             self.values,
@@ -150,6 +200,7 @@ class TiledTsdf(TiledMaps):
             sy,
             ends,
             h,
+            cosines,
             self.truncation,
             float(self.maps_cfg.tsdf_max_weight),
         )

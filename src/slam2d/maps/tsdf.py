@@ -46,10 +46,11 @@ def beam_band(
     trunc: float,
     buf: NDArray[np.int64],
 ) -> tuple[int, float, float, float]:
-    """The cells of the band ``r - t .. r + t`` of the beam from ``(sx, sy)`` to the return
-    ``(px, py)`` (world, m) on the lattice with cell (0, 0) at ``(ox, oy)``: written into ``buf``
-    as ``(ix, iy)`` rows. Returns ``(n, r, ux, uy)``: cells written, range, beam direction
-    (``n`` = 0 for a zero-length beam). ``buf`` needs ``int(2 t / res) + 4`` rows."""
+    """The cells of the band ``r - h .. r + h`` (``h`` = ``trunc``, m along the beam) of the beam
+    from ``(sx, sy)`` to the return ``(px, py)`` (world, m) on the lattice with cell (0, 0) at
+    ``(ox, oy)``: written into ``buf`` as ``(ix, iy)`` rows. Returns ``(n, r, ux, uy)``: cells
+    written, range, beam direction (``n`` = 0 for a zero-length beam). ``buf`` needs
+    ``int(2 h / res) + 4`` rows."""
     ex = px - sx
     ey = py - sy
     r = math.sqrt(ex * ex + ey * ey)
