@@ -162,6 +162,12 @@ class RBPFConfig(_Model):
         description="with maps.map_type=tsdf: project the particles' TSDF distances onto the scan normals"
         " (Cartographer's project_sdf_distance_to_scan_normal)",
     )
+    tsdf_free_space: bool = Field(
+        True,
+        description="with maps.map_type=tsdf: also update the cells in front of each return's band"
+        " as free (+1)"
+        " (Cartographer's update_free_space)",
+    )
 
 
 class GraphConfig(_Model):

@@ -250,7 +250,8 @@ class RaoBlackwellizedPF:
             self.poses[:] = odom
             center = (float(odom[0]), float(odom[1]))
             if self.use_tsdf:
-                self.maps = TiledTsdf(self.cfg.grid, self.cfg.maps, n, center=center)
+                fs = self.rc.tsdf_free_space
+                self.maps = TiledTsdf(self.cfg.grid, self.cfg.maps, n, center=center, free_space=fs)
             else:
                 self.maps = TiledMaps(self.cfg.grid, n, center=center)
             first_pts, pts_all, hit_mask = self._points(frame)

@@ -13,16 +13,24 @@ the angle between the beam and the normal at the return (:func:`incidence_cosine
 is lengthened along the beam to ``t / cos(a)`` so that it spans ``+-t`` along the normal: the
 TSDF then holds perpendicular distances whatever the viewpoint, and a wall seen at a grazing
 angle gets a band as wide as one seen head-on (``cos(a)`` is floored at :data:`MIN_COS`).
+
+Optionally (``free_space``, Cartographer's ``update_free_space``) every cell between the sensor
+and the start of a return's band is also updated with the observation ``+1`` (free, truncated),
+so that surfaces seen once and crossed later by beams (people, noise) fade away as they do in the
+log-odds grid, and the TSDF knows free space.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
 from slam2d.config import GridConfig, MapsConfig
-from slam2d.maps.tiled import TILE_MASK, TILE_SHIFT, TiledMaps
+from slam2d.maps.raycast import line_into
+from slam2d.maps.tiled import TILE_MASK, TILE_SHIFT, TiledMaps, _mark_ray_tiles
 from slam2d.maps.tsdf import TsdfGrid, band_sdf, beam_band
 from slam2d.matching.icp import estimate_normals
 
@@ -132,6 +140,66 @@ def _integrate_tsdf_tiled(
     return count
 
 
+@njit(cache=True)
+def _free_space_tiled(
+    values: NDArray[np.float32],
+    weights: NDArray[np.float32],
+    table: NDArray[np.int32],
+    ox: float,
+    oy: float,
+    res: float,
+    sx: float,
+    sy: float,
+    ends: FloatArray,
+    hits: NDArray[np.bool_],
+    cosines: FloatArray,
+    trunc: float,
+    max_weight: float,
+) -> int:
+    """Update every cell from the sensor cell up to (not including) the first cell of each
+    return's band with the observation ``+1``; returns the number of cell updates."""
+    th, tw = table.shape
+    x0 = int(math.floor((sx - ox) / res))
+    y0 = int(math.floor((sy - oy) / res))
+    m = ends.shape[0]
+    band0 = np.empty((m, 2), dtype=np.int64)
+    longest = 1
+    for k in range(m):
+        ex = ends[k, 0] - sx
+        ey = ends[k, 1] - sy
+        r = math.sqrt(ex * ex + ey * ey)
+        s0 = max(r - trunc / cosines[k], 0.0) / r if r > 0.0 else 0.0
+        band0[k, 0] = int(math.floor((sx + s0 * ex - ox) / res))
+        band0[k, 1] = int(math.floor((sy + s0 * ey - oy) / res))
+        longest = max(longest, max(abs(band0[k, 0] - x0), abs(band0[k, 1] - y0)) + 1)
+    buf = np.empty((longest, 2), dtype=np.int64)
+    count = 0
+    for k in range(m):
+        if not hits[k]:
+            continue
+        n = line_into(x0, y0, band0[k, 0], band0[k, 1], buf)
+        for j in range(n - 1):
+            ix = buf[j, 0]
+            iy = buf[j, 1]
+            if ix < 0 or iy < 0:
+                continue
+            tx = ix >> TILE_SHIFT
+            ty = iy >> TILE_SHIFT
+            if tx >= tw or ty >= th:
+                continue
+            t = table[ty, tx]
+            if t == 0:
+                continue
+            cy = iy & TILE_MASK
+            cx = ix & TILE_MASK
+            wold = weights[t, cy, cx]
+            values[t, cy, cx] = (wold * values[t, cy, cx] + 1.0) / (wold + 1.0)
+            wn = wold + 1.0
+            weights[t, cy, cx] = wn if wn < max_weight else max_weight
+            count += 1
+    return count
+
+
 class TiledTsdf(TiledMaps):
     """The TSDFs of ``n`` particles: channel 0 the value, channel 1 the weight, per tile."""
 
@@ -145,10 +213,12 @@ class TiledTsdf(TiledMaps):
         n: int,
         center: tuple[float, float] = (0.0, 0.0),
         tiles: int = 4,
+        free_space: bool = False,
     ):
         super().__init__(cfg, n, center, tiles, channels=2)
         self.maps_cfg = maps_cfg
         self.truncation = float(maps_cfg.tsdf_truncation)
+        self.free_space = free_space
 
     @property
     def values(self) -> NDArray[np.float32]:
@@ -188,7 +258,28 @@ class TiledTsdf(TiledMaps):
         r = self.cfg.resolution
         sx, sy = float(origin[0]), float(origin[1])
         _mark_band_tiles(self.origin_x, self.origin_y, r, sx, sy, ends, h, cosines, self.truncation, touched)
-        self.make_private(k, touched)
+        mw = float(self.maps_cfg.tsdf_max_weight)
+        if self.free_space:
+            o = self.world_to_cell(np.asarray(origin, dtype=np.float64)[None, :2])[0]
+            _mark_ray_tiles(int(o[0]), int(o[1]), self.world_to_cell(sel), touched)
+            self.make_private(k, touched)
+            _free_space_tiled(
+                self.values,
+                self.weights,
+                self.tables[k],
+                self.origin_x,
+                self.origin_y,
+                r,
+                sx,
+                sy,
+                ends,
+                h,
+                cosines,
+                self.truncation,
+                mw,
+            )
+        else:
+            self.make_private(k, touched)
         _integrate_tsdf_tiled(
             self.values,
             self.weights,
@@ -202,7 +293,7 @@ class TiledTsdf(TiledMaps):
             h,
             cosines,
             self.truncation,
-            float(self.maps_cfg.tsdf_max_weight),
+            mw,
         )
 
     def tsdf(self, k: int) -> TsdfGrid:
