@@ -158,7 +158,7 @@ class RBPFConfig(_Model):
         True, description="polish every scan's output pose against the final (best particle's) map"
     )
     tsdf_project_normals: bool = Field(
-        True,
+        False,
         description="with maps.map_type=tsdf: project the particles' TSDF distances onto the scan normals"
         " (Cartographer's project_sdf_distance_to_scan_normal)",
     )

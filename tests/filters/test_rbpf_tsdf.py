@@ -20,7 +20,7 @@ from slam2d.pipeline import make_estimator, run_estimator
 from slam2d.sim.simulate import SimResult, simulate
 from tests.maps.conftest import seen_cells
 
-SETS = ["estimator=rbpf", "sim.odom_alpha1=0.1", "sim.odom_alpha3=0.1", "sim.steps=800"]
+SETS = ["estimator=rbpf", "sim.odom_alpha1=0.1", "sim.odom_alpha3=0.1", "sim.steps=1000"]
 
 
 @dataclass
