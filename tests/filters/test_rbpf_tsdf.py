@@ -6,6 +6,7 @@ determinism, and the final map's surface against the true walls."""
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -14,6 +15,7 @@ from slam2d.analysis.metrics import ate
 from slam2d.analysis.surfaces import surface_agreement
 from slam2d.config import GridConfig, MapsConfig, build_config
 from slam2d.estimator import Estimate, SlamResult
+from slam2d.io.run_output import write_run
 from slam2d.maps.tiled_tsdf import MIN_COS, TiledTsdf, incidence_cosines
 from slam2d.maps.tsdf import TsdfGrid
 from slam2d.pipeline import make_estimator, run_estimator
@@ -137,7 +139,7 @@ def test_tsdf_rbpf_ate_close_to_log_odds_and_far_below_odometry(tsdf_run: Run) -
         ]
     )
     err, err_occ = _ate(tsdf_run), _ate(occ)
-    # measured: TSDF 0.046 m, log-odds 0.053 m, odometry 0.84 m
+    # measured: TSDF 0.046 m, log-odds 0.039 m, odometry 1.91 m
     assert err <= 1.5 * err_occ, (err, err_occ)
     assert err <= 0.1 * odo_err, (err, odo_err)
     assert tsdf_run.result.tsdf is not None and occ.result.tsdf is None
@@ -146,22 +148,25 @@ def test_tsdf_rbpf_ate_close_to_log_odds_and_far_below_odometry(tsdf_run: Run) -
 
 def test_tsdf_rbpf_map_surface_lies_on_the_true_walls(tsdf_run: Run) -> None:
     """>= 95 % of the wall cells the processed scans saw have a zero crossing of the best
-    particle's TSDF within one cell (and >= 85 % of the crossings lie within one cell of a wall);
+    particle's TSDF within one cell (and >= 90 % of the crossings lie within one cell of a wall);
     the output grid is that TSDF's three-state reading."""
     sim, t = tsdf_run.sim, tsdf_run.result.tsdf
     assert t is not None
     seen = seen_cells(sim, np.array(tsdf_run.processed))
     a = surface_agreement(t.surface_points(), sim.world.occupied, sim.world.spec, seen)
     assert a.n_walls > 1000
-    assert a.completeness >= 0.95, a  # measured 96.0 %
-    assert a.accuracy >= 0.85, a  # measured 89.4 %
+    assert a.completeness >= 0.95, a  # measured 95.5 %
+    assert a.accuracy >= 0.9, a  # measured 96.7 %
     grid = tsdf_run.result.grid
     assert grid.spec == t.spec
     np.testing.assert_array_equal(grid.three_state(), t.three_state())
 
 
-def test_tsdf_rbpf_same_seed_same_trajectory() -> None:
+def test_tsdf_rbpf_same_seed_same_trajectory_and_writes_its_maps(tmp_path: Path) -> None:
     sets = ["estimator=rbpf", "sim.steps=300", "seed=3", "rbpf.n_particles=8", "maps.map_type=tsdf"]
-    a = _run(sets).result.trajectory.poses
+    ra = _run(sets).result
     b = _run(sets).result.trajectory.poses
-    np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(ra.trajectory.poses, b)
+    d = write_run(tmp_path / "run", ra, build_config(None, sets), {})
+    for name in ("map.png", "map.pgm", "map.yaml", "map_tsdf.png", "map_tsdf.pgm", "map_tsdf.yaml"):
+        assert (d / name).is_file(), name

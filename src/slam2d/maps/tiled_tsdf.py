@@ -168,9 +168,11 @@ def _free_space_tiled(
         ex = ends[k, 0] - sx
         ey = ends[k, 1] - sy
         r = math.sqrt(ex * ex + ey * ey)
-        s0 = max(r - trunc / cosines[k], 0.0) / r if r > 0.0 else 0.0
-        band0[k, 0] = int(math.floor((sx + s0 * ex - ox) / res))
-        band0[k, 1] = int(math.floor((sy + s0 * ey - oy) / res))
+        ux = ex / r if r > 0.0 else 0.0
+        uy = ey / r if r > 0.0 else 0.0
+        s0 = max(r - trunc / cosines[k], 0.0)  # as in beam_band: the band's first cell
+        band0[k, 0] = int(math.floor((sx + s0 * ux - ox) / res))
+        band0[k, 1] = int(math.floor((sy + s0 * uy - oy) / res))
         longest = max(longest, max(abs(band0[k, 0] - x0), abs(band0[k, 1] - y0)) + 1)
     buf = np.empty((longest, 2), dtype=np.int64)
     count = 0
