@@ -30,8 +30,8 @@ from slam2d.analysis.metrics import ate, trajectory_nees
 from slam2d.config import build_config
 from slam2d.filters.fastslam import MultiscanSlam
 from slam2d.pipeline import run_estimator
-from slam2d.sim.simulate import SimResult
-from slam2d.sim.sparse_world import rectilinear_floor, simulate_world
+from slam2d.sim.simulate import SimResult, simulate
+from slam2d.sim.sparse_world import rectilinear_floor
 from slam2d.types import Trajectory
 
 SPARSE = [
@@ -55,9 +55,9 @@ class Row:
     wall_s: float
 
 
-def simulate(seed: int, steps: int) -> SimResult:
+def simulate_run(seed: int, steps: int) -> SimResult:
     cfg = build_config(None, [*SPARSE, f"sim.steps={steps}", f"sim.seed={seed}"])
-    return simulate_world(rectilinear_floor(np.random.default_rng(seed)), cfg.sim)
+    return simulate(cfg.sim, world=rectilinear_floor(np.random.default_rng(seed)))
 
 
 def run_one(sim: SimResult, overrides: list[str], filter_seeds: list[int]) -> Row:
@@ -101,7 +101,7 @@ def main() -> None:
     args = ap.parse_args()
     global SPARSE
     SPARSE = [*SPARSE, *args.sets]
-    sims = {s: simulate(s, args.steps) for s in args.seeds}
+    sims = {s: simulate_run(s, args.steps) for s in args.seeds}
 
     print(
         f"## Proposals, {args.particles} particles, {args.steps} scans, sim seeds {args.seeds}, "

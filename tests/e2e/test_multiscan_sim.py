@@ -19,8 +19,8 @@ from slam2d.cli import app
 from slam2d.config import build_config
 from slam2d.filters.fastslam import MultiscanSlam
 from slam2d.pipeline import run_estimator
-from slam2d.sim.simulate import SimResult, write_simulation
-from slam2d.sim.sparse_world import rectilinear_floor, simulate_world
+from slam2d.sim.simulate import SimResult, simulate, write_simulation
+from slam2d.sim.sparse_world import rectilinear_floor
 from slam2d.types import Trajectory
 
 SPARSE = [
@@ -37,7 +37,7 @@ SEEDS = (0, 1, 2)
 @cache
 def _sim(seed: int) -> SimResult:
     cfg = build_config(None, [*SPARSE, "sim.steps=1200", f"sim.seed={seed}"])
-    return simulate_world(rectilinear_floor(np.random.default_rng(seed)), cfg.sim)
+    return simulate(cfg.sim, world=rectilinear_floor(np.random.default_rng(seed)))
 
 
 @cache
@@ -91,7 +91,7 @@ def test_rectilinearity_helps_few_particles() -> None:
 def test_cli_run_multiscan_with_five_beams(tmp_path: Path) -> None:
     """``slam2d run LOG --estimator multiscan --beams 5`` on a 181-beam simulated log."""
     cfg = build_config(None, ["sim.steps=200", "sim.max_range=5.0"])
-    sim = simulate_world(rectilinear_floor(np.random.default_rng(0)), cfg.sim)
+    sim = simulate(cfg.sim, world=rectilinear_floor(np.random.default_rng(0)))
     paths = write_simulation(sim, tmp_path / "sim")
     out = tmp_path / "out"
     runner = CliRunner()

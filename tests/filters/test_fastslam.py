@@ -11,7 +11,8 @@ from slam2d.config import build_config
 from slam2d.errors import ConfigError, EstimatorError
 from slam2d.filters.fastslam import MultiscanSlam
 from slam2d.pipeline import make_estimator, run_estimator
-from slam2d.sim.sparse_world import rectilinear_floor, simulate_world
+from slam2d.sim.simulate import simulate
+from slam2d.sim.sparse_world import rectilinear_floor
 from slam2d.types import Frame
 
 SPARSE = ["sim.beams=5", "sim.max_range=5.0"]
@@ -39,7 +40,7 @@ def test_landmarks_lie_on_true_walls_with_good_odometry() -> None:
     ]
     cfg = build_config(None, [*SPARSE, *EXACT_ODOM, *small, "sim.steps=600", "multiscan.n_particles=20"])
     world = rectilinear_floor(np.random.default_rng(0))
-    sim = simulate_world(world, cfg.sim)
+    sim = simulate(cfg.sim, world=world)
     est = MultiscanSlam(cfg)
     run_estimator(est, sim.frames)
     best = int(np.argmax(est.logw))
@@ -63,7 +64,7 @@ def test_landmarks_lie_on_true_walls_with_good_odometry() -> None:
 
 def test_same_seed_same_result_and_seed_matters() -> None:
     cfg = build_config(None, [*SPARSE, "sim.steps=300", "multiscan.n_particles=20", "estimator=multiscan"])
-    sim = simulate_world(rectilinear_floor(np.random.default_rng(1)), cfg.sim)
+    sim = simulate(cfg.sim, world=rectilinear_floor(np.random.default_rng(1)))
     a = run_estimator(make_estimator(cfg), sim.frames).result.trajectory.poses
     b = run_estimator(make_estimator(cfg), sim.frames).result.trajectory.poses
     np.testing.assert_array_equal(a, b)
@@ -78,7 +79,7 @@ def test_bad_config_and_bad_odometry_are_clear_errors() -> None:
     with pytest.raises(ConfigError, match=r"multiscan\.proposal"):
         build_config(None, ["multiscan.proposal=magic"])
     cfg = build_config(None, [*SPARSE, "sim.steps=20"])
-    sim = simulate_world(rectilinear_floor(np.random.default_rng(0)), cfg.sim)
+    sim = simulate(cfg.sim, world=rectilinear_floor(np.random.default_rng(0)))
     est = MultiscanSlam(cfg)
     est.update(sim.frames[0])
     bad = Frame(1, sim.frames[1].scan, np.array([np.nan, 0.0, 0.0]))

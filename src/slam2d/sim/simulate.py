@@ -334,11 +334,16 @@ def simulate_scans(
     return ranges, angles, t_rl
 
 
-def simulate(cfg: SimConfig | None = None) -> SimResult:
-    """Simulate a run of ``cfg.steps`` frames; the same config (seed) gives an identical result."""
+def simulate(cfg: SimConfig | None = None, world: World | None = None) -> SimResult:
+    """Simulate a run of ``cfg.steps`` frames; the same config (seed) gives an identical result.
+
+    ``world`` replaces the world ``cfg.world`` would draw (then ``cfg.world`` is unused and the
+    trajectory, odometry and scan draws start from a fresh ``default_rng(cfg.seed)``).
+    """
     cfg = SimConfig.model_validate({}) if cfg is None else cfg
     rng = np.random.default_rng(cfg.seed)
-    world = make_world(cfg, rng)
+    if world is None:
+        world = make_world(cfg, rng)
     truth = plan_trajectory(world, cfg, rng)
     odom = simulate_odometry(truth, cfg.odom_alphas, rng, cfg.odom_trans_bias, cfg.odom_rot_bias)
     ranges, angles, t_rl = simulate_scans(world, truth, cfg, rng)

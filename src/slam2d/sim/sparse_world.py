@@ -2,20 +2,17 @@
 
 The office world's door jambs, pillars and furniture put many short parallel surfaces 0.15-0.3 m
 apart, which a 5-beam ring cannot tell apart; this floor keeps the rooms-and-corridor layout but
-only long walls, so line landmarks are well defined. :func:`simulate_world` runs the existing
-simulator (trajectory planner, odometry noise, ray casting) in any :class:`World`.
+only long walls, so line landmarks are well defined. Simulate in it with
+``simulate(cfg, world=rectilinear_floor(rng))`` (:func:`slam2d.sim.simulate.simulate`).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from slam2d.config import SimConfig
-from slam2d.sim.simulate import T0, SimResult, plan_trajectory, simulate_odometry, simulate_scans
 from slam2d.sim.worlds import World, _Canvas
-from slam2d.types import Frame, LaserScan, OdometryTrack, Trajectory
 
-__all__ = ["rectilinear_floor", "simulate_world"]
+__all__ = ["rectilinear_floor"]
 
 
 def rectilinear_floor(rng: np.random.Generator, resolution: float = 0.05) -> World:
@@ -42,28 +39,3 @@ def rectilinear_floor(rng: np.random.Generator, resolution: float = 0.05) -> Wor
             dx = rng.uniform(edges[i] + 0.8, edges[i + 1] - 1.8)
             c.box(dx, y0, dx + 1.0, y1, value=False)
     return c.world((1.5, 5.0, 0.0), "rectilinear")
-
-
-def simulate_world(world: World, cfg: SimConfig) -> SimResult:
-    """:func:`slam2d.sim.simulate.simulate` in a given world (draws from ``cfg.seed`` after the world)."""
-    rng = np.random.default_rng(cfg.seed)
-    truth = plan_trajectory(world, cfg, rng)
-    odom = simulate_odometry(truth, cfg.odom_alphas, rng, cfg.odom_trans_bias, cfg.odom_rot_bias)
-    ranges, angles, t_rl = simulate_scans(world, truth, cfg, rng)
-    stamps = T0 + np.arange(cfg.steps) / cfg.rate_hz
-    frames = [
-        Frame(
-            index=k,
-            scan=LaserScan(
-                stamp=float(stamps[k]),
-                ranges=ranges[k],
-                angles=angles,
-                range_min=0.0,
-                range_max=cfg.max_range,
-                T_robot_laser=t_rl,
-            ),
-            odom=odom[k],
-        )
-        for k in range(cfg.steps)
-    ]
-    return SimResult(world, Trajectory(stamps, truth), OdometryTrack(stamps, odom), frames, cfg)
