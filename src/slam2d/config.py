@@ -460,6 +460,13 @@ class MultiscanConfig(_Model):
 
     n_particles: int = Field(100, ge=1, le=100000)
     multiscan: int = Field(50, ge=2, le=10000, description="scans grouped into one multiscan")
+    first_multiscan: int | None = Field(
+        15,
+        ge=2,
+        le=10000,
+        description="scans in the first multiscan (None: multiscan): a short first multiscan ties the "
+        "map's heading to the known start pose",
+    )
     split_dist: float = Field(
         0.06, gt=0.0, description="a beam trace splits where it leaves its chord by this (m)"
     )

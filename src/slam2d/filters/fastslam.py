@@ -444,7 +444,8 @@ class MultiscanSlam:
         pr = geometry.transform_points(scan.T_robot_laser, pl)
         self._win_pts.append(pr)
         self._win_valid.append(ok)
-        if len(self._win_pts) >= self.c.multiscan:
+        size = self.c.first_multiscan if self.n_multiscans == 0 and self.c.first_multiscan else self.c.multiscan
+        if len(self._win_pts) >= size:
             self._multiscan_update(frame.stamp)
         w = normalize_log_weights(self.logw)
         best = int(np.argmax(w))

@@ -292,6 +292,39 @@ _CATALOGUE: tuple[SensorSpec, ...] = (
         ),
     ),
     SensorSpec(
+        name="laser_ring5",
+        label="Five beams of a SICK LMS 200 at -90, -45, 0, 45, 90 deg, limited to 5 m",
+        beams=5,
+        rate_hz=10.0,
+        angle_noise=0.0,
+        beam_width=0.0022,
+        max_range=5.0,
+        range_noise=0.015,
+        eps_empty=0.001,
+        eps_full=0.01,
+        angles=tuple(math.radians(a) for a in (-90.0, -45.0, 0.0, 45.0, 90.0)),
+        min_range=0.0,
+        sources=(
+            (
+                "beams",
+                "seed 000's multiscan experiments: laser scans subsampled to 5 readings per scan "
+                "(instead of 180), standing in for an IR array",
+            ),
+            ("angles", "as ir_ring5: across the front half, 45 deg apart"),
+            ("rate_hz", "assumed: 10 scans per second (the simulator's and typical logs' rate)"),
+            ("angle_noise", "as sick_lms200"),
+            ("beam_width", "as sick_lms200"),
+            (
+                "max_range",
+                "assumed 5 m: a longer-range IR array (e.g. Sharp GP2Y0A710K, 1-5.5 m); the 0.8 m "
+                "GP2D12 of ir_ring5 sees a wall in under 10 % of the readings on the office floor",
+            ),
+            ("range_noise", "as sick_lms200"),
+            ("eps_empty", "as sick_lms200"),
+            ("eps_full", "as sick_lms200"),
+        ),
+    ),
+    SensorSpec(
         name="bearing_only",
         label="Bearing-only sensor (monocular camera, 60 deg field of view)",
         beams=32,
