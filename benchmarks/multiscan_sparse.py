@@ -1,7 +1,9 @@
 """Multiscan landmark SLAM with a 5-beam ring: proposals and rectilinearity compared (seed 000).
 
-Runs on the simulated rectilinear floor (:mod:`slam2d.sim.sparse_world`; 5 beams at -90..90 deg,
-5 m range, the simulator's default odometry noise, which the filter's motion model is set to):
+Runs on the simulator's office world (``--world office``, default) or the uncluttered floor of
+:mod:`slam2d.sim.sparse_world` (``--world floor``) with the catalogue's 5-beam ring ``laser_ring5``
+(-90..90 deg, 5 m range; ``--set sim.sensor=ir_ring5`` for the 0.8 m IR ring) and the simulator's
+default odometry noise, which the filter's motion model is set to:
 
 1. plain / roughening / block proposals at the same particle count, several sim seeds: ATE
    (unaligned and SE(2)-aligned) against odometry's, mean and median pose NEES (chi-square
@@ -10,7 +12,7 @@ Runs on the simulated rectilinear floor (:mod:`slam2d.sim.sparse_world`; 5 beams
 
 Usage::
 
-    PYTHONPATH=src python benchmarks/multiscan_sparse.py [--steps 1200] [--seeds 0 1 2 3]
+    PYTHONPATH=src python benchmarks/multiscan_sparse.py [--world office] [--steps 1200] [--seeds 0 1 2 3]
         [--filter-seeds 0 100] [--particles 100] [--counts 10 20 50 100 200] [--proposal roughening]
         [--set multiscan.multiscan=70 ...] [--skip-rect]
 
@@ -35,8 +37,7 @@ from slam2d.sim.sparse_world import rectilinear_floor
 from slam2d.types import Trajectory
 
 SPARSE = [
-    "sim.beams=5",
-    "sim.max_range=5.0",
+    "sim.sensor=laser_ring5",
     "motion.alpha1=0.05",
     "motion.alpha2=0.02",
     "motion.alpha3=0.05",
@@ -55,8 +56,10 @@ class Row:
     wall_s: float
 
 
-def simulate_run(seed: int, steps: int) -> SimResult:
+def simulate_run(seed: int, steps: int, world: str) -> SimResult:
     cfg = build_config(None, [*SPARSE, f"sim.steps={steps}", f"sim.seed={seed}"])
+    if world == "office":
+        return simulate(cfg.sim)
     return simulate(cfg.sim, world=rectilinear_floor(np.random.default_rng(seed)))
 
 
@@ -88,6 +91,7 @@ def _run_one(sim: SimResult, overrides: list[str]) -> Row:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--world", choices=("office", "floor"), default="office")
     ap.add_argument("--steps", type=int, default=1200)
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3])
     ap.add_argument("--filter-seeds", type=int, nargs="+", default=[0, 100])
@@ -101,10 +105,11 @@ def main() -> None:
     args = ap.parse_args()
     global SPARSE
     SPARSE = [*SPARSE, *args.sets]
-    sims = {s: simulate_run(s, args.steps) for s in args.seeds}
+    sims = {s: simulate_run(s, args.steps, args.world) for s in args.seeds}
 
     print(
-        f"## Proposals, {args.particles} particles, {args.steps} scans, sim seeds {args.seeds}, "
+        f"## Proposals, {args.world} world, {args.particles} particles, {args.steps} scans, "
+        f"sim seeds {args.seeds}, "
         f"means over filter seeds {args.filter_seeds}\n"
     )
     print(

@@ -498,7 +498,12 @@ class MultiscanConfig(_Model):
     lag: int = Field(
         1, ge=1, le=50, description="multiscans moved by roughening / redrawn by the block proposal"
     )
-    moves: int = Field(3, ge=1, le=100, description="roughening: Metropolis-Hastings moves per multiscan")
+    moves: int = Field(6, ge=1, le=100, description="roughening: Metropolis-Hastings moves per multiscan")
+    reestimate: bool = Field(
+        False,
+        description="roughening: move the poses under the map before the multiscan, then re-estimate "
+        "its landmark updates from the moved poses",
+    )
     roughening_scale: float = Field(
         1.0, gt=0.0, description="roughening: random-walk step as a multiple of the block posterior's std"
     )

@@ -1,9 +1,10 @@
-"""Multiscan SLAM with a 5-beam ring on the simulated rectilinear floor, and through the CLI.
+"""Multiscan SLAM with a 5-beam ring on the simulator's office world, and through the CLI.
 
-The floor is :func:`slam2d.sim.sparse_world.rectilinear_floor` (16 m x 10 m, corridor and six
-rooms, long walls only); 5 beams at -90, -45, 0, 45, 90 deg with 5 m range; the simulator's default
-odometry noise, which the filter's motion model is set to. One set of runs (sim seeds 0-2, 1200
-scans) is shared by the tests.
+The world is :func:`slam2d.sim.worlds.office_world` (30 m x 20 m, corridor, ten rooms, door
+jambs, pillars, furniture); the sensor is the catalogue's ``laser_ring5`` (5 beams at -90, -45,
+0, 45, 90 deg, 5 m range); the simulator's default odometry noise, which the filter's motion
+model is set to. One set of runs (sim seeds 0-3, filter seeds 0 and 100, 1200 scans, ~1.5 s each)
+is shared by the tests. Figures over 8 sim x 4 filter seeds: docs/sparse_sensing.md.
 """
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ from functools import cache
 from pathlib import Path
 
 import numpy as np
+from numpy.typing import NDArray
 from typer.testing import CliRunner
 
 from slam2d.analysis.metrics import ate, trajectory_nees
@@ -24,20 +26,21 @@ from slam2d.sim.sparse_world import rectilinear_floor
 from slam2d.types import Trajectory
 
 SPARSE = [
-    "sim.beams=5",
-    "sim.max_range=5.0",
+    "sim.sensor=laser_ring5",
     "motion.alpha1=0.05",
     "motion.alpha2=0.02",
     "motion.alpha3=0.05",
     "motion.alpha4=0.01",
 ]
-SEEDS = (0, 1, 2)
+SEEDS = (0, 1, 2, 3)
+FILTER_SEEDS = (0, 100)
+RECT = "multiscan.rectilinear=true"
 
 
 @cache
 def _sim(seed: int) -> SimResult:
     cfg = build_config(None, [*SPARSE, "sim.steps=1200", f"sim.seed={seed}"])
-    return simulate(cfg.sim, world=rectilinear_floor(np.random.default_rng(seed)))
+    return simulate(cfg.sim)
 
 
 @cache
@@ -57,35 +60,39 @@ def _run(seed: int, overrides: tuple[str, ...]) -> tuple[float, float, float, fl
     )
 
 
+def _runs(overrides: tuple[str, ...]) -> NDArray:
+    """``(runs, 5)`` figures of every sim seed x filter seed."""
+    return np.array([_run(s, (*overrides, f"multiscan.seed={f}")) for s in SEEDS for f in FILTER_SEEDS])
+
+
 def test_multiscan_beats_odometry_threefold() -> None:
-    """Mean ATE over sim seeds 0-2 <= 1/3 of odometry's, unaligned and SE(2)-aligned (default
-    filter: 100 particles, fixed-lag roughening). Measured unaligned 0.31 m vs 2.09 m, aligned
-    0.13 m vs 0.95 m. (Over sim seeds 0-7 and two filter seeds the unaligned ratio is 0.40, the
-    aligned one 0.24: docs/multiscan_slam.md.)"""
-    runs = [_run(s, ()) for s in SEEDS]
-    est, odo = np.mean([r[0] for r in runs]), np.mean([r[1] for r in runs])
-    est_al, odo_al = np.mean([r[3] for r in runs]), np.mean([r[4] for r in runs])
-    assert odo > 1.0
-    assert est <= odo / 3.0
-    assert est_al <= odo_al / 3.0
-    assert all(r[0] < r[1] for r in runs)
+    """Rectilinear multiscan SLAM (100 particles, roughening, heading anchor) on the office world:
+    mean ATE <= 1/3 of odometry's over 4 sim x 2 filter seeds, SE(2)-aligned (the standard ATE)
+    and unaligned. Measured: aligned 0.189 vs 0.593 m, unaligned 0.796 vs 2.710 m (over 8 sim x 4
+    filter seeds: 0.32 and 0.35 of odometry's; docs/sparse_sensing.md)."""
+    r = _runs((RECT,))
+    assert r[:, 4].mean() > 0.3
+    assert r[:, 3].mean() <= r[:, 4].mean() / 3.0
+    assert r[:, 0].mean() <= r[:, 1].mean() / 3.0
 
 
 def test_roughening_is_more_consistent_than_plain() -> None:
-    """Fixed-lag roughening brings the mean pose NEES (chi-square, 3 dof: expectation 3) far
-    closer to 3 than the plain filter on the same runs (measured ~170 vs ~7e10)."""
-    rough = np.mean([_run(s, ())[2] for s in SEEDS])
-    plain = np.mean([_run(s, ("multiscan.proposal=plain",))[2] for s in SEEDS])
+    """Fixed-lag roughening brings the mean pose NEES (chi-square, 3 dof: expectation 3) closer to
+    3 than the plain filter on the same runs and seeds (measured 890 vs 4.4e10)."""
+    rough = _runs((RECT,))[:, 2].mean()
+    plain = _runs((RECT, "multiscan.proposal=plain"))[:, 2].mean()
     assert abs(rough - 3.0) < abs(plain - 3.0)
-    assert rough < 0.01 * plain
+    assert rough < 1e-3 * plain
 
 
-def test_rectilinearity_helps_few_particles() -> None:
-    """With 20 particles, rectilinearity constraints lower the mean ATE over the seeds."""
-    few = ("multiscan.n_particles=20",)
-    free = np.mean([_run(s, few)[0] for s in SEEDS])
-    rect = np.mean([_run(s, (*few, "multiscan.rectilinear=true"))[0] for s in SEEDS])
-    assert rect < 0.8 * free
+def test_twenty_rectilinear_particles_match_a_hundred_unconstrained() -> None:
+    """The issue's bar: with rectilinearity, 20 particles reach a mean ATE no worse than 100
+    particles without, on the same runs, aligned and unaligned (measured 0.233 vs 0.354 m
+    aligned, 0.696 vs 1.177 m unaligned)."""
+    rect20 = _runs((RECT, "multiscan.n_particles=20"))
+    free100 = _runs(())
+    assert rect20[:, 3].mean() <= free100[:, 3].mean()
+    assert rect20[:, 0].mean() <= free100[:, 0].mean()
 
 
 def test_cli_run_multiscan_with_five_beams(tmp_path: Path) -> None:

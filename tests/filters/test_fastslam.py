@@ -85,3 +85,19 @@ def test_bad_config_and_bad_odometry_are_clear_errors() -> None:
     bad = Frame(1, sim.frames[1].scan, np.array([np.nan, 0.0, 0.0]))
     with pytest.raises(EstimatorError, match="non-finite odometry"):
         est.update(bad)
+
+
+def test_first_multiscan_is_the_heading_anchor() -> None:
+    """The first multiscan ends after ``first_multiscan`` scans, the later ones every
+    ``multiscan`` scans (beliefs are recorded at those scans' stamps)."""
+    cfg = build_config(None, [*SPARSE, "sim.steps=215", "multiscan.n_particles=10"])
+    sim = simulate(cfg.sim, world=rectilinear_floor(np.random.default_rng(0)))
+    stamps = np.array([f.stamp for f in sim.frames])
+    est = MultiscanSlam(cfg)
+    run_estimator(est, sim.frames)
+    np.testing.assert_array_equal(est.beliefs()[0], stamps[[14, 64, 114, 164, 214]])
+    plain = MultiscanSlam(
+        build_config(None, [*SPARSE, "multiscan.n_particles=10", "multiscan.first_multiscan=50"])
+    )
+    run_estimator(plain, sim.frames)
+    np.testing.assert_array_equal(plain.beliefs()[0], stamps[[49, 99, 149, 199]])

@@ -212,7 +212,7 @@ class MultiscanSlam:
         self._traj[:, self._n] = self.poses
         self._n += 1
 
-    def _resample(self, w: FloatArray) -> None:
+    def _resample(self, w: FloatArray) -> IntArray:
         idx = resample(self.c.resampler, w, self.rng)
         self._traj = self._traj[idx]
         self.poses = self.poses[idx]
@@ -221,6 +221,7 @@ class MultiscanSlam:
         self.lag.take(idx)
         self.logw = np.zeros(self.c.n_particles)
         self.n_resamples += 1
+        return np.asarray(idx, dtype=np.int64)
 
     # -- the multiscan update ---------------------------------------------------------------
     def _keyframe_points(self, start: int, stop: int) -> tuple[FloatArray, BoolArray, IntArray, FloatArray]:
@@ -348,7 +349,8 @@ class MultiscanSlam:
         points, _valid, step, kf, seg, n_seg = self._extract(start, stop)
         fit = self._lines(kf, seg, n_seg, step, stop)
         block = c.proposal == "block" and len(fit) > 0
-        if block:
+        rough = c.proposal == "roughening" and len(fit) > 0
+        if block or (rough and c.reestimate):
             prior_maps = self.maps.take(np.arange(c.n_particles))
             prior_rect = self.rect_state.copy()
         # associate under the keyframe's prior uncertainty (the odometry over the multiscan, in the
@@ -381,8 +383,24 @@ class MultiscanSlam:
         self.logw -= self.logw.max()
         w = normalize_log_weights(self.logw)
         if n_eff(w) < c.neff_threshold * c.n_particles:
-            self._resample(w)
-        if c.proposal == "roughening" and len(fit):
+            idx = self._resample(w)
+            if rough and c.reestimate:
+                prior_maps, prior_rect = prior_maps.take(idx), prior_rect[idx]
+        if rough and c.reestimate:
+            # move the poses under the map before this multiscan (its lines are the measurement
+            # the target scores), then re-estimate the landmarks from the moved poses
+            rate = roughen(
+                self.rng, self._traj, self.lag, prior_maps, self.model, c.moves, c.roughening_scale
+            )
+            self.accept.append(rate)
+            self.maps, self.rect_state = prior_maps, prior_rect
+            last = self.lag.items[-1]  # this multiscan, reindexed by any resampling
+            kf = self._in_keyframe(points, step, stop)
+            fit = self._lines(kf, last.seg, n_seg, step, stop)
+            _, _, assoc_lines, scored, _ = self._associate(fit, stop, np.zeros_like(pose_cov))
+            last.assoc[:] = -1
+            last.assoc[fit.particle[scored], fit.segment[scored]] = assoc_lines[scored]
+        elif rough:
             rate = roughen(self.rng, self._traj, self.lag, self.maps, self.model, c.moves, c.roughening_scale)
             self.accept.append(rate)
         self.poses = self._traj[:, self._n - 1].copy()
@@ -444,7 +462,9 @@ class MultiscanSlam:
         pr = geometry.transform_points(scan.T_robot_laser, pl)
         self._win_pts.append(pr)
         self._win_valid.append(ok)
-        size = self.c.first_multiscan if self.n_multiscans == 0 and self.c.first_multiscan else self.c.multiscan
+        size = (
+            self.c.first_multiscan if self.n_multiscans == 0 and self.c.first_multiscan else self.c.multiscan
+        )
         if len(self._win_pts) >= size:
             self._multiscan_update(frame.stamp)
         w = normalize_log_weights(self.logw)
