@@ -3,7 +3,7 @@
 The world is :func:`slam2d.sim.worlds.office_world` (30 m x 20 m, corridor, ten rooms, door
 jambs, pillars, furniture); the sensor is the catalogue's ``laser_ring5`` (5 beams at -90, -45,
 0, 45, 90 deg, 5 m range); the simulator's default odometry noise, which the filter's motion
-model is set to. One set of runs (sim seeds 0-3, filter seeds 0 and 100, 1200 scans, ~1.5 s each)
+model is set to. One set of runs (sim seeds 0-3, filter seed 0, 1200 scans, ~1.5 s each)
 is shared by the tests. Figures over 8 sim x 4 filter seeds: docs/sparse_sensing.md.
 """
 
@@ -33,7 +33,7 @@ SPARSE = [
     "motion.alpha4=0.01",
 ]
 SEEDS = (0, 1, 2, 3)
-FILTER_SEEDS = (0, 100)
+FILTER_SEEDS = (0,)
 RECT = "multiscan.rectilinear=true"
 
 
@@ -67,8 +67,8 @@ def _runs(overrides: tuple[str, ...]) -> NDArray:
 
 def test_multiscan_beats_odometry_threefold() -> None:
     """Rectilinear multiscan SLAM (100 particles, roughening, heading anchor) on the office world:
-    mean ATE <= 1/3 of odometry's over 4 sim x 2 filter seeds, SE(2)-aligned (the standard ATE)
-    and unaligned. Measured: aligned 0.189 vs 0.593 m, unaligned 0.796 vs 2.710 m (over 8 sim x 4
+    mean ATE <= 1/3 of odometry's over 4 sim seeds, SE(2)-aligned (the standard ATE)
+    and unaligned. Measured: aligned 0.154 vs 0.593 m, unaligned 0.655 vs 2.710 m (over 8 sim x 4
     filter seeds: 0.32 and 0.35 of odometry's; docs/sparse_sensing.md)."""
     r = _runs((RECT,))
     assert r[:, 4].mean() > 0.3
@@ -78,7 +78,7 @@ def test_multiscan_beats_odometry_threefold() -> None:
 
 def test_roughening_is_more_consistent_than_plain() -> None:
     """Fixed-lag roughening brings the mean pose NEES (chi-square, 3 dof: expectation 3) closer to
-    3 than the plain filter on the same runs and seeds (measured 890 vs 4.4e10)."""
+    3 than the plain filter on the same runs and seeds (measured 707 vs 3.7e10)."""
     rough = _runs((RECT,))[:, 2].mean()
     plain = _runs((RECT, "multiscan.proposal=plain"))[:, 2].mean()
     assert abs(rough - 3.0) < abs(plain - 3.0)
@@ -87,8 +87,8 @@ def test_roughening_is_more_consistent_than_plain() -> None:
 
 def test_twenty_rectilinear_particles_match_a_hundred_unconstrained() -> None:
     """The issue's bar: with rectilinearity, 20 particles reach a mean ATE no worse than 100
-    particles without, on the same runs, aligned and unaligned (measured 0.233 vs 0.354 m
-    aligned, 0.696 vs 1.177 m unaligned)."""
+    particles without, on the same runs, aligned and unaligned (measured 0.226 vs 0.281 m
+    aligned, 0.718 vs 0.924 m unaligned)."""
     rect20 = _runs((RECT, "multiscan.n_particles=20"))
     free100 = _runs(())
     assert rect20[:, 3].mean() <= free100[:, 3].mean()

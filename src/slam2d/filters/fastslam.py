@@ -7,7 +7,9 @@ it (:mod:`slam2d.matching.features`), associates them with its line landmarks by
 gating and updates them with one EKF each (FastSLAM 1.0, :mod:`slam2d.maps.landmarks`).
 
 Per frame: every particle follows the odometry from its last keyframe (the previous multiscan's
-last pose). Per multiscan:
+last pose). The first multiscan is ``first_multiscan`` scans long (the heading anchor: a short
+first multiscan ties the map's heading to the known start pose), the later ones ``multiscan``.
+Per multiscan:
 
 0. draw each particle's new keyframe from the odometry between the keyframes and its covariance
    (the ``motion.*`` alpha model propagated over the multiscan's steps); the poses in between get
@@ -23,7 +25,9 @@ last pose). Per multiscan:
 4. ``proposal=block``: redraw the last ``lag`` multiscans' poses from their joint posterior and
    correct the weights (:mod:`slam2d.filters.fixed_lag`);
 5. resample when ``N_eff < neff_threshold * N``;
-6. ``proposal=roughening``: Metropolis-Hastings moves of the last ``lag`` multiscans' poses.
+6. ``proposal=roughening``: Metropolis-Hastings moves of the last ``lag`` multiscans' poses
+   (with ``reestimate``: under the map before this multiscan, whose landmark updates are then
+   redone from the moved poses).
 
 The output trajectory is the final best particle's whole path; the occupancy map is rendered from
 it. Poses are robot base poses in the map frame, which is the odometry frame at the first scan.
