@@ -27,18 +27,30 @@ def _faces(occ: np.ndarray, origin: float, res: float, axis: int, min_cells: int
     return origin + idx * res
 
 
-def test_landmarks_lie_on_true_walls_with_good_odometry() -> None:
+@pytest.mark.parametrize("reestimate", [False, True])
+def test_landmarks_lie_on_true_walls_with_good_odometry(reestimate: bool) -> None:
     """Exact odometry and a filter told it is good (alphas 1e-6, tiny floors): every
     well-determined landmark of the best particle is a true wall face: angle within 1.5 deg of a
     multiple of 90 deg, offset within 6 cm of a face of the truth grid (at the robot's mean
     position). This checks extraction,
     association and the landmark EKFs; with the filter assuming the simulator's noise the
-    landmarks inherit each multiscan's keyframe uncertainty (about 4 deg per 2.5 m) instead."""
+    landmarks inherit each multiscan's keyframe uncertainty (about 4 deg per 2.5 m) instead.
+    With ``reestimate`` the landmark updates are redone after the roughening moves."""
     small = [f"motion.alpha{i}=1e-6" for i in range(1, 5)] + [
         "motion.min_std_xy=1e-5",
         "motion.min_std_theta=1e-5",
     ]
-    cfg = build_config(None, [*SPARSE, *EXACT_ODOM, *small, "sim.steps=600", "multiscan.n_particles=20"])
+    cfg = build_config(
+        None,
+        [
+            *SPARSE,
+            *EXACT_ODOM,
+            *small,
+            "sim.steps=600",
+            "multiscan.n_particles=20",
+            f"multiscan.reestimate={str(reestimate).lower()}",
+        ],
+    )
     world = rectilinear_floor(np.random.default_rng(0))
     sim = simulate(cfg.sim, world=world)
     est = MultiscanSlam(cfg)
