@@ -493,6 +493,13 @@ class MultiscanConfig(_Model):
 
     n_particles: int = Field(100, ge=1, le=100000)
     multiscan: int = Field(50, ge=2, le=10000, description="scans grouped into one multiscan")
+    first_multiscan: int | None = Field(
+        15,
+        ge=2,
+        le=10000,
+        description="scans in the first multiscan (None: multiscan): a short first multiscan ties the "
+        "map's heading to the known start pose",
+    )
     split_dist: float = Field(
         0.06, gt=0.0, description="a beam trace splits where it leaves its chord by this (m)"
     )
@@ -524,7 +531,12 @@ class MultiscanConfig(_Model):
     lag: int = Field(
         1, ge=1, le=50, description="multiscans moved by roughening / redrawn by the block proposal"
     )
-    moves: int = Field(3, ge=1, le=100, description="roughening: Metropolis-Hastings moves per multiscan")
+    moves: int = Field(6, ge=1, le=100, description="roughening: Metropolis-Hastings moves per multiscan")
+    reestimate: bool = Field(
+        False,
+        description="roughening: move the poses under the map before the multiscan, then re-estimate "
+        "its landmark updates from the moved poses",
+    )
     roughening_scale: float = Field(
         1.0, gt=0.0, description="roughening: random-walk step as a multiple of the block posterior's std"
     )

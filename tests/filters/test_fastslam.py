@@ -11,7 +11,8 @@ from slam2d.config import build_config
 from slam2d.errors import ConfigError, EstimatorError
 from slam2d.filters.fastslam import MultiscanSlam
 from slam2d.pipeline import make_estimator, run_estimator
-from slam2d.sim.sparse_world import rectilinear_floor, simulate_world
+from slam2d.sim.simulate import simulate
+from slam2d.sim.sparse_world import rectilinear_floor
 from slam2d.types import Frame
 
 SPARSE = ["sim.beams=5", "sim.max_range=5.0"]
@@ -26,20 +27,32 @@ def _faces(occ: np.ndarray, origin: float, res: float, axis: int, min_cells: int
     return origin + idx * res
 
 
-def test_landmarks_lie_on_true_walls_with_good_odometry() -> None:
+@pytest.mark.parametrize("reestimate", [False, True])
+def test_landmarks_lie_on_true_walls_with_good_odometry(reestimate: bool) -> None:
     """Exact odometry and a filter told it is good (alphas 1e-6, tiny floors): every
     well-determined landmark of the best particle is a true wall face: angle within 1.5 deg of a
     multiple of 90 deg, offset within 6 cm of a face of the truth grid (at the robot's mean
     position). This checks extraction,
     association and the landmark EKFs; with the filter assuming the simulator's noise the
-    landmarks inherit each multiscan's keyframe uncertainty (about 4 deg per 2.5 m) instead."""
+    landmarks inherit each multiscan's keyframe uncertainty (about 4 deg per 2.5 m) instead.
+    With ``reestimate`` the landmark updates are redone after the roughening moves."""
     small = [f"motion.alpha{i}=1e-6" for i in range(1, 5)] + [
         "motion.min_std_xy=1e-5",
         "motion.min_std_theta=1e-5",
     ]
-    cfg = build_config(None, [*SPARSE, *EXACT_ODOM, *small, "sim.steps=600", "multiscan.n_particles=20"])
+    cfg = build_config(
+        None,
+        [
+            *SPARSE,
+            *EXACT_ODOM,
+            *small,
+            "sim.steps=600",
+            "multiscan.n_particles=20",
+            f"multiscan.reestimate={str(reestimate).lower()}",
+        ],
+    )
     world = rectilinear_floor(np.random.default_rng(0))
-    sim = simulate_world(world, cfg.sim)
+    sim = simulate(cfg.sim, world=world)
     est = MultiscanSlam(cfg)
     run_estimator(est, sim.frames)
     best = int(np.argmax(est.logw))
@@ -63,7 +76,7 @@ def test_landmarks_lie_on_true_walls_with_good_odometry() -> None:
 
 def test_same_seed_same_result_and_seed_matters() -> None:
     cfg = build_config(None, [*SPARSE, "sim.steps=300", "multiscan.n_particles=20", "estimator=multiscan"])
-    sim = simulate_world(rectilinear_floor(np.random.default_rng(1)), cfg.sim)
+    sim = simulate(cfg.sim, world=rectilinear_floor(np.random.default_rng(1)))
     a = run_estimator(make_estimator(cfg), sim.frames).result.trajectory.poses
     b = run_estimator(make_estimator(cfg), sim.frames).result.trajectory.poses
     np.testing.assert_array_equal(a, b)
@@ -78,9 +91,25 @@ def test_bad_config_and_bad_odometry_are_clear_errors() -> None:
     with pytest.raises(ConfigError, match=r"multiscan\.proposal"):
         build_config(None, ["multiscan.proposal=magic"])
     cfg = build_config(None, [*SPARSE, "sim.steps=20"])
-    sim = simulate_world(rectilinear_floor(np.random.default_rng(0)), cfg.sim)
+    sim = simulate(cfg.sim, world=rectilinear_floor(np.random.default_rng(0)))
     est = MultiscanSlam(cfg)
     est.update(sim.frames[0])
     bad = Frame(1, sim.frames[1].scan, np.array([np.nan, 0.0, 0.0]))
     with pytest.raises(EstimatorError, match="non-finite odometry"):
         est.update(bad)
+
+
+def test_first_multiscan_is_the_heading_anchor() -> None:
+    """The first multiscan ends after ``first_multiscan`` scans, the later ones every
+    ``multiscan`` scans (beliefs are recorded at those scans' stamps)."""
+    cfg = build_config(None, [*SPARSE, "sim.steps=215", "multiscan.n_particles=10"])
+    sim = simulate(cfg.sim, world=rectilinear_floor(np.random.default_rng(0)))
+    stamps = np.array([f.stamp for f in sim.frames])
+    est = MultiscanSlam(cfg)
+    run_estimator(est, sim.frames)
+    np.testing.assert_array_equal(est.beliefs()[0], stamps[[14, 64, 114, 164, 214]])
+    plain = MultiscanSlam(
+        build_config(None, [*SPARSE, "multiscan.n_particles=10", "multiscan.first_multiscan=50"])
+    )
+    run_estimator(plain, sim.frames)
+    np.testing.assert_array_equal(plain.beliefs()[0], stamps[[49, 99, 149, 199]])
