@@ -237,6 +237,14 @@ class GraphConfig(_Model):
         8, ge=0, description="loop closures register runs of 2 * this + 1 maps around the candidate"
     )
     loop_every: int = Field(3, ge=1, description="look for loop closures at every this-many-th new map")
+    loop_prune_xy: float = Field(
+        0.0,
+        ge=0.0,
+        description="a loop edge still this far (m) from the relaxed graph loop_prune_age maps after it "
+        "was added is taken out again (0: never, the default: see docs/graph_slam.md)",
+    )
+    loop_prune_deg: float = Field(5.0, gt=0.0, description="... or this far in yaw (deg)")
+    loop_prune_age: int = Field(30, ge=1, description="... (maps after the edge's newer node)")
     loop_search_xy: float = Field(
         1.5, gt=0.0, description="loop closures are searched this far (m) around the current estimate"
     )

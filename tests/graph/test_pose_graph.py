@@ -21,6 +21,11 @@ def _square_truth(n_side: int = 10) -> np.ndarray:
 
 
 def _build(kernel: str, wrong_loop: bool, seed: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    truth, dead, g = _graph(kernel, wrong_loop, seed)
+    return truth, dead, g.optimize()
+
+
+def _graph(kernel: str, wrong_loop: bool, seed: int = 0) -> tuple[np.ndarray, np.ndarray, PoseGraph]:
     rng = np.random.default_rng(seed)
     truth = _square_truth()
     g = PoseGraph(kernel=kernel, kernel_k=1.0)  # type: ignore[arg-type]
@@ -43,7 +48,7 @@ def _build(kernel: str, wrong_loop: bool, seed: int = 0) -> tuple[np.ndarray, np
     if wrong_loop:  # arrives later, as a false closure would, once the map is consistent
         g.add_edge(5, 25, np.array([0.0, 0.0, 0.0]), loop_cov, kind="loop", robust=True)
         g.update(iterations=3)
-    return truth, np.array(dead), g.optimize()
+    return truth, np.array(dead), g
 
 
 def test_relaxation_removes_drift() -> None:
@@ -94,3 +99,17 @@ def test_bad_edges_are_refused() -> None:
     g.add_node(np.zeros(3))
     with pytest.raises(EstimatorError):
         g.add_edge(0, 1, np.zeros(3), -np.eye(3))
+
+
+def test_removing_a_wrong_loop_edge_restores_the_map() -> None:
+    """remove_edges takes a factor out of iSAM2 and out of the batch graph."""
+    truth, _, g = _graph("none", wrong_loop=True)
+    wrong = len(g.edges) - 1
+    assert g.edges[wrong].i == 5 and g.edges[wrong].j == 25
+    assert np.hypot(*(g.estimate()[:, :2] - truth[:, :2]).T).max() > 1.0
+    g.remove_edges([wrong])
+    for _ in range(3):
+        inc = g.update()
+    assert wrong in g.removed
+    assert np.hypot(*(inc[:, :2] - truth[:, :2]).T).max() < 0.2
+    assert np.hypot(*(g.optimize()[:, :2] - truth[:, :2]).T).max() < 0.2

@@ -65,6 +65,9 @@ class PoseGraph:
         self.kernel_k = float(kernel_k)
         self.prior_sigma = np.asarray(prior_sigma, dtype=np.float64)
         self.edges: list[Edge] = []
+        self.removed: set[int] = set()  # indices into edges of edges taken out again
+        self._edge_factor: list[int] = []  # iSAM2 factor index of each edge (-1: not handed over)
+        self._pending: list[int] = []  # edge index (-1: the prior) of each factor in _new_factors
         self._poses = np.zeros((0, 3))
         self._factorization = "CHOLESKY"
         self._isam = self._new_isam()
@@ -97,6 +100,7 @@ class PoseGraph:
         if k == 0:
             noise = gtsam.noiseModel.Diagonal.Sigmas(self.prior_sigma)
             self._new_factors.add(gtsam.PriorFactorPose2(0, _pose2(p[0]), noise))
+            self._pending.append(-1)
         return k
 
     def set_estimate(self, k: int, pose: ArrayLike) -> None:
@@ -138,7 +142,18 @@ class PoseGraph:
         z = np.asarray(measurement, dtype=np.float64)
         cov = np.asarray(covariance, dtype=np.float64)
         self.edges.append(Edge(i, j, z.copy(), cov.copy(), kind, robust))
+        self._edge_factor.append(-1)
+        self._pending.append(len(self.edges) - 1)
         self._new_factors.add(gtsam.BetweenFactorPose2(i, j, _pose2(z), self._noise(cov, robust)))
+
+    def remove_edges(self, indices: list[int]) -> None:
+        """Take the edges ``self.edges[k]`` for ``k`` in ``indices`` out of the graph (the
+        optimiser forgets them; :attr:`removed` remembers them). Call after an :meth:`update`."""
+        todo = [k for k in indices if k not in self.removed]
+        factors = [self._edge_factor[k] for k in todo if self._edge_factor[k] >= 0]
+        self.removed.update(todo)
+        if factors:
+            self._isam.update(gtsam.NonlinearFactorGraph(), gtsam.Values(), factors)
 
     # -- optimising ----------------------------------------------------------------------
     def update(self, iterations: int = 1, recent: int | None = None) -> FloatArray:
@@ -150,7 +165,11 @@ class PoseGraph:
         newest nodes between full reads need not pay it.
         """
         try:
-            self._isam.update(self._new_factors, self._new_values)
+            result = self._isam.update(self._new_factors, self._new_values)
+            for e, f in zip(self._pending, result.getNewFactorsIndices(), strict=True):
+                if e >= 0:
+                    self._edge_factor[e] = int(f)
+            self._pending = []
             for _ in range(max(iterations, 1) - 1):
                 self._isam.update()
         except RuntimeError:
@@ -188,10 +207,13 @@ class PoseGraph:
                     0, _pose2(self._poses[0]), gtsam.noiseModel.Diagonal.Sigmas(self.prior_sigma)
                 )
             )
-        for e in self.edges:
-            g.add(
-                gtsam.BetweenFactorPose2(e.i, e.j, _pose2(e.measurement), self._noise(e.covariance, e.robust))
-            )
+        for k, e in enumerate(self.edges):
+            if k not in self.removed:
+                g.add(
+                    gtsam.BetweenFactorPose2(
+                        e.i, e.j, _pose2(e.measurement), self._noise(e.covariance, e.robust)
+                    )
+                )
         return g
 
     def optimize(self, max_iterations: int = 100) -> FloatArray:
@@ -209,6 +231,15 @@ class PoseGraph:
         self._poses = np.asarray(gtsam.utilities.extractPose2(result), dtype=np.float64)
         self._isam = self._new_isam()
         self._isam.update(graph, result)
+        # factor_graph's order: the prior, then the edges not removed
+        f = 1 if self.n_nodes else 0
+        for k in range(len(self.edges)):
+            if k in self.removed:
+                self._edge_factor[k] = -1
+            else:
+                self._edge_factor[k] = f
+                f += 1
+        self._pending = []
         self._new_factors = gtsam.NonlinearFactorGraph()
         self._new_values = gtsam.Values()
         return self._poses

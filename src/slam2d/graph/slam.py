@@ -104,6 +104,7 @@ class GraphSlam:
         self.n_local_rejected = 0
         self.n_loop_tried = 0
         self.n_loops = 0
+        self.n_pruned = 0
         self.loop_rejections: Counter[str] = Counter()
         self.track_rejections: Counter[str] = Counter()
         self._since_loop = 0.0  # metres driven since the last accepted loop closure
@@ -295,6 +296,33 @@ class GraphSlam:
             self._since_loop = 0.0
         return added
 
+    def _prune_loops(self, poses: FloatArray, newest: int) -> int:
+        """Take out loop edges that the relaxed graph ``poses`` ``(K, 3)`` still contradicts by
+        more than ``graph.loop_prune_xy`` m or ``loop_prune_deg`` deg ``loop_prune_age`` maps
+        after they were added: by then their neighbours' edges have had their say, and a closure
+        that stays that far off is a wrong one the robust kernel only bounded. Returns how many."""
+        g = self.gc
+        edges = self.graph.edges
+        cand = [
+            k
+            for k, e in enumerate(edges)
+            if e.kind == "loop" and e.j <= newest - g.loop_prune_age and k not in self.graph.removed
+        ]
+        if not cand:
+            return 0
+        z = np.array([edges[k].measurement for k in cand])
+        ii = np.array([edges[k].i for k in cand])
+        jj = np.array([edges[k].j for k in cand])
+        err = geometry.between(z, geometry.between(poses[ii], poses[jj]))
+        bad = (np.hypot(err[:, 0], err[:, 1]) > g.loop_prune_xy) | (
+            np.abs(err[:, 2]) > np.deg2rad(g.loop_prune_deg)
+        )
+        out = [cand[int(b)] for b in np.flatnonzero(bad)]
+        if out:
+            self.graph.remove_edges(out)
+            self.n_pruned += len(out)
+        return len(out)
+
     def _final_loop_edges(self, poses: FloatArray) -> list[Edge]:
         """One more pass of loop closures over the relaxed graph ``poses`` ``(K, 3)``: every
         ``loop_every``-th map against older maps near it that no edge joins yet, by ICP alone
@@ -367,6 +395,8 @@ class GraphSlam:
         full = loops > 0 or (k + 1) % g.loop_every == 0
         window = max(g.track_gap, g.loop_gap) + 1
         poses = self.graph.update(iterations=2 if loops else 1, recent=None if full else window)
+        if full and g.loop_prune_xy > 0.0 and self._prune_loops(poses, k):
+            poses = self.graph.update()
         self.store.set_poses(poses)
 
     def _start_active(self, scan_index: int, from_prev: FloatArray) -> None:
@@ -500,6 +530,7 @@ class GraphSlam:
             "loop_candidates_tried": self.n_loop_tried,
             "loop_closures": self.n_loops,
             "final_loop_closures": final_loops,
+            "loop_closures_pruned": self.n_pruned,
             "loop_rejections": dict(self.loop_rejections),
             "tracking_fallbacks": self.n_track_fail,
             "tracking_rejections": dict(self.track_rejections),
