@@ -15,6 +15,7 @@ from slam2d import pipeline
 from slam2d.cli import app
 from slam2d.io.maps import read_ros_map
 from slam2d.io.trajectory import read_tum
+from tests.cli_helpers import one_line_error
 
 runner = CliRunner()
 
@@ -25,14 +26,6 @@ def sim_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     res = runner.invoke(app, ["simulate", "--out", str(d), "--set", "sim.steps=300"])
     assert res.exit_code == 0, res.output
     return d
-
-
-def _one_line_error(res: Any) -> str:
-    assert res.exit_code == 2, res.output
-    assert "Traceback" not in res.output
-    lines = [ln for ln in res.output.strip().splitlines() if ln.strip()]
-    assert len(lines) == 1, res.output
-    return lines[0]
 
 
 def test_config_prints_every_section_and_applies_overrides() -> None:
@@ -51,8 +44,8 @@ def test_config_prints_every_section_and_applies_overrides() -> None:
         ("pf.nope=1", "pf.nope"),
     ],
 )
-def test_bad_config_values_give_one_line_error(override: str, field: str, tmp_path: Path) -> None:
-    line = _one_line_error(runner.invoke(app, ["config", "--set", override]))
+def test_bad_config_values_giveone_line_error(override: str, field: str, tmp_path: Path) -> None:
+    line = one_line_error(runner.invoke(app, ["config", "--set", override]))
     assert field in line
 
 
@@ -108,19 +101,19 @@ def test_interrupt_keeps_what_was_done(
     assert not list(out.glob("*.tmp*"))
 
 
-def test_corrupt_log_gives_one_line_error(tmp_path: Path) -> None:
+def test_corrupt_log_givesone_line_error(tmp_path: Path) -> None:
     bad = tmp_path / "bad.clf"
     bad.write_text("FLASER 3 1.0 2.0\n")
-    line = _one_line_error(runner.invoke(app, ["run", str(bad), "--out", str(tmp_path / "o")]))
+    line = one_line_error(runner.invoke(app, ["run", str(bad), "--out", str(tmp_path / "o")]))
     assert "bad.clf" in line and "line 1" in line
 
 
 def test_missing_log_and_bad_evaluate_arguments(tmp_path: Path) -> None:
-    line = _one_line_error(runner.invoke(app, ["run", str(tmp_path / "nope.clf"), "--out", str(tmp_path)]))
+    line = one_line_error(runner.invoke(app, ["run", str(tmp_path / "nope.clf"), "--out", str(tmp_path)]))
     assert "nope.clf" in line
     traj = tmp_path / "t.tum"
     traj.write_text("1.0 0 0 0 0 0 0 1\n0.5 0 0 0 0 0 0 1\n")
-    line = _one_line_error(runner.invoke(app, ["evaluate", str(traj), "--truth", str(traj)]))
+    line = one_line_error(runner.invoke(app, ["evaluate", str(traj), "--truth", str(traj)]))
     assert "t.tum" in line and "line 2" in line
 
 
@@ -209,5 +202,5 @@ def test_register_against_truth(sim_dir: Path) -> None:
 
 
 def test_register_bad_index_is_one_line(sim_dir: Path) -> None:
-    line = _one_line_error(runner.invoke(app, ["register", str(sim_dir / "log.clf"), "0", "5000"]))
+    line = one_line_error(runner.invoke(app, ["register", str(sim_dir / "log.clf"), "0", "5000"]))
     assert "target scan index 5000" in line

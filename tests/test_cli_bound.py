@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import re
-from typing import Any
 
 import pytest
 from typer.testing import CliRunner
@@ -11,6 +10,7 @@ from typer.testing import CliRunner
 from slam2d.analysis.bounds import laser_normalized_time, map_error_bound
 from slam2d.cli import app
 from slam2d.sensors.specs import sensor_spec
+from tests.cli_helpers import one_line_error
 
 runner = CliRunner()
 
@@ -45,14 +45,6 @@ def test_bound_of_a_sensor_that_does_not_converge() -> None:
     assert "inf" in _value(res.stdout, "laser-normalized")
 
 
-def _one_line_error(res: Any) -> str:
-    assert res.exit_code == 2, res.output
-    assert "Traceback" not in res.output
-    lines = [ln for ln in res.output.strip().splitlines() if ln.strip()]
-    assert len(lines) == 1, res.output
-    return lines[0]
-
-
 @pytest.mark.parametrize(
     ("change", "field"),
     [
@@ -69,7 +61,7 @@ def test_bad_arguments_give_one_line_errors(change: tuple[str, str], field: str)
     opts = {"--sensor": "ir_ring5", "--density": "0.1", "--size": "64", "--time": "10"}
     opts[change[0]] = change[1]
     args = ["bound", *[x for kv in opts.items() for x in kv]]
-    line = _one_line_error(runner.invoke(app, args))
+    line = one_line_error(runner.invoke(app, args))
     assert f"'{field}'" in line
     if field == "sensor":
         assert "sick_lms200" in line  # names the valid sensors

@@ -6,7 +6,6 @@ from __future__ import annotations
 import json
 import shutil
 from pathlib import Path
-from typing import Any
 
 import pytest
 from typer.testing import CliRunner
@@ -15,6 +14,7 @@ from slam2d.analysis.metrics import map_error
 from slam2d.cli import app
 from slam2d.io.maps import read_ros_map
 from slam2d.sim.simulate import load_world
+from tests.cli_helpers import one_line_error
 
 runner = CliRunner()
 
@@ -29,14 +29,6 @@ def demo_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     res = runner.invoke(app, ["demo", "--out", str(d), "--set", "sim.steps=200"])
     assert res.exit_code == 0, res.output
     return d
-
-
-def _one_line_error(res: Any) -> str:
-    assert res.exit_code == 2, res.output
-    assert "Traceback" not in res.output
-    lines = [ln for ln in res.output.strip().splitlines() if ln.strip()]
-    assert len(lines) == 1, res.output
-    return lines[0]
 
 
 @pytest.mark.parametrize("method", ["map", "logodds", "tsdf", "counts"])
@@ -66,13 +58,13 @@ def test_remap_writes_into_the_run_folder_by_default(demo_dir: Path) -> None:
 
 
 def test_remap_errors_are_one_line(demo_dir: Path, tmp_path: Path) -> None:
-    line = _one_line_error(runner.invoke(app, ["remap", str(tmp_path / "nope")]))
+    line = one_line_error(runner.invoke(app, ["remap", str(tmp_path / "nope")]))
     assert "no such run folder" in line
 
     bare = tmp_path / "bare"
     bare.mkdir()
     shutil.copy(demo_dir / "config.yaml", bare / "config.yaml")
-    line = _one_line_error(runner.invoke(app, ["remap", str(bare)]))
+    line = one_line_error(runner.invoke(app, ["remap", str(bare)]))
     assert "trajectory.tum" in line
 
     moved = tmp_path / "moved"
@@ -82,7 +74,7 @@ def test_remap_errors_are_one_line(demo_dir: Path, tmp_path: Path) -> None:
     rep = json.loads((demo_dir / "report.json").read_text())
     rep["log_path"] = str(tmp_path / "gone" / "log.clf")
     (moved / "report.json").write_text(json.dumps(rep))
-    line = _one_line_error(runner.invoke(app, ["remap", str(moved), "--method", "logodds"]))
+    line = one_line_error(runner.invoke(app, ["remap", str(moved), "--method", "logodds"]))
     assert "moved" in line and "log.clf" in line
     ok = runner.invoke(
         app, ["remap", str(moved), "--method", "logodds", "--log", str(demo_dir / "sim" / "log.clf")]
@@ -90,7 +82,7 @@ def test_remap_errors_are_one_line(demo_dir: Path, tmp_path: Path) -> None:
     assert ok.exit_code == 0, ok.output
     assert (moved / "map_logodds.pgm").is_file()
 
-    line = _one_line_error(runner.invoke(app, ["remap", str(demo_dir), "--method", "voxels"]))
+    line = one_line_error(runner.invoke(app, ["remap", str(demo_dir), "--method", "voxels"]))
     assert "voxels" in line
-    line = _one_line_error(runner.invoke(app, ["remap", str(demo_dir), "--set", "maps.map_sigma=-1"]))
+    line = one_line_error(runner.invoke(app, ["remap", str(demo_dir), "--set", "maps.map_sigma=-1"]))
     assert "maps.map_sigma" in line

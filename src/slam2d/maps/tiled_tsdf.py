@@ -31,7 +31,7 @@ from numpy.typing import NDArray
 from slam2d.config import GridConfig, MapsConfig
 from slam2d.maps.raycast import line_into
 from slam2d.maps.tiled import TILE_MASK, TILE_SHIFT, TiledMaps, _mark_ray_tiles
-from slam2d.maps.tsdf import TsdfGrid, band_sdf, beam_band
+from slam2d.maps.tsdf import TsdfGrid, band_sdf, beam_band, fuse
 from slam2d.matching.icp import estimate_normals
 
 FloatArray = NDArray[np.float64]
@@ -132,10 +132,9 @@ def _integrate_tsdf_tiled(
                 continue
             cy = iy & TILE_MASK
             cx = ix & TILE_MASK
-            wold = weights[t, cy, cx]
-            values[t, cy, cx] = (wold * values[t, cy, cx] + sdf / trunc) / (wold + 1.0)
-            wn = wold + 1.0
-            weights[t, cy, cx] = wn if wn < max_weight else max_weight
+            values[t, cy, cx], weights[t, cy, cx] = fuse(
+                values[t, cy, cx], weights[t, cy, cx], sdf / trunc, max_weight
+            )
             count += 1
     return count
 
@@ -194,10 +193,9 @@ def _free_space_tiled(
                 continue
             cy = iy & TILE_MASK
             cx = ix & TILE_MASK
-            wold = weights[t, cy, cx]
-            values[t, cy, cx] = (wold * values[t, cy, cx] + 1.0) / (wold + 1.0)
-            wn = wold + 1.0
-            weights[t, cy, cx] = wn if wn < max_weight else max_weight
+            values[t, cy, cx], weights[t, cy, cx] = fuse(
+                values[t, cy, cx], weights[t, cy, cx], 1.0, max_weight
+            )
             count += 1
     return count
 

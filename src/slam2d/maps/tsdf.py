@@ -68,6 +68,14 @@ def beam_band(
 
 
 @njit(cache=True, inline="always")
+def fuse(value: float, weight: float, obs: float, max_weight: float) -> tuple[float, float]:
+    """Seed 003 §3.3.2's weighted running average: a cell's ``(value, weight)`` after the
+    observation ``obs`` (truncated distance / t, weight 1), the weight capped at ``max_weight``."""
+    wn = weight + 1.0
+    return (weight * value + obs) / wn, (wn if wn < max_weight else max_weight)
+
+
+@njit(cache=True, inline="always")
 def band_sdf(
     ox: float, oy: float, res: float, sx: float, sy: float, ix: int, iy: int, r: float, ux: float, uy: float
 ) -> float:
@@ -110,10 +118,7 @@ def integrate_tsdf(
             sdf = band_sdf(ox, oy, res, sx, sy, ix, iy, r, ux, uy)
             if sdf > trunc or sdf < -trunc:
                 continue
-            wold = weights[iy, ix]
-            values[iy, ix] = (wold * values[iy, ix] + sdf / trunc) / (wold + 1.0)
-            wn = wold + 1.0
-            weights[iy, ix] = wn if wn < max_weight else max_weight
+            values[iy, ix], weights[iy, ix] = fuse(values[iy, ix], weights[iy, ix], sdf / trunc, max_weight)
             count += 1
     return count
 

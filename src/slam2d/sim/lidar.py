@@ -23,6 +23,18 @@ __all__ = ["cast_rays", "cast_rays_batch", "mark_visible"]
 
 
 @numba.njit(cache=True, inline="always")
+def axis_step(p: float, i: int, d: float, t0: float) -> tuple[int, float, float]:
+    """One axis of the grid traversal from coordinate ``p`` (cells) in cell ``i`` along direction
+    component ``d``, starting at ray parameter ``t0``: the cell step (-1, 0, 1), the parameter
+    per cell and the parameter at which the ray leaves cell ``i`` (``inf`` when ``d == 0``)."""
+    if d > 0.0:
+        return 1, 1.0 / d, t0 + (i + 1 - p) / d
+    if d < 0.0:
+        return -1, -1.0 / d, t0 + (i - p) / d
+    return 0, np.inf, np.inf
+
+
+@numba.njit(cache=True, inline="always")
 def _cast_one(occ: NDArray[np.bool_], gx: float, gy: float, dx: float, dy: float, tmax: float) -> float:
     """Distance in cells along unit direction ``(dx, dy)`` from grid point ``(gx, gy)``; -1: no hit."""
     h, w = occ.shape
@@ -48,30 +60,8 @@ def _cast_one(occ: NDArray[np.bool_], gx: float, gy: float, dx: float, dy: float
     py = gy + t0 * dy
     ix = min(max(math.floor(px), 0), w - 1)
     iy = min(max(math.floor(py), 0), h - 1)
-    if dx > 0.0:
-        sx = 1
-        tdx = 1.0 / dx
-        tnx = t0 + (ix + 1 - px) / dx
-    elif dx < 0.0:
-        sx = -1
-        tdx = -1.0 / dx
-        tnx = t0 + (ix - px) / dx
-    else:
-        sx = 0
-        tdx = np.inf
-        tnx = np.inf
-    if dy > 0.0:
-        sy = 1
-        tdy = 1.0 / dy
-        tny = t0 + (iy + 1 - py) / dy
-    elif dy < 0.0:
-        sy = -1
-        tdy = -1.0 / dy
-        tny = t0 + (iy - py) / dy
-    else:
-        sy = 0
-        tdy = np.inf
-        tny = np.inf
+    sx, tdx, tnx = axis_step(px, ix, dx, t0)
+    sy, tdy, tny = axis_step(py, iy, dy, t0)
     t = t0
     while True:
         if occ[iy, ix]:

@@ -36,6 +36,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from slam2d.maps.grid import GridSpec
 from slam2d.sensors.specs import RATE_CELL, SensorSpec
+from slam2d.sim.lidar import axis_step
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -91,30 +92,8 @@ def beam_cells_kernel(
         dy = math.sin(a)
         ix = math.floor(gx)
         iy = math.floor(gy)
-        if dx > 0.0:
-            sx = 1
-            tdx = 1.0 / dx
-            tnx = (ix + 1 - gx) / dx
-        elif dx < 0.0:
-            sx = -1
-            tdx = -1.0 / dx
-            tnx = (ix - gx) / dx
-        else:
-            sx = 0
-            tdx = np.inf
-            tnx = np.inf
-        if dy > 0.0:
-            sy = 1
-            tdy = 1.0 / dy
-            tny = (iy + 1 - gy) / dy
-        elif dy < 0.0:
-            sy = -1
-            tdy = -1.0 / dy
-            tny = (iy - gy) / dy
-        else:
-            sy = 0
-            tdy = np.inf
-            tny = np.inf
+        sx, tdx, tnx = axis_step(gx, ix, dx, 0.0)
+        sy, tdy, tny = axis_step(gy, iy, dy, 0.0)
         t = 0.0
         while t <= tmax:
             if wrap:
