@@ -319,6 +319,17 @@ class SimConfig(_Model):
     fov_deg: float = Field(180.0, gt=0.0, le=360.0)
     max_range: float = Field(12.0, gt=0.0)
     range_noise: float = Field(0.01, ge=0.0, description="range noise standard deviation, metres")
+    trajectory: Literal["explore", "wall_follow"] = Field(
+        "explore",
+        description="explore: plan paths to unseen places, keeping ~1 m from walls; wall_follow: follow"
+        " walls at wall_distance (a short-range sensor's trajectory, e.g. sim.sensor=ir_ring5)",
+    )
+    wall_distance: float = Field(
+        0.4, ge=0.35, le=2.0, description="wall_follow: distance (m) kept from the followed wall"
+    )
+    wall_side: Literal["right", "left", "either"] = Field(
+        "either", description="wall_follow: the followed wall's side ('either': drawn from sim.seed)"
+    )
     sensor: str = Field(
         "lidar",
         description="'lidar' (the beams/fov_deg/max_range/range_noise above) or a sensor of "
@@ -500,7 +511,14 @@ class MultiscanConfig(_Model):
     Motion noise: ``motion.*``. Distances in metres, angles as named."""
 
     n_particles: int = Field(100, ge=1, le=100000)
-    multiscan: int = Field(50, ge=2, le=10000, description="scans grouped into one multiscan")
+    multiscan: int = Field(30, ge=2, le=10000, description="scans grouped into one multiscan")
+    max_turn_deg: float = Field(
+        30.0,
+        ge=0.0,
+        le=3600.0,
+        description="also end a multiscan once the odometry has turned this much within it (deg; 0: off):"
+        " a turn's odometry error bends the multiscan's shape",
+    )
     first_multiscan: int | None = Field(
         15,
         ge=2,
@@ -528,6 +546,11 @@ class MultiscanConfig(_Model):
         True, description="count the odometry's error within a multiscan (Brownian bridge) as line noise"
     )
     gate: float = Field(9.21, gt=0.0, description="association gate, Mahalanobis distance² (2 dof; 99 %)")
+    one_sided: bool = Field(
+        True,
+        description="a line landmark is one face of a wall, associated only with lines seen from the same"
+        " side (the two faces of a thin wall stay two landmarks)",
+    )
     pose_gate: bool = Field(
         False, description="widen the association gate by the multiscan's odometry uncertainty"
     )

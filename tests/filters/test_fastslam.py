@@ -101,15 +101,36 @@ def test_bad_config_and_bad_odometry_are_clear_errors() -> None:
 
 def test_first_multiscan_is_the_heading_anchor() -> None:
     """The first multiscan ends after ``first_multiscan`` scans, the later ones every
-    ``multiscan`` scans (beliefs are recorded at those scans' stamps)."""
-    cfg = build_config(None, [*SPARSE, "sim.steps=215", "multiscan.n_particles=10"])
+    ``multiscan`` scans (beliefs are recorded at those scans' stamps; turn splitting off)."""
+    fixed = ["multiscan.n_particles=10", "multiscan.multiscan=50", "multiscan.max_turn_deg=0"]
+    cfg = build_config(None, [*SPARSE, "sim.steps=215", *fixed])
     sim = simulate(cfg.sim, world=rectilinear_floor(np.random.default_rng(0)))
     stamps = np.array([f.stamp for f in sim.frames])
     est = MultiscanSlam(cfg)
     run_estimator(est, sim.frames)
     np.testing.assert_array_equal(est.beliefs()[0], stamps[[14, 64, 114, 164, 214]])
-    plain = MultiscanSlam(
-        build_config(None, [*SPARSE, "multiscan.n_particles=10", "multiscan.first_multiscan=50"])
-    )
+    plain = MultiscanSlam(build_config(None, [*SPARSE, *fixed, "multiscan.first_multiscan=50"]))
     run_estimator(plain, sim.frames)
     np.testing.assert_array_equal(plain.beliefs()[0], stamps[[49, 99, 149, 199]])
+
+
+def test_a_turn_ends_the_multiscan() -> None:
+    """With ``max_turn_deg`` a multiscan also ends once the odometry has turned that much within
+    it (summed absolute yaw steps), and never later than ``multiscan`` scans."""
+    cfg = build_config(None, [*SPARSE, "sim.steps=400", "multiscan.n_particles=10"])
+    sim = simulate(cfg.sim, world=rectilinear_floor(np.random.default_rng(0)))
+    stamps = np.array([f.stamp for f in sim.frames])
+    yaw = np.array([f.odom[2] for f in sim.frames])
+    steps = np.abs(np.angle(np.exp(1j * np.diff(yaw))))
+    est = MultiscanSlam(cfg)
+    run_estimator(est, sim.frames)
+    ends = np.searchsorted(stamps, est.beliefs()[0])
+    expected = []
+    start, turned, size = 0, 0.0, cfg.multiscan.first_multiscan
+    for k in range(1, 400):
+        turned += steps[k - 1]
+        if k - start + 1 >= size or turned >= np.radians(cfg.multiscan.max_turn_deg):
+            expected.append(k)
+            start, turned, size = k + 1, 0.0, cfg.multiscan.multiscan
+    np.testing.assert_array_equal(ends, expected)
+    assert len(expected) > 400 // cfg.multiscan.multiscan + 1  # the turns did split some

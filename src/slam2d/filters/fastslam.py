@@ -88,6 +88,7 @@ def _associate_update(
     rectilinear: bool,
     rect_gate: float,
     rect_max_std: float,
+    one_sided: bool,
 ) -> tuple[FloatArray, FloatArray, IntArray, BoolArray, IntArray]:
     """Associate, update and create landmarks for every line; lines are grouped by particle.
 
@@ -118,7 +119,7 @@ def _associate_update(
             d2_old = gate
             d2_new = gate
             for k in range(count[p]):
-                d2 = gate_distance(mean[p, k], cov[p, k], z[li], R[li], ref[p], pose_cov[p])
+                d2 = gate_distance(mean[p, k], cov[p, k], z[li], R[li], ref[p], pose_cov[p], one_sided)
                 if k < n0 and d2 < d2_old:
                     d2_old = d2
                     best_old = k
@@ -191,6 +192,7 @@ class MultiscanSlam:
         self._win_pts: list[FloatArray] = []
         self._win_valid: list[BoolArray] = []
         self._win_start = 0
+        self._win_turn = 0.0  # absolute odometry rotation (rad) within the current multiscan
         self._anchor = 0
         # map rendering inputs, per frame (laser frame)
         self._scan_pts: list[FloatArray] = []
@@ -306,6 +308,7 @@ class MultiscanSlam:
             c.rectilinear,
             c.rect_gate,
             math.radians(c.rect_max_std_deg),
+            c.one_sided,
         )
 
     def _sample_multiscan(self, start: int, stop: int) -> FloatArray:
@@ -418,6 +421,7 @@ class MultiscanSlam:
         self._win_start = self._n
         self._win_pts.clear()
         self._win_valid.clear()
+        self._win_turn = 0.0
         self.acc.reset()
 
     # -- the estimator face -----------------------------------------------------------------
@@ -436,6 +440,7 @@ class MultiscanSlam:
             # the beam count changed: drop the unfinished multiscan, start a new one here
             self._win_pts.clear()
             self._win_valid.clear()
+            self._win_turn = 0.0
             self.acc.reset()
             self._win_start = self._n
             self._anchor = self._n - 1
@@ -448,6 +453,7 @@ class MultiscanSlam:
             rel = geometry.between(self._odom[self._anchor], odom)
             self.poses = geometry.compose(self._traj[:, self._anchor], rel)
             self.acc.add(prev, odom)
+            self._win_turn += abs(float(geometry.wrap_angle(odom[2] - prev[2])))
         self._odom.append(odom)
         self._stamps.append(frame.stamp)
         self._append_poses()
@@ -469,7 +475,8 @@ class MultiscanSlam:
         size = (
             self.c.first_multiscan if self.n_multiscans == 0 and self.c.first_multiscan else self.c.multiscan
         )
-        if len(self._win_pts) >= size:
+        turned = self.c.max_turn_deg > 0.0 and self._win_turn >= math.radians(self.c.max_turn_deg)
+        if len(self._win_pts) >= size or (turned and len(self._win_pts) >= 2):
             self._multiscan_update(frame.stamp)
         w = normalize_log_weights(self.logw)
         best = int(np.argmax(w))

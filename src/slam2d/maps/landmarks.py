@@ -171,11 +171,23 @@ def ekf_update(
 
 @njit(cache=True)
 def gate_distance(
-    mean: FloatArray, cov: FloatArray, z: FloatArray, R: FloatArray, pose: FloatArray, pose_cov: FloatArray
+    mean: FloatArray,
+    cov: FloatArray,
+    z: FloatArray,
+    R: FloatArray,
+    pose: FloatArray,
+    pose_cov: FloatArray,
+    one_sided: bool = False,
 ) -> float:
     """Mahalanobis distance² of ``z`` to the landmark with the pose's uncertainty ``pose_cov (3, 3)``
-    (world frame) added to the innovation covariance (association before the pose is refined)."""
+    (world frame) added to the innovation covariance (association before the pose is refined).
+
+    ``one_sided``: a landmark is one face of a wall, seen only from the side it was first seen
+    from (its world normal points away from that side): seen from behind, the distance is inf.
+    The two faces of a thin wall are then two landmarks, never confused."""
     r, a, sign, d = predict_measurement(mean, pose)
+    if one_sided and sign < 0.0:
+        return np.inf
     c = math.cos(mean[1])
     s = math.sin(mean[1])
     # H_l = [[sign, sign d], [0, 1]];  H_x = [[-sign c, -sign s, 0], [0, 0, -1]]

@@ -11,10 +11,11 @@ from __future__ import annotations
 import json
 import math
 import os
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+import contourpy
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy import ndimage
@@ -37,6 +38,7 @@ FloatArray = NDArray[np.float64]
 __all__ = [
     "SimResult",
     "beam_angles",
+    "follow_wall",
     "load_world",
     "plan_trajectory",
     "save_world",
@@ -65,6 +67,7 @@ K_TURN = 2.0  # yaw-rate gain (1/s) on the heading error
 STOP_ANGLE = 0.6  # heading error (rad) at which the robot stops and turns on the spot
 ACCEL = 1.0  # forward acceleration limit (m/s^2)
 GOAL_TOL = 0.3  # a goal counts as reached within this distance (m)
+WALL_LOOKAHEAD = 0.2  # pure-pursuit look-ahead (m) when following walls: cuts corners by < 5 cm
 
 
 @dataclass(frozen=True, eq=False)
@@ -170,6 +173,150 @@ def _unicycle(x: float, y: float, th: float, v: float, w: float, dt: float) -> t
     return x + r * (math.sin(th2) - math.sin(th)), y - r * (math.cos(th2) - math.cos(th)), th2
 
 
+def _pursue(
+    path: FloatArray,
+    pose: tuple[float, float, float, float],
+    out: FloatArray,
+    k: int,
+    k_stop: int,
+    cfg: SimConfig,
+    clearance_at: Callable[[float, float], float],
+    lookahead: float = LOOKAHEAD,
+) -> tuple[int, tuple[float, float, float, float]]:
+    """Follow the ``(M, 2)`` polyline ``path`` by pure pursuit, writing poses to ``out[k:k_stop]``.
+
+    ``pose`` is ``(x, y, theta, v_prev)`` (m, rad, m/s); the target is the first path point
+    ``lookahead`` m or more away. Stops at ``k_stop`` or when the end of
+    the path is within ``GOAL_TOL``; never moves into a place with less than ``SAFE_CLEARANCE``
+    m of clearance (``clearance_at(x, y)``, metres). Returns the next free index and pose.
+    """
+    x, y, th, v_prev = pose
+    dt = 1.0 / cfg.rate_hz
+    m = path.shape[0]
+    i = 0
+    gx, gy = path[-1]
+    while k < k_stop:
+        while i < m - 1 and math.hypot(path[i, 0] - x, path[i, 1] - y) < lookahead:
+            i += 1
+        d_goal = math.hypot(gx - x, gy - y)
+        if i == m - 1 and d_goal < GOAL_TOL:
+            break
+        tx, ty = path[i]
+        e = float(geometry.wrap_angle(math.atan2(ty - y, tx - x) - th))
+        om = max(-cfg.turn_rate, min(cfg.turn_rate, K_TURN * e))
+        v = cfg.speed * max(0.0, 1.0 - abs(e) / STOP_ANGLE)
+        v = min(v, v_prev + ACCEL * dt, 0.5 * d_goal + 0.1)
+        nx, ny, nth = _unicycle(x, y, th, v, om, dt)
+        if v > 0.0 and clearance_at(nx, ny) < SAFE_CLEARANCE:
+            v = 0.0
+            nx, ny, nth = _unicycle(x, y, th, 0.0, om, dt)
+        x, y, th = nx, ny, nth
+        v_prev = v
+        out[k] = (x, y, th)
+        k += 1
+    return k, (x, y, th, v_prev)
+
+
+def wall_contour(world: World, distance: float, side: str) -> FloatArray:
+    """The closed ``(M, 2)`` polyline (world frame, m) at ``distance`` m from the building's walls.
+
+    It is the longest iso-line of the clearance field at ``distance`` (the one around the largest
+    connected set of walls: the outer walls with every wall joined to them, rooms entered through
+    their doors), ordered so that the walls lie on the robot's ``side`` ("right" or "left") and
+    resampled every 0.1 m.
+    """
+    spec = world.spec
+    res = spec.resolution
+    clear = world.clearance()
+    xs = spec.origin_x + (np.arange(spec.width) + 0.5) * res
+    ys = spec.origin_y + (np.arange(spec.height) + 0.5) * res
+    lines = contourpy.contour_generator(xs, ys, clear).lines(distance)
+    loops = [np.asarray(ln, dtype=np.float64) for ln in lines if len(ln) > 3]
+    # only iso-lines in the free space the robot can reach from the start
+    loops = [lp for lp in loops if _reachable_fraction(world, lp) >= 0.9]
+    if not loops:
+        raise SimulationError(f"no reachable wall to follow at sim.wall_distance={distance} m")
+    lengths = [float(np.hypot(*np.diff(lp, axis=0).T).sum()) for lp in loops]
+    loop = loops[int(np.argmax(lengths))]
+    # resample every 0.1 m and smooth the cell steps away
+    seg = np.hypot(*np.diff(loop, axis=0).T)
+    s = np.concatenate([[0.0], np.cumsum(seg)])
+    t = np.arange(0.0, s[-1], 0.1)
+    loop = np.stack([np.interp(t, s, loop[:, 0]), np.interp(t, s, loop[:, 1])], axis=1)
+    loop = _smooth(loop)
+    # walls on the requested side: the clearance grows to the left of the direction of travel
+    grads: list[FloatArray] = list(np.gradient(clear, res))
+    grad_y, grad_x = grads
+    ix = np.clip(((loop[:, 0] - spec.origin_x) / res).astype(np.int64), 0, spec.width - 1)
+    iy = np.clip(((loop[:, 1] - spec.origin_y) / res).astype(np.int64), 0, spec.height - 1)
+    tang = np.roll(loop, -1, axis=0) - loop
+    left = tang[:, 0] * grad_y[iy, ix] - tang[:, 1] * grad_x[iy, ix]
+    if (float(np.sum(left)) > 0.0) != (side == "right"):
+        loop = loop[::-1].copy()
+    return loop
+
+
+def _reachable_fraction(world: World, points: FloatArray) -> float:
+    """Fraction of the ``(M, 2)`` points (m) in ``world.free_space``."""
+    spec = world.spec
+    ix = np.floor((points[:, 0] - spec.origin_x) / spec.resolution).astype(np.int64)
+    iy = np.floor((points[:, 1] - spec.origin_y) / spec.resolution).astype(np.int64)
+    ok = (ix >= 0) & (ix < spec.width) & (iy >= 0) & (iy < spec.height)
+    inside = np.zeros(points.shape[0], dtype=bool)
+    inside[ok] = world.free_space[iy[ok], ix[ok]]
+    return float(inside.mean())
+
+
+def follow_wall(world: World, cfg: SimConfig, rng: np.random.Generator) -> FloatArray:
+    """True robot poses ``(cfg.steps, 3)`` of a wall-following robot, one every ``1 / cfg.rate_hz`` s.
+
+    The robot drives from the start (on the explorer's planning graph) to the nearest point of
+    :func:`wall_contour` (walls at
+    ``cfg.wall_distance`` m on its ``cfg.wall_side``, drawn from ``rng`` for ``"either"``) and
+    follows it round and round with the explorer's pure-pursuit controller and limits. This is how
+    a robot with short-range sensors (IR rangefinders reaching 0.8 m) maps a building: the
+    explorer of :func:`plan_trajectory` stays ~1 m from walls, out of their reach.
+    """
+    side = cfg.wall_side
+    if side == "either":
+        side = "right" if rng.random() < 0.5 else "left"
+    loop = wall_contour(world, cfg.wall_distance, side)
+    clear = world.clearance()
+    spec = world.spec
+
+    def clearance_at(x: float, y: float) -> float:
+        ix = math.floor((x - spec.origin_x) / spec.resolution)
+        iy = math.floor((y - spec.origin_y) / spec.resolution)
+        if not (0 <= ix < spec.width and 0 <= iy < spec.height):
+            return 0.0
+        return float(clear[iy, ix])
+
+    out = np.empty((cfg.steps, 3))
+    pose = (float(world.start[0]), float(world.start[1]), float(world.start[2]), 0.0)
+    out[0] = pose[:3]
+    # the way to the wall: the explorer's planning graph, to the loop point nearest along it
+    planner = _Planner(world)
+    origin = planner.nearest_node(pose[0], pose[1])
+    dist, pred = dijkstra(planner.graph, directed=False, indices=origin, return_predecessors=True)
+    near = np.array([planner.nearest_node(px, py) for px, py in loop[::5]])
+    j = 5 * int(np.argmin(dist[near]))
+    if not np.isfinite(dist[near[j // 5]]):
+        raise SimulationError("the wall to follow is not reachable from the start")
+    nodes = [int(near[j // 5])]
+    while pred[nodes[-1]] >= 0:
+        nodes.append(int(pred[nodes[-1]]))
+    approach = np.concatenate([planner.node_xy[np.array(nodes[::-1])], loop[j : j + 1]])
+    k, pose = _pursue(approach, pose, out, 1, cfg.steps, cfg, clearance_at)
+    loop = np.roll(loop, -j, axis=0)
+    length = float(np.hypot(*np.diff(loop, axis=0).T).sum())
+    laps = int(cfg.steps * cfg.speed / cfg.rate_hz / max(length, 1e-3)) + 2
+    path = np.tile(loop, (laps, 1))
+    k, _ = _pursue(path, pose, out, k, cfg.steps, cfg, clearance_at, WALL_LOOKAHEAD)
+    out[k:] = out[k - 1]
+    out[:, 2] = geometry.wrap_angle(out[:, 2])
+    return out
+
+
 def plan_trajectory(world: World, cfg: SimConfig, rng: np.random.Generator) -> FloatArray:
     """True robot poses ``(cfg.steps, 3)`` in the world frame, one every ``1 / cfg.rate_hz`` s.
 
@@ -216,30 +363,17 @@ def plan_trajectory(world: World, cfg: SimConfig, rng: np.random.Generator) -> F
         while nodes[-1] != cur:
             nodes.append(int(pred[nodes[-1]]))
         path = _smooth(planner.node_xy[np.array(nodes[::-1])])
-        m = path.shape[0]
         budget = int(3.0 * dist[goal] / (cfg.speed * dt)) + int(2.0 * math.pi / (cfg.turn_rate * dt)) + 20
-        i = 0
         k_start = k
-        while k < n_steps and k - k_start < budget:
-            while i < m - 1 and math.hypot(path[i, 0] - x, path[i, 1] - y) < LOOKAHEAD:
-                i += 1
-            gx, gy = path[-1]
-            d_goal = math.hypot(gx - x, gy - y)
-            if i == m - 1 and d_goal < GOAL_TOL:
-                break
-            tx, ty = path[i]
-            e = float(geometry.wrap_angle(math.atan2(ty - y, tx - x) - th))
-            om = max(-cfg.turn_rate, min(cfg.turn_rate, K_TURN * e))
-            v = cfg.speed * max(0.0, 1.0 - abs(e) / STOP_ANGLE)
-            v = min(v, v_prev + ACCEL * dt, 0.5 * d_goal + 0.1)
-            nx, ny, nth = _unicycle(x, y, th, v, om, dt)
-            if v > 0.0 and planner.fine_clearance_at(spec, nx, ny) < SAFE_CLEARANCE:
-                v = 0.0
-                nx, ny, nth = _unicycle(x, y, th, 0.0, om, dt)
-            x, y, th = nx, ny, nth
-            v_prev = v
-            out[k] = (x, y, th)
-            k += 1
+        k, (x, y, th, v_prev) = _pursue(
+            path,
+            (x, y, th, v_prev),
+            out,
+            k,
+            min(n_steps, k_start + budget),
+            cfg,
+            lambda px, py: planner.fine_clearance_at(spec, px, py),
+        )
         # nodes seen (within VISIT_RANGE) from the driven segment count as visited
         seg = out[max(0, k_start - 1) : k : VISIT_EVERY]
         seen = mark_visible(world.occupied, spec, seg, VISIT_ANGLES, VISIT_RANGE)
@@ -344,7 +478,8 @@ def simulate(cfg: SimConfig | None = None, world: World | None = None) -> SimRes
     rng = np.random.default_rng(cfg.seed)
     if world is None:
         world = make_world(cfg, rng)
-    truth = plan_trajectory(world, cfg, rng)
+    follow = cfg.trajectory == "wall_follow"
+    truth = follow_wall(world, cfg, rng) if follow else plan_trajectory(world, cfg, rng)
     odom = simulate_odometry(truth, cfg.odom_alphas, rng, cfg.odom_trans_bias, cfg.odom_rot_bias)
     ranges, angles, t_rl = simulate_scans(world, truth, cfg, rng)
     stamps = T0 + np.arange(cfg.steps) / cfg.rate_hz
