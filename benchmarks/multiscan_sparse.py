@@ -2,8 +2,9 @@
 
 Runs on the simulator's office world (``--world office``, default) or the uncluttered floor of
 :mod:`slam2d.sim.sparse_world` (``--world floor``) with the catalogue's 5-beam ring ``laser_ring5``
-(-90..90 deg, 5 m range; ``--set sim.sensor=ir_ring5`` for the 0.8 m IR ring) and the simulator's
-default odometry noise, which the filter's motion model is set to:
+(-90..90 deg, 5 m range) on the exploring trajectory, or with the 0.8 m IR ring on a wall-following
+one (``--steps 2400 --set sim.sensor=ir_ring5 --set sim.trajectory=wall_follow``), and the
+simulator's default odometry noise, which the filter's motion model is set to:
 
 1. plain / roughening / block proposals at the same particle count, several sim seeds: ATE
    (unaligned and SE(2)-aligned) against odometry's, mean and median pose NEES (chi-square
@@ -133,15 +134,18 @@ def main() -> None:
             )
     print(
         "\n| proposal | mean ATE m | mean odometry m | ratio of means | mean aligned ATE m "
-        "| mean NEES (all seeds) | mean of median NEES |"
+        "| mean aligned odometry m | aligned ratio | mean NEES (all seeds) | mean of median NEES |"
     )
-    print("|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|")
     for proposal, rows in summary.items():
         m_ate = float(np.mean([r.ate for r in rows]))
         m_odo = float(np.mean([r.ate_odo for r in rows]))
+        m_al = float(np.mean([r.ate_al for r in rows]))
+        m_odo_al = float(np.mean([r.ate_odo_al for r in rows]))
         print(
             f"| {proposal} | {m_ate:.3f} | {m_odo:.3f} | {m_ate / m_odo:.2f} "
-            f"| {np.mean([r.ate_al for r in rows]):.3f} | {np.mean([r.nees_mean for r in rows]):.3g} "
+            f"| {m_al:.3f} | {m_odo_al:.3f} | {m_al / m_odo_al:.2f} "
+            f"| {np.mean([r.nees_mean for r in rows]):.3g} "
             f"| {np.mean([r.nees_median for r in rows]):.3g} |"
         )
 
