@@ -3,8 +3,8 @@
 The issue's bars with the catalogue's ``ir_ring5``: the robot follows walls at 0.4 m
 (``sim.trajectory=wall_follow``; the explorer keeps ~1 m from walls, out of the IR's reach),
 2400 scans (the simulator's default length, ~90 m), the simulator's default odometry noise, which
-the filter's motion model is set to. One set of runs (sim seeds 0-7, filter seed 0, ~3 s each) is
-shared by the tests. Figures over 8 sim x 4 filter seeds and on held-out sim seeds 8-15:
+the filter's motion model is set to. One set of runs (sim seeds 0-7 x filter seeds 0 and 100, ~3 s
+each) is shared by the tests. Figures over 8 sim x 4 filter seeds and on held-out sim seeds 8-15:
 docs/sparse_sensing.md.
 """
 
@@ -32,6 +32,7 @@ IR = [
     "motion.alpha4=0.01",
 ]
 SEEDS = tuple(range(8))
+FILTER_SEEDS = (0, 100)
 RECT = "multiscan.rectilinear=true"
 
 
@@ -44,7 +45,7 @@ def _sim(seed: int) -> SimResult:
 def _run(seed: int, overrides: tuple[str, ...]) -> tuple[float, float, float, float, float]:
     """(ATE m, odometry ATE m, mean pose NEES, aligned ATE m, aligned odometry ATE m) of one run."""
     sim = _sim(seed)
-    est = MultiscanSlam(build_config(None, [*IR, *overrides, "multiscan.seed=0"]))
+    est = MultiscanSlam(build_config(None, [*IR, *overrides]))
     res = run_estimator(est, sim.frames).result
     odo = Trajectory(sim.truth.stamps, np.array([f.odom for f in sim.frames]))
     return (
@@ -57,15 +58,16 @@ def _run(seed: int, overrides: tuple[str, ...]) -> tuple[float, float, float, fl
 
 
 def _runs(overrides: tuple[str, ...]) -> NDArray:
-    return np.array([_run(s, overrides) for s in SEEDS])
+    """``(runs, 5)`` figures of every sim seed x filter seed."""
+    return np.array([_run(s, (*overrides, f"multiscan.seed={f}")) for s in SEEDS for f in FILTER_SEEDS])
 
 
 def test_ir_ring_multiscan_beats_odometry_threefold() -> None:
     """Rectilinear multiscan SLAM (100 particles, roughening) with the IR ring: mean ATE
-    (SE(2)-aligned, the standard ATE) <= 1/3 of odometry's over 8 sim seeds. Measured 0.413 vs
-    1.497 m (0.28); over 4 filter seeds 0.23, held-out sim seeds 8-15 0.25. The unaligned ATE
-    also charges the map's heading, which is unobservable while the robot drives blind to its
-    first wall: measured 0.48 of odometry's, asserted below it."""
+    (SE(2)-aligned, the standard ATE) <= 1/3 of odometry's over 8 sim x 2 filter seeds. Measured
+    0.349 vs 1.497 m (0.23); over 4 filter seeds 0.23, held-out sim seeds 8-15 0.25. The
+    unaligned ATE also charges the map's heading, which is unobservable while the robot drives
+    blind to its first wall: measured 0.41 of odometry's, asserted below it."""
     r = _runs((RECT,))
     assert r[:, 4].mean() > 0.5
     assert r[:, 3].mean() <= r[:, 4].mean() / 3.0
@@ -74,8 +76,8 @@ def test_ir_ring_multiscan_beats_odometry_threefold() -> None:
 
 def test_ir_ring_twenty_rectilinear_particles_match_a_hundred_unconstrained() -> None:
     """With rectilinearity 20 particles reach a mean aligned ATE no worse than 100 particles
-    without (measured 0.582 vs 0.648 m; over 4 filter seeds 0.735 vs 0.954 m, held-out sim seeds
-    8-15 0.464 vs 0.838 m), and unaligned too (2.93 vs 4.25 m)."""
+    without (measured 0.672 vs 0.897 m; over 4 filter seeds 0.735 vs 0.954 m, held-out sim seeds
+    8-15 0.464 vs 0.838 m), and unaligned too (3.42 vs 5.11 m)."""
     rect20 = _runs((RECT, "multiscan.n_particles=20"))
     free100 = _runs(())
     assert rect20[:, 3].mean() <= free100[:, 3].mean()
@@ -84,7 +86,7 @@ def test_ir_ring_twenty_rectilinear_particles_match_a_hundred_unconstrained() ->
 
 def test_ir_ring_roughening_is_more_consistent_than_plain() -> None:
     """Roughening brings the mean pose NEES closer to its chi-square expectation (3) than the
-    plain filter on the same runs (measured 2.8e3 vs 1.6e8)."""
+    plain filter on the same runs (measured 2.0e3 vs 1.7e9)."""
     rough = _runs((RECT,))[:, 2].mean()
     plain = _runs((RECT, "multiscan.proposal=plain"))[:, 2].mean()
     assert abs(rough - 3.0) < abs(plain - 3.0)
