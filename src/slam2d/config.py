@@ -555,6 +555,9 @@ class MultiscanConfig(_Model):
         False, description="widen the association gate by the multiscan's odometry uncertainty"
     )
     neff_threshold: float = Field(0.5, gt=0.0, le=1.0, description="resample when N_eff < this * N")
+    weight_power: float = Field(
+        1.0, gt=0.0, le=1.0, description="tempering: each multiscan's log-weight increment is scaled by this"
+    )
     resampler: Literal["stratified", "systematic", "multinomial"] = "stratified"
     proposal: Literal["plain", "roughening", "block"] = Field(
         "roughening", description="plain FastSLAM, fixed-lag roughening or the block proposal"

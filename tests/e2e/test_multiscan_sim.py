@@ -113,3 +113,13 @@ def test_cli_run_multiscan_with_five_beams(tmp_path: Path) -> None:
     bad = runner.invoke(app, ["run", str(paths["log"]), "--estimator", "multiscan", "--beams", "0"])
     assert bad.exit_code != 0
     assert "Traceback" not in bad.output
+
+
+def test_tempered_weights_bring_the_nees_towards_its_expectation() -> None:
+    """``weight_power`` < 1 tempers each multiscan's log-weight increment: the cloud stays wider,
+    so its NEES falls towards 3 (on 8 x 4 held-out seeds, 100 unconstrained particles: 3.1e3 at 1,
+    141 at 0.5, 4.4 at 0.25), at a cost in ATE (0.342 -> 0.647 m aligned)."""
+    plain = _runs(())[:, 2].mean()
+    tempered = _runs(("multiscan.weight_power=0.25",))[:, 2].mean()
+    assert tempered < plain / 10.0
+    assert tempered < 100.0

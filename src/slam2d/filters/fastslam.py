@@ -381,9 +381,9 @@ class MultiscanSlam:
             kf = self._in_keyframe(points, step, stop)
             fit = self._lines(kf, seg, n_seg, step, stop)
             _, inc_new, assoc_lines, scored, n_new = self._associate(fit, stop, np.zeros_like(pose_cov))
-            self.logw += log_z - log_z_prev + inc_new
+            self.logw += c.weight_power * (log_z - log_z_prev + inc_new)
         else:
-            self.logw += inc + inc_new
+            self.logw += c.weight_power * (inc + inc_new)
         self.n_multiscans += 1
         self.n_lines += len(fit)
         self.n_new += int(n_new.sum())

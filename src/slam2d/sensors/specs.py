@@ -317,7 +317,7 @@ _CATALOGUE: tuple[SensorSpec, ...] = (
             (
                 "max_range",
                 "assumed 5 m: a longer-range IR array (e.g. Sharp GP2Y0A710K, 1-5.5 m); the 0.8 m "
-                "GP2D12 of ir_ring5 sees a wall in under 10 % of the readings on the office floor",
+                "GP2D12 of ir_ring5 sees a wall in under 10 % of the readings on the exploring trajectory",
             ),
             ("range_noise", "as sick_lms200"),
             ("eps_empty", "as sick_lms200"),
