@@ -417,6 +417,10 @@ class MultiscanSlam:
         self.belief_means.append(mean)
         self.belief_covs.append(cov)
         # the next multiscan starts here
+        self._new_window()
+
+    def _new_window(self) -> None:
+        """Start the next multiscan after the newest pose (its anchor)."""
         self._anchor = self._n - 1
         self._win_start = self._n
         self._win_pts.clear()
@@ -438,12 +442,7 @@ class MultiscanSlam:
             raise EstimatorError(f"frame {frame.index} at t={frame.stamp:.6f} has a non-finite odometry pose")
         if self._win_pts and scan.ranges.shape[0] != self._win_pts[0].shape[0]:
             # the beam count changed: drop the unfinished multiscan, start a new one here
-            self._win_pts.clear()
-            self._win_valid.clear()
-            self._win_turn = 0.0
-            self.acc.reset()
-            self._win_start = self._n
-            self._anchor = self._n - 1
+            self._new_window()
         if self._n == 0:
             self.poses[:] = odom
         else:
