@@ -29,13 +29,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from slam2d.analysis.metrics import ate, trajectory_nees
+from slam2d.analysis.metrics import ate_against_odometry, trajectory_nees
 from slam2d.config import build_config
 from slam2d.filters.fastslam import MultiscanSlam
 from slam2d.pipeline import run_estimator
 from slam2d.sim.simulate import SimResult, simulate
 from slam2d.sim.sparse_world import rectilinear_floor
-from slam2d.types import Trajectory
 
 SPARSE = [
     "sim.sensor=laser_ring5",
@@ -76,14 +75,10 @@ def _run_one(sim: SimResult, overrides: list[str]) -> Row:
     t0 = time.perf_counter()
     res = run_estimator(est, sim.frames).result
     wall = time.perf_counter() - t0
-    odo = Trajectory(sim.truth.stamps, np.array([f.odom for f in sim.frames]))
     st, mu, cv = est.beliefs()
     nz = trajectory_nees(sim.truth, st, mu, cv)
     return Row(
-        ate=ate(res.trajectory, sim.truth, align=False)["trans_rmse_m"],
-        ate_odo=ate(odo, sim.truth, align=False)["trans_rmse_m"],
-        ate_al=ate(res.trajectory, sim.truth, align=True)["trans_rmse_m"],
-        ate_odo_al=ate(odo, sim.truth, align=True)["trans_rmse_m"],
+        **ate_against_odometry(res.trajectory, sim.truth, sim.odometry),
         nees_mean=float(nz.mean()),
         nees_median=float(np.median(nz)),
         wall_s=wall,

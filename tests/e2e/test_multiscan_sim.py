@@ -17,14 +17,13 @@ import numpy as np
 from numpy.typing import NDArray
 from typer.testing import CliRunner
 
-from slam2d.analysis.metrics import ate, trajectory_nees
+from slam2d.analysis.metrics import ate_against_odometry, trajectory_nees
 from slam2d.cli import app
 from slam2d.config import build_config
 from slam2d.filters.fastslam import MultiscanSlam
 from slam2d.pipeline import run_estimator
 from slam2d.sim.simulate import SimResult, simulate, write_simulation
 from slam2d.sim.sparse_world import rectilinear_floor
-from slam2d.types import Trajectory
 
 SPARSE = [
     "sim.sensor=laser_ring5",
@@ -50,15 +49,9 @@ def _run(seed: int, overrides: tuple[str, ...]) -> tuple[float, float, float, fl
     sim = _sim(seed)
     est = MultiscanSlam(build_config(None, [*SPARSE, *overrides]))
     res = run_estimator(est, sim.frames).result
-    odo = Trajectory(sim.truth.stamps, np.array([f.odom for f in sim.frames]))
-    nz = trajectory_nees(sim.truth, *est.beliefs())
-    return (
-        ate(res.trajectory, sim.truth, align=False)["trans_rmse_m"],
-        ate(odo, sim.truth, align=False)["trans_rmse_m"],
-        float(nz.mean()),
-        ate(res.trajectory, sim.truth, align=True)["trans_rmse_m"],
-        ate(odo, sim.truth, align=True)["trans_rmse_m"],
-    )
+    f = ate_against_odometry(res.trajectory, sim.truth, sim.odometry)
+    nz = float(trajectory_nees(sim.truth, *est.beliefs()).mean())
+    return f["ate"], f["ate_odo"], nz, f["ate_al"], f["ate_odo_al"]
 
 
 def _runs(overrides: tuple[str, ...]) -> NDArray:

@@ -37,7 +37,7 @@ from numpy.typing import NDArray
 from slam2d.analysis.bounds import DEFAULT_CELL, MapErrorBound, map_error_bound
 from slam2d.errors import ConfigError
 from slam2d.sensors.specs import SensorSpec, ring_angles
-from slam2d.sim.sparse import beam_cells_kernel, first_detection
+from slam2d.sim.sparse import beam_cells_kernel, beam_scratch, first_detection
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -64,10 +64,7 @@ def _mapping_kernel(
     """Region-in-beam updates (counts per cell, ``(M * M,)``) of ``poses`` ``(K, 3)`` (grid units)."""
     h, w = occ.shape
     occ_flat = occ.ravel()
-    stamp = np.full(h * w, -1, dtype=np.int64)
-    slot = np.zeros(h * w, dtype=np.int64)
-    cells = np.zeros(h * w, dtype=np.int64)
-    dist = np.zeros(h * w, dtype=np.float64)
+    stamp, slot, cells, dist = beam_scratch(h * w)
     reach = rmax + 2.0 * sigma
     sid = 0
     for i in range(poses.shape[0]):

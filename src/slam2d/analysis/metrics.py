@@ -17,7 +17,7 @@ from scipy import ndimage
 from slam2d import geometry
 from slam2d.errors import InputError
 from slam2d.maps.grid import GridSpec
-from slam2d.types import Trajectory
+from slam2d.types import OdometryTrack, Trajectory
 
 FloatArray = NDArray[np.float64]
 
@@ -27,6 +27,7 @@ __all__ = [
     "RelationsError",
     "align_se2",
     "ate",
+    "ate_against_odometry",
     "ate_unaligned",
     "map_error",
     "nees",
@@ -392,3 +393,20 @@ def trajectory_nees(
     err[:, 2] = geometry.wrap_angle(err[:, 2])
     s = np.asarray(covs, dtype=np.float64).reshape(-1, 3, 3) + 1e-12 * np.eye(3)
     return nees(err, s)
+
+
+def ate_against_odometry(
+    estimate: Trajectory, truth: Trajectory, odometry: OdometryTrack, tol: float = 1e-4
+) -> dict[str, float]:
+    """Position ATE RMSE (m) of an estimate and of the raw odometry against the truth.
+
+    Keys ``ate``, ``ate_odo`` (unaligned: both start at the true pose, so they also charge the
+    map's heading gauge) and ``ate_al``, ``ate_odo_al`` (SE(2)-aligned, the standard ATE).
+    """
+    odo = Trajectory(odometry.stamps, odometry.poses)
+    return {
+        "ate": float(ate(estimate, truth, align=False, tol=tol)["trans_rmse_m"]),
+        "ate_odo": float(ate(odo, truth, align=False, tol=tol)["trans_rmse_m"]),
+        "ate_al": float(ate(estimate, truth, align=True, tol=tol)["trans_rmse_m"]),
+        "ate_odo_al": float(ate(odo, truth, align=True, tol=tol)["trans_rmse_m"]),
+    }

@@ -41,7 +41,14 @@ from slam2d.sim.lidar import axis_step
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
-__all__ = ["BeamWorkspace", "beam_cells", "beam_cells_kernel", "first_detection", "sparse_scans"]
+__all__ = [
+    "BeamWorkspace",
+    "beam_cells",
+    "beam_cells_kernel",
+    "beam_scratch",
+    "first_detection",
+    "sparse_scans",
+]
 
 SUBRAY_SPACING = 0.5
 """Largest gap (cells) between neighbouring rays of a cone at its far end."""
@@ -138,6 +145,17 @@ def beam_cells_kernel(
 
 
 @numba.njit(cache=True)
+def beam_scratch(n_cells: int) -> tuple[IntArray, IntArray, IntArray, FloatArray]:
+    """Scratch arrays of :func:`beam_cells_kernel` for a grid of ``n_cells`` cells: ``stamp``
+    (-1: unvisited), ``slot``, ``cells`` and ``dist``, each ``(n_cells,)``."""
+    stamp = np.full(n_cells, -1, dtype=np.int64)
+    slot = np.zeros(n_cells, dtype=np.int64)
+    cells = np.zeros(n_cells, dtype=np.int64)
+    dist = np.zeros(n_cells, dtype=np.float64)
+    return stamp, slot, cells, dist
+
+
+@numba.njit(cache=True)
 def first_detection(
     occ_flat: NDArray[np.bool_],
     cells: IntArray,
@@ -167,10 +185,7 @@ class BeamWorkspace:
     """Scratch arrays of :func:`beam_cells_kernel` for one ``(H, W)`` grid (reused across beams)."""
 
     def __init__(self, h: int, w: int) -> None:
-        self.stamp = np.full(h * w, -1, dtype=np.int64)
-        self.slot = np.zeros(h * w, dtype=np.int64)
-        self.cells = np.zeros(h * w, dtype=np.int64)
-        self.dist = np.zeros(h * w, dtype=np.float64)
+        self.stamp, self.slot, self.cells, self.dist = beam_scratch(h * w)
         self.next_id = 0
 
 
@@ -222,10 +237,7 @@ def _scan_kernel(
 ) -> None:
     h, w = occ.shape
     occ_flat = occ.ravel()
-    stamp = np.full(h * w, -1, dtype=np.int64)
-    slot = np.zeros(h * w, dtype=np.int64)
-    cells = np.zeros(h * w, dtype=np.int64)
-    dist = np.zeros(h * w, dtype=np.float64)
+    stamp, slot, cells, dist = beam_scratch(h * w)
     rmax = max_range / res
     sid = 0
     for i in range(poses.shape[0]):
