@@ -215,7 +215,10 @@ def run(
     rel = _load_relations(relations) if relations else None
     tru = _load_truth(truth) if truth else None
     data = read_log(log, scan_topic=scan_topic, odom_topic=odom_topic, laser=laser)
-    frames = data.frames if max_scans is None else data.frames[:max_scans]
+    from slam2d.sensors.perturb import perturb_frames
+
+    frames = perturb_frames(data.frames, cfg.perturb, cfg.seed)
+    frames = frames if max_scans is None else frames[:max_scans]
     if beams is not None:
         from slam2d.sensors.beams import subsample_frames
 
@@ -289,8 +292,10 @@ def _score(traj: Any, odom: Any, rel: Any, truth: Any, partial: bool) -> dict[st
 
     m: dict[str, Any] = {}
     if rel is not None:
-        if partial:
-            keep = (rel.t1 <= traj.stamps[-1] + 1e-4) & (rel.t2 <= traj.stamps[-1] + 1e-4)
+        # relations within the processed span (a run that was stopped, or that started late)
+        lo, hi = traj.stamps[0] - 1e-4, traj.stamps[-1] + 1e-4
+        if partial or lo > min(rel.t1.min(), rel.t2.min()):
+            keep = (np.minimum(rel.t1, rel.t2) >= lo) & (np.maximum(rel.t1, rel.t2) <= hi)
             rel = type(rel)(rel.t1[keep], rel.t2[keep], rel.delta[keep])
         if len(rel.t1):
             m["relations"] = relations_error(traj, rel).as_dict()

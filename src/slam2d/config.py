@@ -584,6 +584,20 @@ class MultiscanConfig(_Model):
     seed: int | None = Field(None, description="seed of the filter's draws (None: the run's seed)")
 
 
+class PerturbConfig(_Model):
+    """Perturbations of the input for robustness checks (all off by default): a whole-log result
+    must not depend on where the log starts or on the last bits of the ranges."""
+
+    skip_scans: int = Field(0, ge=0, description="start the run this many scans into the log")
+    range_jitter: float = Field(
+        0.0,
+        ge=0.0,
+        le=1.0,
+        description="std (m) of seeded Gaussian noise added to every valid range (0: none)",
+    )
+    seed: int | None = Field(None, description="seed of the jitter (None: the run's seed)")
+
+
 class SlamConfig(_Model):
     """Root configuration of a run."""
 
@@ -601,6 +615,7 @@ class SlamConfig(_Model):
     camera: CameraConfig = CameraConfig()
     texture: TextureConfig = TextureConfig()
     fusion_sim: FusionSimConfig = FusionSimConfig()
+    perturb: PerturbConfig = PerturbConfig()
 
 
 def _first_error(exc: ValidationError) -> ConfigError:

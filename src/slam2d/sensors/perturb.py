@@ -1,0 +1,43 @@
+"""Input perturbations for robustness checks (``perturb.*``): a late start and range jitter.
+
+A whole-log result that swings with where the log starts, or with the last bits of the ranges
+(another CPU's float rounding does no more than that), is luck, not accuracy; the robustness
+tests and ``benchmarks/robustness.py`` run every estimator under these perturbations and report
+the worst case.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from slam2d.config import PerturbConfig
+from slam2d.errors import ConfigError
+from slam2d.types import Frame
+
+__all__ = ["perturb_frames"]
+
+
+def perturb_frames(frames: list[Frame], cfg: PerturbConfig, run_seed: int) -> list[Frame]:
+    """``frames`` from scan ``cfg.skip_scans`` on, each valid range plus N(0, ``range_jitter``²)
+    (m) drawn from ``numpy.random.default_rng(cfg.seed or run_seed)`` in frame order. Invalid
+    beams (no return) stay as they are; a jittered range never drops below 0. Frames keep
+    their indices in the log. With every perturbation off, the list is returned unchanged.
+    """
+    if cfg.skip_scans == 0 and cfg.range_jitter == 0.0:
+        return frames
+    if cfg.skip_scans >= len(frames):
+        raise ConfigError("perturb.skip_scans", f"{cfg.skip_scans} skips every one of the {len(frames)} scans")
+    kept = frames[cfg.skip_scans :]
+    rng = np.random.default_rng(run_seed if cfg.seed is None else cfg.seed)
+    out: list[Frame] = []
+    for f in kept:
+        scan = f.scan
+        if cfg.range_jitter > 0.0:
+            valid = scan.valid()
+            noise = rng.normal(0.0, cfg.range_jitter, size=scan.ranges.shape[0])
+            ranges = np.where(valid, np.maximum(scan.ranges + noise, 0.0), scan.ranges)
+            scan = replace(scan, ranges=ranges)
+        out.append(Frame(f.index, scan, f.odom))
+    return out
