@@ -52,5 +52,5 @@ def test_jitter_is_seeded_small_and_leaves_no_returns_alone() -> None:
 
 
 def test_skipping_every_scan_is_a_config_error() -> None:
-    with pytest.raises(ConfigError, match="perturb.skip_scans"):
+    with pytest.raises(ConfigError, match=r"perturb\.skip_scans"):
         perturb_frames(_frames(5), PerturbConfig(skip_scans=5), 0)

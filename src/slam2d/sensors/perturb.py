@@ -28,7 +28,7 @@ def perturb_frames(frames: list[Frame], cfg: PerturbConfig, run_seed: int) -> li
     if cfg.skip_scans == 0 and cfg.range_jitter == 0.0:
         return frames
     if cfg.skip_scans >= len(frames):
-        raise ConfigError("perturb.skip_scans", f"{cfg.skip_scans} skips every one of the {len(frames)} scans")
+        raise ConfigError("perturb.skip_scans", f"{cfg.skip_scans} skips all {len(frames)} scans")
     kept = frames[cfg.skip_scans :]
     rng = np.random.default_rng(run_seed if cfg.seed is None else cfg.seed)
     out: list[Frame] = []
