@@ -176,7 +176,9 @@ class GraphConfig(_Model):
     node_distance: float = Field(0.25, gt=0.0, description="start a new local map after moving this far (m)")
     node_angle_deg: float = Field(10.0, gt=0.0, description="... or after turning this much (deg)")
     cell_size: float = Field(0.05, gt=0.0, description="hash-table cell of the local maps (m)")
-    map_radius: float = Field(8.0, gt=0.0, description="a local map keeps cells this close to its origin (m)")
+    map_radius: float = Field(
+        20.0, gt=0.0, description="a local map keeps cells this close to its origin (m); farther returns are not tracked"
+    )
     min_hits: int = Field(1, ge=1, description="cells hit fewer times are left out of a local map's cloud")
     register_radius: float = Field(
         2.0, gt=0.0, description="a new local map is registered against stored ones this close (m)"
@@ -207,6 +209,13 @@ class GraphConfig(_Model):
         description="the prior acts only along translation directions whose ICP information is below "
         "this fraction of the strongest direction's (0: along every direction)",
     )
+    track_search_xy: float = Field(
+        0.3,
+        ge=0.0,
+        description="when ICP from the prediction fails, a correlative search at least this wide (m; "
+        "3 sigma of the prediction if wider; 0: no search)",
+    )
+    track_search_deg: float = Field(10.0, ge=0.0, description="... and at least this wide in yaw (deg)")
     max_points: int = Field(
         600, ge=10, description="map registrations use at most this many source points (loop closures twice)"
     )
@@ -601,7 +610,7 @@ class PerturbConfig(_Model):
 class SlamConfig(_Model):
     """Root configuration of a run."""
 
-    estimator: Literal["pf", "rbpf", "graph", "multiscan"] = "pf"
+    estimator: Literal["pf", "rbpf", "graph", "multiscan"] = "graph"
     seed: int = Field(0, description="seed of every random draw of the run")
     grid: GridConfig = GridConfig()
     laser: LaserConfig = LaserConfig()

@@ -100,6 +100,7 @@ class GraphSlam:
         self._scan_beams: list[tuple[FloatArray, NDArray[np.bool_], FloatArray]] = []
         self._scan_match: list[FloatArray] = []
         self.n_track_fail = 0
+        self.n_track_search = 0
         self.n_local_edges = 0
         self.n_local_rejected = 0
         self.n_loop_tried = 0
@@ -166,10 +167,25 @@ class GraphSlam:
                 require_converged=False,
             )
 
+        def search() -> IcpResult:
+            # a correlative search over the prediction's uncertainty, then ICP from its optimum
+            assert t is not None
+            sd = np.sqrt(np.maximum(np.diag(pred_cov), 0.0))
+            sxy = min(max(g.track_search_xy, 3.0 * float(max(sd[0], sd[1]))), g.max_correction)
+            syaw = min(max(np.deg2rad(g.track_search_deg), 3.0 * float(sd[2])), np.deg2rad(g.max_correction_deg))
+            match = correlative_search(src, t.points, predicted, sxy, syaw, 0.05, max_points=300)
+            self.n_track_search += 1
+            return run(run(match.pose, g.loop_distance).pose, g.track_distance)
+
         res = run(predicted, g.track_distance)
         v = check(res)
         if not v.ok:  # the odometry may be far off: a wide pass first, then the tight one
             res = run(run(predicted, g.loop_distance).pose, g.track_distance)
+            v = check(res)
+        if not v.ok and g.track_search_xy > 0.0:
+            # still no fit: the scan may be a metre and several degrees from the last (keyframe
+            # logs), out of ICP's basin
+            res = search()
             v = check(res)
         if not v.ok:
             self.n_track_fail += 1
@@ -418,6 +434,8 @@ class GraphSlam:
         odom = np.asarray(frame.odom, dtype=np.float64)
         hits = self._scan_points(frame)
         src, _ = fuse_cells(hits, self.gc.track_cell)
+        # the local maps keep map_radius around their origins: farther returns have no partners
+        src = src[np.einsum("ij,ij->i", src, src) <= self.gc.map_radius**2]
         k_scan = len(self._stamps)
         if self._prev_odom is None:
             if hits.shape[0] == 0:
@@ -533,6 +551,7 @@ class GraphSlam:
             "loop_closures_pruned": self.n_pruned,
             "loop_rejections": dict(self.loop_rejections),
             "tracking_fallbacks": self.n_track_fail,
+            "tracking_searches": self.n_track_search,
             "tracking_rejections": dict(self.track_rejections),
         }
         return SlamResult(Trajectory(np.array(self._stamps), poses), grid, stats)
