@@ -141,12 +141,14 @@ def simulate(
         str,
         typer.Option(
             "--format",
-            help="carmen: log.clf; tabular: log.npz with encoders, gyro, lidar and camera (fusion_sim.*)",
+            help="carmen: log.clf; rosbag: log.bag (ROS 1, needed for sim.laser_upside_down); "
+            "tabular: log.npz with encoders, gyro, lidar and camera (fusion_sim.*)",
         ),
     ] = "carmen",
 ) -> None:
     """Simulate a world (sim.world), write log.clf (CARMEN), truth.tum, world.npz and world.png
-    (--format tabular: log.npz with encoders, gyro, lidar and camera frames instead of log.clf)."""
+    (--format rosbag: log.bag instead of log.clf; --format tabular: log.npz with encoders, gyro,
+    lidar and camera frames)."""
     from slam2d.sim.simulate import simulate as run_sim
     from slam2d.sim.simulate import write_simulation
 
@@ -158,10 +160,10 @@ def simulate(
         paths = write_multisensor(ms, out_dir, cfg)
         out.print(f"simulated {ms.log.lidar_t.shape[0]} scans (multi-sensor) -> {paths['log']}")
         return
-    if fmt != "carmen":
-        raise typer.BadParameter(f"--format must be carmen or tabular, not {fmt!r}")
+    if fmt not in ("carmen", "rosbag"):
+        raise typer.BadParameter(f"--format must be carmen, rosbag or tabular, not {fmt!r}")
     res = run_sim(cfg.sim)
-    paths = write_simulation(res, out_dir)
+    paths = write_simulation(res, out_dir, log_format=fmt)
     out.print(f"simulated {len(res.frames)} scans in the {cfg.sim.world} world -> {paths['log'].parent}")
 
 

@@ -315,6 +315,15 @@ class SimConfig(_Model):
     )
     odom_rot_bias: float = Field(0.0, ge=-1.0, le=1.0, description="systematic yaw drift, rad per metre")
     laser_offset_x: float = Field(0.0, ge=-2.0, le=2.0, description="laser mount ahead of the base, metres")
+    laser_offset_y: float = Field(0.0, ge=-2.0, le=2.0, description="laser mount left of the base, metres")
+    laser_yaw_deg: float = Field(
+        0.0, ge=-180.0, le=180.0, description="laser mount yaw on the base (its 0-degree beam), degrees"
+    )
+    laser_upside_down: bool = Field(
+        False,
+        description="laser mounted flipped (roll 180 degrees): it reports its beams in mirrored order "
+        "(angles increasing clockwise); only a ROS bag can express it (slam2d simulate --format rosbag)",
+    )
     beams: int = Field(181, ge=1)
     fov_deg: float = Field(180.0, gt=0.0, le=360.0)
     max_range: float = Field(12.0, gt=0.0)

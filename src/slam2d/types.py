@@ -52,10 +52,13 @@ class LaserScan:
         return int(self.ranges.shape[0])
 
     def valid(self) -> NDArray[np.bool_]:
-        """``(N,)`` mask of beams with a finite return inside ``[range_min, range_max)``."""
+        """``(N,)`` mask of beams with a finite return inside ``[range_min, range_max)``.
+
+        A range of exactly 0 is never a return (sensors code no-returns as 0, NaN, inf or
+        ``range_max``), even when ``range_min`` is 0."""
         r = self.ranges
         with np.errstate(invalid="ignore"):
-            return np.isfinite(r) & (r >= self.range_min) & (r < self.range_max)
+            return np.isfinite(r) & (r >= self.range_min) & (r > 0.0) & (r < self.range_max)
 
     def points_laser(self, mask: NDArray[np.bool_] | None = None) -> FloatArray:
         """``(M, 2)`` end points in the laser frame for the beams selected by ``mask`` (default: valid)."""

@@ -79,10 +79,12 @@ def write_bag(
     ros1: bool,
     storage: str = "sqlite3",
     extra_scan_topic: str | None = None,
+    angle_increment: float | None = None,
 ) -> Path:
     """Write a ROS1 ``.bag`` or ROS2 bag folder with /scan, /odom and /tf_static (base_link -> laser).
 
-    ``scans`` ``(K, N)`` float32-representable ranges; ``odom`` ``(M, 3)`` poses.
+    ``scans`` ``(K, N)`` float32-representable ranges; ``odom`` ``(M, 3)`` poses. The scans announce
+    ``-pi/2 .. pi/2`` with ``angle_increment`` (default ``pi / (N - 1)``: as many beams as they hold).
     """
     ts = get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_HUMBLE)
     if "tf2_msgs/msg/TFMessage" not in ts.types:  # the noetic store lacks tf2_msgs
@@ -138,7 +140,7 @@ def write_bag(
                 header=_header(ts, ns, "laser", ros1),
                 angle_min=np.float32(-np.pi / 2),
                 angle_max=np.float32(np.pi / 2),
-                angle_increment=np.float32(np.pi / (n - 1)),
+                angle_increment=np.float32(np.pi / (n - 1) if angle_increment is None else angle_increment),
                 time_increment=np.float32(1e-4),
                 scan_time=np.float32(0.1),
                 range_min=np.float32(0.1),

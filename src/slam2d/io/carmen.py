@@ -7,7 +7,17 @@ metres in the laser frame; poses ``(x, y, theta)`` in metres/radians, odometry `
 
 CARMEN has no minimum-range field: every scan read here gets ``range_min = RANGE_MIN`` (0.01 m).
 ``FLASER``/``RLASER`` beams are spread evenly over 180° (``-pi/2 .. +pi/2``) with range_max 80 m
-unless ``PARAM`` lines say otherwise; a range ``>= range_max`` is a no-return.
+unless ``PARAM`` lines say otherwise. No-returns may be coded as a range ``>= range_max``, 0
+(below ``range_min``), ``nan`` or ``inf``: all stay in ``ranges`` and are masked by
+:meth:`LaserScan.valid`. A laser line whose beam count does not match its tokens is refused
+naming the line.
+
+Timestamps: a ``FLASER``/``RLASER`` line may lack the ``ipc_timestamp hostname logger_timestamp``
+triple. When no laser line has a timestamp, or all have the same one (zero, say), the laser lines
+are taken in message order with synthesised stamps (:func:`slam2d.io.sync.stamps_in_message_order`,
+noted); their odometry must then be the pose embedded in the laser lines (``ODOM`` lines are
+ignored, noted), and a log whose odometry is only in ``ODOM`` lines is refused, since without time
+the two streams cannot be matched.
 """
 
 from __future__ import annotations
@@ -99,6 +109,7 @@ class _Record:
     mount: FloatArray | None
     odom: FloatArray | None
     intensities: FloatArray | None
+    stamped: bool = True
 
 
 def _check_len(path: object, line: int, name: str, tokens: list[str], need: int) -> None:
@@ -118,12 +129,15 @@ def _parse_flaser(path: object, line: int, tokens: list[str], range_max: float) 
     if len(tokens) < 2:
         raise InputError(path, f"truncated {name} line: missing num_readings", line=line)
     n = _parse_int(path, line, tokens[1], "num_readings")
-    _check_len(path, line, name, tokens, n + 11)
+    stamped = len(tokens) != n + 8  # n + 8 fields: the poses without the timestamp triple
+    _check_len(path, line, name, tokens, n + 11 if stamped else n + 8)
     ranges = parse_numbers(path, line, tokens[2 : 2 + n], "range")
     tail_names = ("x", "y", "theta", "odom_x", "odom_y", "odom_theta", "ipc_timestamp")
-    tail = parse_numbers(path, line, tokens[2 + n : 2 + n + 7], tail_names)
+    k = 7 if stamped else 6
+    tail = parse_numbers(path, line, tokens[2 + n : 2 + n + k], tail_names[:k])
     angles = np.linspace(-np.pi / 2, np.pi / 2, n) if n > 1 else np.zeros(n)
-    return _Record(line, float(tail[6]), ranges, angles, range_max, None, tail[3:6].copy(), None)
+    stamp = float(tail[6]) if stamped else float("nan")
+    return _Record(line, stamp, ranges, angles, range_max, None, tail[3:6].copy(), None, stamped)
 
 
 def _parse_raw_common(path: object, line: int, tokens: list[str]) -> tuple[_Record, int]:
@@ -149,6 +163,15 @@ def _parse_raw_common(path: object, line: int, tokens: list[str]) -> tuple[_Reco
             path, f"truncated {name} line: expected more than {9 + n} fields, got {len(tokens)}", line=line
         )
     ranges = parse_numbers(path, line, tokens[9 : 9 + n], "range")
+    try:
+        int(tokens[9 + n])
+    except ValueError:
+        raise InputError(
+            path,
+            f"beam count mismatch in {name}: num_readings {n} is followed by {tokens[9 + n]!r} "
+            "where num_remissions (an integer) belongs",
+            line=line,
+        ) from None
     m = _parse_int(path, line, tokens[9 + n], "num_remissions")
     start, fov, res = float(head[1]), float(head[2]), float(head[3])
     if n > 1:
@@ -284,11 +307,31 @@ def read_carmen(path: str | os.PathLike[str], laser: str = "front") -> Log:
         for r in recs:
             r.mount = mount
 
-    order, note = sync.check_monotonic([r.stamp for r in recs], spath, f"{chosen} lines")
-    if note:
-        notes.append(note)
-    recs = [recs[i] for i in order]
-    stamps = np.array([r.stamp for r in recs])
+    stamps, time_note = sync.stamps_in_message_order(
+        [r.stamp for r in recs], [r.stamped for r in recs], spath, f"{chosen} lines", [r.line for r in recs]
+    )
+    if time_note is None:
+        order, note = sync.check_monotonic(stamps, spath, f"{chosen} lines")
+        if note:
+            notes.append(note)
+        recs = [recs[i] for i in order]
+        stamps = stamps[order]
+    else:
+        notes.append(time_note)
+        for r, st in zip(recs, stamps, strict=True):
+            r.stamp = float(st)
+        if recs[0].odom is None:
+            raise InputError(
+                spath,
+                f"{chosen} lines have no usable timestamps and carry no odometry pose: "
+                "ODOM lines cannot be matched to the scans without time",
+            )
+        if "ODOM" in groups:
+            notes.append(
+                f"ignored {len(groups['ODOM'])} ODOM lines (no usable laser timestamps to match them by): "
+                f"odometry is the pose embedded in the {chosen} lines"
+            )
+            del groups["ODOM"]
 
     track: OdometryTrack
     if "ODOM" in groups:

@@ -75,6 +75,49 @@ def check_monotonic(stamps: ArrayLike, path: object, what: str = "records") -> t
     return order, f"{late} {what} out of time order were re-sorted"
 
 
+NOMINAL_PERIOD = 0.1
+"""Spacing (s) of stamps synthesised for logs whose timestamps carry no time (10 Hz, a typical laser)."""
+
+
+def stamps_in_message_order(
+    stamps: ArrayLike, stamped: ArrayLike, path: object, what: str, lines: ArrayLike
+) -> tuple[FloatArray, str | None]:
+    """Stamps (s) for records whose timestamps may be missing or useless; the records are in
+    message (file) order.
+
+    Policy: when no record has a timestamp, or when all of two or more records have the same one
+    (zero, say: some published corrected logs are like that), time order is message order: the
+    stamps are synthesised ``NOMINAL_PERIOD`` s apart from the common stamp (0 when missing) and a
+    note says so. Records without a timestamp among timestamped ones cannot be placed in time:
+    :class:`InputError` naming the first one's line (``lines`` holds each record's line number).
+    Otherwise the stamps are returned unchanged with no note.
+    """
+    t = np.asarray(stamps, dtype=np.float64).reshape(-1)
+    has = np.asarray(stamped, dtype=bool).reshape(-1)
+    ln = np.asarray(lines).reshape(-1)
+    n = t.shape[0]
+    if n == 0:
+        return t, None
+    if not np.any(has):
+        synth = np.arange(n, dtype=np.float64) * NOMINAL_PERIOD
+        return synth, (
+            f"none of the {n} {what} has a timestamp: processed in message order with stamps "
+            f"synthesised {NOMINAL_PERIOD:g} s apart from 0"
+        )
+    if not np.all(has):
+        first = int(ln[int(np.argmin(has))])
+        raise InputError(
+            path, f"no timestamp, while other {what} have one: cannot place it in time", line=first
+        )
+    if n >= 2 and np.all(t == t[0]):
+        synth = float(t[0]) + np.arange(n, dtype=np.float64) * NOMINAL_PERIOD
+        return synth, (
+            f"all {n} {what} have the same timestamp {float(t[0])!r}: processed in message order "
+            f"with stamps synthesised {NOMINAL_PERIOD:g} s apart from it"
+        )
+    return t, None
+
+
 def make_track(stamps: ArrayLike, poses: ArrayLike, path: object, notes: list[str]) -> OdometryTrack:
     """Build an :class:`OdometryTrack` (strictly increasing stamps) from raw samples.
 

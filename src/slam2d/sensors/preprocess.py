@@ -40,13 +40,14 @@ def prepare_scan(scan: LaserScan, cfg: LaserConfig) -> PreparedScan:
     """Classify beams: returns inside ``[max(range_min, cfg.min_range), cap)``; no-returns are beams
     at or beyond the sensor maximum (or +inf), cleared to ``cfg.free_range_cap`` if enabled.
 
-    NaN ranges and beams below the minimum range carry no information and are dropped.
+    NaN ranges, zero ranges (a common no-return code) and beams below the minimum range carry no
+    information and are dropped.
     """
     r = scan.ranges
     cap = scan.range_max if cfg.max_range is None else min(cfg.max_range, scan.range_max)
     lo = max(scan.range_min, cfg.min_range)
     with np.errstate(invalid="ignore"):
-        hit = np.isfinite(r) & (r >= lo) & (r < cap)
+        hit = np.isfinite(r) & (r >= lo) & (r > 0.0) & (r < cap)
         nohit = (r >= cap) | np.isposinf(r)
     a = scan.angles
     hits = np.stack([r[hit] * np.cos(a[hit]), r[hit] * np.sin(a[hit])], axis=-1)

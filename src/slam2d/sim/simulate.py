@@ -440,6 +440,15 @@ def beam_angles(beams: int, fov_deg: float) -> FloatArray:
     return np.linspace(-0.5 * fov, 0.5 * fov, beams)
 
 
+def laser_mount(cfg: SimConfig) -> FloatArray:
+    """``T_robot_laser`` ``(3,)`` of the simulated laser: ``(laser_offset_x, laser_offset_y, yaw)``.
+
+    An upside-down laser (``cfg.laser_upside_down``) has the same 2D mounting pose; its scans carry
+    mirrored angles (``-a`` for the angle ``a`` the sensor reports) so the robot-frame beams are right.
+    """
+    return np.array([cfg.laser_offset_x, cfg.laser_offset_y, math.radians(cfg.laser_yaw_deg)])
+
+
 def simulate_scans(
     world: World, poses: ArrayLike, cfg: SimConfig, rng: np.random.Generator
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
@@ -453,14 +462,18 @@ def simulate_scans(
     ``max_range``).
     """
     p = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
-    t_rl = np.array([cfg.laser_offset_x, 0.0, 0.0])
+    t_rl = laser_mount(cfg)
     laser_poses = geometry.compose(p, t_rl)
     if cfg.sensor != "lidar":
+        if cfg.laser_upside_down:
+            raise SimulationError("sim.laser_upside_down needs sim.sensor=lidar")
         sensor = sensor_spec(cfg.sensor)
         r = sparse_scans(world.occupied, world.spec, laser_poses, sensor, rng)
         ranges = np.where(np.isfinite(r), np.minimum(r, sensor.max_range), sensor.max_range)
         return ranges, sensor.beam_angles, t_rl
     angles = beam_angles(cfg.beams, cfg.fov_deg)
+    if cfg.laser_upside_down:  # the flipped laser's beam i points at -angles[i] in the mount frame
+        angles = -angles
     r = cast_rays_batch(world.occupied, world.spec, laser_poses, angles, cfg.max_range)
     hit = np.isfinite(r)
     noisy = r + cfg.range_noise * rng.standard_normal(r.shape)
@@ -558,33 +571,54 @@ def load_world(path: str | os.PathLike[str]) -> World:
 
 
 def write_simulation(
-    result: SimResult, out_dir: str | os.PathLike[str], header: Sequence[str] = ()
+    result: SimResult,
+    out_dir: str | os.PathLike[str],
+    header: Sequence[str] = (),
+    log_format: str = "carmen",
 ) -> dict[str, Path]:
     """Write ``log.clf`` (CARMEN), ``truth.tum``, ``world.npz`` and ``world.png`` into ``out_dir``.
 
-    Returns the paths by kind: ``log``, ``truth``, ``world``, ``image``. Every file is written
-    atomically; ``out_dir`` is created if needed.
+    ``log_format="rosbag"`` writes ``log.bag`` (ROS 1: /scan, /odom, /tf_static) instead of
+    ``log.clf``; an upside-down laser (``sim.laser_upside_down``) needs it, since CARMEN has no way
+    to say that a laser's beams run clockwise. Returns the paths by kind: ``log``, ``truth``,
+    ``world``, ``image``. Every file is written atomically (the bag: replaced at the end);
+    ``out_dir`` is created if needed.
     """
     from PIL import Image
 
     from slam2d.io.carmen import write_carmen
     from slam2d.io.trajectory import write_tum
 
+    cfg = result.config
+    if log_format not in ("carmen", "rosbag"):
+        raise SimulationError(f"unknown simulated log format {log_format!r} (carmen or rosbag)")
+    if log_format == "carmen" and cfg.laser_upside_down:
+        raise SimulationError(
+            "sim.laser_upside_down: a CARMEN log cannot express an upside-down laser; "
+            "write a ROS bag (slam2d simulate --format rosbag)"
+        )
     d = Path(out_dir)
     d.mkdir(parents=True, exist_ok=True)
     paths = {
-        "log": d / "log.clf",
+        "log": d / ("log.clf" if log_format == "carmen" else "log.bag"),
         "truth": d / "truth.tum",
         "world": d / "world.npz",
         "image": d / "world.png",
     }
-    cfg = result.config
     lines = [
         f"slam2d simulated log: world={cfg.world} seed={cfg.seed} steps={cfg.steps}",
         "sim config: " + json.dumps(cfg.model_dump(mode="json"), sort_keys=True),
         *header,
     ]
-    write_carmen(paths["log"], result.frames, odometry=None, header=lines)
+    if log_format == "carmen":
+        write_carmen(paths["log"], result.frames, odometry=None, header=lines)
+    else:
+        from slam2d.io.rosbag import write_rosbag
+
+        tmp_bag = d / ".log.bag.tmp.bag"
+        tmp_bag.unlink(missing_ok=True)
+        write_rosbag(tmp_bag, result.frames)
+        os.replace(tmp_bag, paths["log"])
     write_tum(paths["truth"], result.truth)
     save_world(result.world, paths["world"])
     with atomic_path(paths["image"]) as tmp:
