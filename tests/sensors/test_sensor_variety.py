@@ -11,6 +11,7 @@ from __future__ import annotations
 import json
 from dataclasses import replace
 from pathlib import Path
+from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
@@ -23,7 +24,7 @@ from slam2d.cli import app
 from slam2d.config import SlamConfig, build_config
 from slam2d.io.carmen import write_carmen
 from slam2d.io.logs import read_log
-from slam2d.io.rosbag import write_rosbag
+from slam2d.io.rosbag import TILT_NOTE_DEG, _find_chain, _tf_edges, project_mount, write_rosbag
 from slam2d.io.trajectory import read_tum
 from slam2d.maps.occupancy import OccupancyGrid
 from slam2d.pipeline import make_estimator, run_estimator
@@ -158,6 +159,45 @@ def test_upside_down_simulation_mirrors_the_beams() -> None:
         np.testing.assert_allclose(fd.scan.angles, fu.scan.angles[::-1], atol=1e-12)
         assert fd.scan.angles[1] < fd.scan.angles[0]
         np.testing.assert_array_equal(fd.scan.T_robot_laser, fu.scan.T_robot_laser)
+
+
+def _tf(
+    parent: str, child: str, xyz: tuple[float, float, float], q: tuple[float, float, float, float]
+) -> Any:
+    """A duck-typed TFMessage with one transform (quaternion ``q`` as x, y, z, w)."""
+    v = SimpleNamespace
+    tr = v(
+        header=v(frame_id=parent),
+        child_frame_id=child,
+        transform=v(translation=v(x=xyz[0], y=xyz[1], z=xyz[2]), rotation=v(x=q[0], y=q[1], z=q[2], w=q[3])),
+    )
+    return v(transforms=[tr])
+
+
+def test_tf_chain_is_composed_in_3d_before_projecting() -> None:
+    """base -> mount (roll pi) -> laser (yaw +20 deg): the laser is upside down with its 0-degree
+    beam at -20 deg on the base (composing the 2D projections would say +20 deg, upright)."""
+    h = np.radians(20.0) / 2
+    msgs = [
+        _tf("base_link", "mount", (0.1, 0.0, 0.3), (1.0, 0.0, 0.0, 0.0)),
+        _tf("mount", "laser", (0.05, 0.02, 0.0), (0.0, 0.0, np.sin(h), np.cos(h))),
+    ]
+    chain = _find_chain(_tf_edges(msgs, set()), "base_link", "laser")
+    assert chain is not None
+    mount, flipped, tilt = project_mount(chain)
+    assert flipped and tilt == pytest.approx(0.0, abs=1e-6)
+    np.testing.assert_allclose(mount, [0.15, -0.02, -np.radians(20.0)], atol=1e-12)
+    back = _find_chain(_tf_edges(msgs, set()), "laser", "base_link")  # the inverse direction
+    assert back is not None
+    np.testing.assert_allclose(back @ chain, np.eye(4), atol=1e-12)
+    p = np.radians(10.0) / 2  # pitched 10 degrees: projected, with the tilt reported
+    pitched = _find_chain(
+        _tf_edges([_tf("b", "l", (0, 0, 0), (0, np.sin(p), 0, np.cos(p)))], set()), "b", "l"
+    )
+    assert pitched is not None
+    mount, flipped, tilt = project_mount(pitched)
+    assert not flipped and tilt == pytest.approx(10.0, abs=1e-9) and tilt > TILT_NOTE_DEG
+    np.testing.assert_allclose(mount, [0.0, 0.0, 0.0], atol=1e-12)
 
 
 def _bag_messages(path: Path) -> tuple[Any, list[Any]]:
