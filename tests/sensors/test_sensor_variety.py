@@ -37,7 +37,7 @@ from ..cli_helpers import one_line_error
 from ..io.conftest import write_bag
 
 BAR = 0.1
-PF_STEPS = 400  # the particle filter is slower per scan than the graph
+PF_STEPS = 300  # the particle filter is slower per scan than the graph
 runner = CliRunner()
 
 
