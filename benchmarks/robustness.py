@@ -110,7 +110,10 @@ def main() -> None:
         e, n, p = job
         log, score = available[n]
         res = run_one(log, score, e, PERTURBATIONS[p] + args.sets, args.out / e / n / p)
-        line = res.get("error") or f"{res['trans']:.4f} m / {res['rot_deg']:.3f} deg (odometry {res['odometry']:.3f})"
+        line = (
+            res.get("error")
+            or f"{res['trans']:.4f} m / {res['rot_deg']:.3f} deg (odometry {res['odometry']:.3f})"
+        )
         print(f"{e:6s} {n:9s} {p:6s} {line}  [{res['wall_s']:.0f} s]", flush=True)
         return job, res
 

@@ -177,7 +177,9 @@ class GraphConfig(_Model):
     node_angle_deg: float = Field(10.0, gt=0.0, description="... or after turning this much (deg)")
     cell_size: float = Field(0.05, gt=0.0, description="hash-table cell of the local maps (m)")
     map_radius: float = Field(
-        20.0, gt=0.0, description="a local map keeps cells this close to its origin (m); farther returns are not tracked"
+        20.0,
+        gt=0.0,
+        description="a local map keeps cells this close to its origin (m); farther returns are not tracked",
     )
     min_hits: int = Field(1, ge=1, description="cells hit fewer times are left out of a local map's cloud")
     register_radius: float = Field(
@@ -225,6 +227,12 @@ class GraphConfig(_Model):
     )
     max_residual: float = Field(
         0.05, gt=0.0, description="registrations with a larger RMS residual are rejected (m)"
+    )
+    track_max_residual: float = Field(
+        0.08,
+        gt=0.0,
+        description="a tracked scan with a larger RMS residual keeps the prediction (m; returns up to "
+        "map_radius away fit looser than a local map's)",
     )
     max_correction: float = Field(
         0.5, gt=0.0, description="scan tracking may correct the odometry by at most this much (m)"

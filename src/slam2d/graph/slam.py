@@ -63,6 +63,7 @@ class _ActiveMap:
     from_prev: FloatArray = field(default_factory=lambda: np.zeros(3))
     odom_pose: FloatArray = field(default_factory=lambda: np.zeros(3))
     odom_cov: FloatArray = field(default_factory=lambda: np.zeros((3, 3)))
+    track_cov: FloatArray | None = None  # covariance of from_prev (frame of the previous node)
 
 
 @dataclass
@@ -100,6 +101,7 @@ class GraphSlam:
         self._scan_beams: list[tuple[FloatArray, NDArray[np.bool_], FloatArray]] = []
         self._scan_match: list[FloatArray] = []
         self.n_track_fail = 0
+        self.n_track_edges = 0
         self.n_track_search = 0
         self.n_local_edges = 0
         self.n_local_rejected = 0
@@ -111,6 +113,7 @@ class GraphSlam:
         self._since_loop = 0.0  # metres driven since the last accepted loop closure
         self._track_ok = True  # the last scan was tracked (else its prediction's error carries on)
         self._pred_cov = np.zeros((3, 3))
+        self._track_cov = np.zeros((3, 3))  # the last tracked pose's ICP covariance (world frame)
 
     # -- pieces ---------------------------------------------------------------------------
     def _scan_points(self, frame: Frame) -> FloatArray:
@@ -161,7 +164,7 @@ class GraphSlam:
                 res,
                 predicted,
                 g.min_inlier_ratio,
-                g.max_residual,
+                g.track_max_residual,
                 g.max_correction,
                 np.deg2rad(g.max_correction_deg),
                 require_converged=False,
@@ -172,7 +175,9 @@ class GraphSlam:
             assert t is not None
             sd = np.sqrt(np.maximum(np.diag(pred_cov), 0.0))
             sxy = min(max(g.track_search_xy, 3.0 * float(max(sd[0], sd[1]))), g.max_correction)
-            syaw = min(max(np.deg2rad(g.track_search_deg), 3.0 * float(sd[2])), np.deg2rad(g.max_correction_deg))
+            syaw = min(
+                max(np.deg2rad(g.track_search_deg), 3.0 * float(sd[2])), np.deg2rad(g.max_correction_deg)
+            )
             match = correlative_search(src, t.points, predicted, sxy, syaw, 0.05, max_points=300)
             self.n_track_search += 1
             return run(run(match.pose, g.loop_distance).pose, g.track_distance)
@@ -192,6 +197,7 @@ class GraphSlam:
             self.track_rejections[v.reason] += 1
             return predicted
         self._track_ok = True
+        self._track_cov = res.covariance
         return res.pose
 
     def _build_target(self, position: FloatArray) -> None:
@@ -396,7 +402,13 @@ class GraphSlam:
         # Odometry joins a map to its predecessor only where registration failed (or always, with
         # graph.odometry_edges): wheel odometry's error is systematic (Intel: about 0.7 deg of
         # yaw per map), and even a weak edge that is biased bends every corridor a little.
-        if k > 0 and (g.odometry_edges or not accepted):
+        if k > 0 and not accepted and a.track_cov is not None and not g.odometry_edges:
+            # No registration of the whole map, but its first scan was tracked against the
+            # recent maps: that offset is a measurement (keyframe logs, a metre between scans,
+            # where a one-scan map rarely registers within the tight local limits).
+            self.graph.add_edge(k - 1, k, a.from_prev, a.track_cov, kind="track", robust=g.robust_all)
+            self.n_track_edges += 1
+        elif k > 0 and (g.odometry_edges or not accepted):
             self.graph.add_edge(
                 k - 1, k, a.odom_pose, a.odom_cov + 1e-12 * np.eye(3), kind="odometry", robust=g.robust_all
             )
@@ -415,8 +427,15 @@ class GraphSlam:
             poses = self.graph.update()
         self.store.set_poses(poses)
 
-    def _start_active(self, scan_index: int, from_prev: FloatArray) -> None:
+    def _start_active(self, scan_index: int, from_prev: FloatArray, tracked: bool = False) -> None:
         n = len(self.store)
+        track_cov = None
+        if tracked and n:
+            # the ICP covariance (world frame) turned into the previous node's frame, floored
+            c, s = np.cos(self.store.poses[-1][2]), np.sin(self.store.poses[-1][2])
+            rot = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
+            cov = self.gc.edge_cov_scale * rot @ self._track_cov @ rot.T + self._edge_floor
+            track_cov = 0.5 * (cov + cov.T)
         self._active = _ActiveMap(
             n,
             scan_index,
@@ -424,6 +443,7 @@ class GraphSlam:
             from_prev.copy(),
             self._odom.pose.copy(),
             self._odom.cov.copy(),
+            track_cov,
         )
         self._odom.reset()
         self._active_world = geometry.compose(self.store.poses[-1], from_prev) if n else from_prev.copy()
@@ -461,7 +481,7 @@ class GraphSlam:
             ) > np.deg2rad(g.node_angle_deg):
                 rel = self._rel.copy()
                 self._close_active()
-                self._start_active(k_scan, rel)
+                self._start_active(k_scan, rel, self._track_ok)
                 self._build_target(self._active_world[:2])
         assert self._active is not None
         self._active.cells.add(geometry.transform_points(self._rel, hits))
@@ -550,6 +570,7 @@ class GraphSlam:
             "final_loop_closures": final_loops,
             "loop_closures_pruned": self.n_pruned,
             "loop_rejections": dict(self.loop_rejections),
+            "tracking_edges": self.n_track_edges,
             "tracking_fallbacks": self.n_track_fail,
             "tracking_searches": self.n_track_search,
             "tracking_rejections": dict(self.track_rejections),
