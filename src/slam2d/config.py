@@ -218,6 +218,15 @@ class GraphConfig(_Model):
         "3 sigma of the prediction if wider; 0: no search)",
     )
     track_search_deg: float = Field(10.0, ge=0.0, description="... and at least this wide in yaw (deg)")
+    track_turn_search: bool = Field(
+        True, description="when that fails too, search every heading (the odometry missed a turn)"
+    )
+    track_turn_ambiguity: float = Field(
+        0.9,
+        gt=0.0,
+        le=1.0,
+        description="... accepted only if no alignment 0.5 m / 5 deg away scores this fraction of the best",
+    )
     max_points: int = Field(
         600, ge=10, description="map registrations use at most this many source points (loop closures twice)"
     )
@@ -305,6 +314,13 @@ class GraphConfig(_Model):
     final_batch: bool = Field(True, description="one batch Levenberg-Marquardt pass after the last map")
     final_loops: bool = Field(
         True, description="then one more ICP loop-closure pass over the relaxed graph, and relax again"
+    )
+    loop_gnc: float = Field(
+        0.9999,
+        gt=0.0,
+        le=1.0,
+        description="final pass: graduated non-convexity drops loop edges whose error exceeds the "
+        "chi-square quantile of this probability (1: off)",
     )
     relocalize: bool = Field(
         False,

@@ -260,6 +260,55 @@ class PoseGraph:
         result = gtsam.LevenbergMarquardtOptimizer(graph, values, params).optimize()
         return np.asarray(gtsam.utilities.extractPose2(result), dtype=np.float64)
 
+    def solve_gnc(
+        self,
+        extra: list[Edge] | None = None,
+        initial: ArrayLike | None = None,
+        probability: float = 0.9999,
+        max_iterations: int = 100,
+    ) -> tuple[FloatArray, NDArray[np.bool_]]:
+        """Graduated non-convexity (Yang et al. 2020, GTSAM's ``GncLMOptimizer`` with the
+        truncated-least-squares loss) over the loop edges: every other edge (and the prior) is a
+        known inlier; a loop edge whose whitened squared error stays above ``chi2_3(probability)``
+        gets weight 0. Starts from ``initial`` ``(K, 3)`` (default: the current estimates).
+
+        Returns the ``(K, 3)`` poses and, for the loop edges among ``edges`` (not removed) and
+        ``extra`` in that order, which were kept ``(L,)``; changes nothing in the graph.
+        """
+        start = self._poses if initial is None else np.asarray(initial, dtype=np.float64)
+        values = gtsam.Values()
+        for k, p in enumerate(start):
+            values.insert(k, _pose2(p))
+        graph = gtsam.NonlinearFactorGraph()
+        inliers: list[int] = []
+        loops: list[int] = []
+        if self.n_nodes:
+            graph.add(
+                gtsam.PriorFactorPose2(
+                    0, _pose2(self._poses[0]), gtsam.noiseModel.Diagonal.Sigmas(self.prior_sigma)
+                )
+            )
+            inliers.append(0)
+        kept = [e for k, e in enumerate(self.edges) if k not in self.removed] + list(extra or [])
+        for e in kept:
+            (loops if e.kind == "loop" else inliers).append(int(graph.size()))
+            graph.add(
+                gtsam.BetweenFactorPose2(e.i, e.j, _pose2(e.measurement), self._noise(e.covariance, False))
+            )
+        if not loops:
+            return self.solve(extra, max_iterations), np.zeros(0, dtype=bool)
+        lm = gtsam.LevenbergMarquardtParams()
+        lm.setMaxIterations(int(max_iterations))
+        params = gtsam.GncLMParams(lm)
+        params.setLossType(gtsam.GncLossType.TLS)
+        params.setKnownInliers(inliers)
+        opt = gtsam.GncLMOptimizer(graph, values, params)
+        opt.setInlierCostThresholdsAtProbability(float(probability))
+        result = opt.optimize()
+        weights = np.asarray(opt.getWeights(), dtype=np.float64)
+        poses = np.asarray(gtsam.utilities.extractPose2(result), dtype=np.float64)
+        return poses, weights[np.asarray(loops, dtype=np.int64)] > 0.5
+
     def chi2(self) -> float:
         """Total weighted squared error of the graph at the current estimates (2x GTSAM's error)."""
         values = gtsam.Values()

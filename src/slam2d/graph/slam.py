@@ -103,6 +103,7 @@ class GraphSlam:
         self.n_track_fail = 0
         self.n_track_edges = 0
         self.n_track_search = 0
+        self.n_track_turns = 0
         self.n_local_edges = 0
         self.n_local_rejected = 0
         self.n_loop_tried = 0
@@ -159,28 +160,26 @@ class GraphSlam:
                 prior_ratio=g.track_prior_ratio,
             )
 
-        def check(res: IcpResult) -> Verdict:
+        def check(res: IcpResult, max_deg: float = g.max_correction_deg) -> Verdict:
             return verify(
                 res,
                 predicted,
                 g.min_inlier_ratio,
                 g.track_max_residual,
                 g.max_correction,
-                np.deg2rad(g.max_correction_deg),
+                np.deg2rad(max_deg),
                 require_converged=False,
             )
 
-        def search() -> IcpResult:
-            # a correlative search over the prediction's uncertainty, then ICP from its optimum
+        def search(syaw: float) -> tuple[IcpResult, float]:
+            # a correlative search over the prediction's uncertainty, then ICP from its optimum;
+            # returns the result and the search's ambiguity
             assert t is not None
             sd = np.sqrt(np.maximum(np.diag(pred_cov), 0.0))
             sxy = min(max(g.track_search_xy, 3.0 * float(max(sd[0], sd[1]))), g.max_correction)
-            syaw = min(
-                max(np.deg2rad(g.track_search_deg), 3.0 * float(sd[2])), np.deg2rad(g.max_correction_deg)
-            )
             match = correlative_search(src, t.points, predicted, sxy, syaw, 0.05, max_points=300)
             self.n_track_search += 1
-            return run(run(match.pose, g.loop_distance).pose, g.track_distance)
+            return run(run(match.pose, g.loop_distance).pose, g.track_distance), match.ambiguity
 
         res = run(predicted, g.track_distance)
         v = check(res)
@@ -190,8 +189,20 @@ class GraphSlam:
         if not v.ok and g.track_search_xy > 0.0:
             # still no fit: the scan may be a metre and several degrees from the last (keyframe
             # logs), out of ICP's basin
-            res = search()
+            sd_yaw = 3.0 * float(np.sqrt(max(pred_cov[2, 2], 0.0)))
+            syaw = min(max(np.deg2rad(g.track_search_deg), sd_yaw), np.deg2rad(g.max_correction_deg))
+            res, _ = search(syaw)
             v = check(res)
+            if not v.ok and g.track_turn_search:
+                # The odometry may have missed a turn altogether (a wheel off the floor, a stale
+                # odometry message): every heading, accepted only when the fit is good and no
+                # other alignment explains the scan nearly as well.
+                res, ambiguity = search(np.pi)
+                v = check(res, 180.0)
+                if v.ok and ambiguity > g.track_turn_ambiguity:
+                    v = Verdict(False, "ambiguous")
+                if v.ok:
+                    self.n_track_turns += 1
         if not v.ok:
             self.n_track_fail += 1
             self.track_rejections[v.reason] += 1
@@ -547,12 +558,18 @@ class GraphSlam:
     def _result(self, final: bool) -> SlamResult:
         node_poses = self.graph.estimate()
         final_loops = 0
+        loops_rejected = 0
         if final and self.gc.final_batch and self.graph.n_nodes > 1:
             node_poses = self.graph.solve()
             extra = self._final_loop_edges(node_poses) if self.gc.final_loops else []
             final_loops = len(extra)
             if extra:
                 node_poses = self.graph.solve(extra)
+            if self.gc.loop_gnc < 1.0:
+                # loop closures that the relaxed graph cannot explain are dropped, and the graph
+                # is solved again without them
+                node_poses, kept = self.graph.solve_gnc(extra, node_poses, self.gc.loop_gnc)
+                loops_rejected = int((~kept).sum())
         nodes = self._node_poses(node_poses)
         idx = np.array(self._scan_node, dtype=np.int64)
         rel = np.array(self._scan_rel, dtype=np.float64).reshape(-1, 3)
@@ -569,10 +586,12 @@ class GraphSlam:
             "loop_closures": self.n_loops,
             "final_loop_closures": final_loops,
             "loop_closures_pruned": self.n_pruned,
+            "loop_closures_rejected_final": loops_rejected,
             "loop_rejections": dict(self.loop_rejections),
             "tracking_edges": self.n_track_edges,
             "tracking_fallbacks": self.n_track_fail,
             "tracking_searches": self.n_track_search,
+            "tracking_turns_found": self.n_track_turns,
             "tracking_rejections": dict(self.track_rejections),
         }
         return SlamResult(Trajectory(np.array(self._stamps), poses), grid, stats)
