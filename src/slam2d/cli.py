@@ -294,11 +294,10 @@ def _score(traj: Any, odom: Any, rel: Any, truth: Any, partial: bool) -> dict[st
 
     m: dict[str, Any] = {}
     if rel is not None:
-        # relations within the processed span (a run that was stopped, or that started late)
+        # relations within the processed span (a run that was stopped, cut short or started late)
         lo, hi = traj.stamps[0] - 1e-4, traj.stamps[-1] + 1e-4
-        if partial or lo > min(rel.t1.min(), rel.t2.min()):
-            keep = (np.minimum(rel.t1, rel.t2) >= lo) & (np.maximum(rel.t1, rel.t2) <= hi)
-            rel = type(rel)(rel.t1[keep], rel.t2[keep], rel.delta[keep])
+        keep = (np.minimum(rel.t1, rel.t2) >= lo) & (np.maximum(rel.t1, rel.t2) <= hi)
+        rel = type(rel)(rel.t1[keep], rel.t2[keep], rel.delta[keep])
         if len(rel.t1):
             m["relations"] = relations_error(traj, rel).as_dict()
             m["relations_odometry"] = relations_error(odom, rel).as_dict()

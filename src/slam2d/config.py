@@ -218,6 +218,9 @@ class GraphConfig(_Model):
         "3 sigma of the prediction if wider; 0: no search)",
     )
     track_search_deg: float = Field(10.0, ge=0.0, description="... and at least this wide in yaw (deg)")
+    track_edges: bool = Field(
+        True, description="a map that does not register is joined by its first scan's tracking, not odometry"
+    )
     track_turn_search: bool = Field(
         True, description="when that fails too, search every heading (the odometry missed a turn)"
     )

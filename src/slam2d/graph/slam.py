@@ -413,7 +413,7 @@ class GraphSlam:
         # Odometry joins a map to its predecessor only where registration failed (or always, with
         # graph.odometry_edges): wheel odometry's error is systematic (Intel: about 0.7 deg of
         # yaw per map), and even a weak edge that is biased bends every corridor a little.
-        if k > 0 and not accepted and a.track_cov is not None and not g.odometry_edges:
+        if k > 0 and not accepted and a.track_cov is not None and g.track_edges and not g.odometry_edges:
             # No registration of the whole map, but its first scan was tracked against the
             # recent maps: that offset is a measurement (keyframe logs, a metre between scans,
             # where a one-scan map rarely registers within the tight local limits).
