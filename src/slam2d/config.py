@@ -293,6 +293,44 @@ class GraphConfig(_Model):
         False,
         description="polish every scan's pose against the final map (a correlative match; ICP is finer)",
     )
+    odometry_check: bool = Field(
+        True,
+        description="check the odometry against the scan matching (graph/odometry_faults.py): on a jump, "
+        "frozen odometry or a disagreement, predict with the tracked velocity for a window of scans",
+    )
+    fault_gate: float = Field(
+        25.0, gt=0.0, description="squared Mahalanobis distance (3 dof) beyond which the odometry disagrees"
+    )
+    fault_window: int = Field(
+        20, ge=1, description="the odometry is not used until it has agreed for this many scans again"
+    )
+    fault_test_scans: int = Field(
+        10, ge=1, description="the odometry and the tracking are also compared over this many scans"
+    )
+    fault_cv_scans: int = Field(
+        5, ge=1, description="the constant-velocity prediction averages the last this many tracked steps"
+    )
+    fault_cv_std_xy: float = Field(
+        0.1, gt=0.0, description="std (m) of a step of the constant-velocity prediction, one scan ahead"
+    )
+    fault_cv_std_deg: float = Field(10.0, gt=0.0, description="... and of its yaw (deg)")
+    fault_cv_accel: float = Field(
+        1.0, ge=0.0, description="... growing by this acceleration (m/s^2, and rad/s^2 for yaw) times dt^2"
+    )
+    fault_min_std_xy: float = Field(
+        0.15,
+        gt=0.0,
+        description="floor of the x/y std when the tracking is compared with the odometry (m): real "
+        "odometry glitches beyond its model (MIT CSAIL: 0.56 m in one scan) are not faults to act on",
+    )
+    fault_min_std_deg: float = Field(3.5, gt=0.0, description="... and of its yaw std (deg)")
+    fault_stale_speed: float = Field(
+        0.05,
+        gt=0.0,
+        description="odometry that does not change at all while the tracked speed is above this "
+        "(m/s) is frozen",
+    )
+    fault_stale_turn_deg: float = Field(5.0, gt=0.0, description="... or its turn rate above this (deg/s)")
 
 
 class SimConfig(_Model):
@@ -315,6 +353,33 @@ class SimConfig(_Model):
     )
     odom_rot_bias: float = Field(0.0, ge=-1.0, le=1.0, description="systematic yaw drift, rad per metre")
     laser_offset_x: float = Field(0.0, ge=-2.0, le=2.0, description="laser mount ahead of the base, metres")
+    odom_fault: Literal["none", "freeze_turn", "jump", "wheel_scale"] = Field(
+        "none",
+        description="an injected odometry fault (sim/simulate.inject_odometry_fault): freeze_turn: the "
+        "odometry holds its value for odom_fault_duration scans over a turn of odom_fault_turn_deg; jump: "
+        "the odometry pose jumps by odom_fault_jump m at scan odom_fault_start; wheel_scale: one wheel's "
+        "travel is scaled by odom_fault_wheel_scale (differential drive, odom_wheel_base) from that scan",
+    )
+    odom_fault_start: int = Field(
+        300, ge=1, description="scan index the fault starts at (freeze_turn: the first turn at or after it)"
+    )
+    odom_fault_duration: int = Field(
+        30, ge=0, description="freeze_turn / wheel_scale: scans the fault lasts (wheel_scale 0: to the end)"
+    )
+    odom_fault_turn_deg: float = Field(
+        20.0, gt=0.0, le=180.0, description="freeze_turn: the frozen stretch holds a turn of this much (deg)"
+    )
+    odom_fault_jump: float = Field(1.0, ge=0.0, le=100.0, description="jump: its size (m)")
+    odom_fault_jump_deg: float = Field(
+        0.0, description="jump: its direction in the odometry frame (deg from the odometry frame's +x)"
+    )
+    odom_fault_wheel_scale: float = Field(
+        1.1, gt=0.0, le=2.0, description="wheel_scale: the faulty wheel reports this times its travel"
+    )
+    odom_fault_wheel: Literal["left", "right"] = Field("right", description="wheel_scale: the faulty wheel")
+    odom_wheel_base: float = Field(
+        0.5, gt=0.0, le=5.0, description="wheel_scale: distance between the wheels (m)"
+    )
     beams: int = Field(181, ge=1)
     fov_deg: float = Field(180.0, gt=0.0, le=360.0)
     max_range: float = Field(12.0, gt=0.0)

@@ -40,6 +40,7 @@ from slam2d.errors import EstimatorError
 from slam2d.estimator import Estimate, SlamResult
 from slam2d.graph.local_maps import CellHash, LocalMap, LocalMapStore, fuse_cells
 from slam2d.graph.loop_closure import Verdict, correlative_search, loop_candidates, register_maps, verify
+from slam2d.graph.odometry_faults import OdometryMonitor
 from slam2d.graph.pose_graph import Edge, PoseGraph
 from slam2d.maps.occupancy import OccupancyGrid
 from slam2d.matching.icp import IcpResult, estimate_normals, icp_point_to_line
@@ -109,7 +110,9 @@ class GraphSlam:
         self.track_rejections: Counter[str] = Counter()
         self._since_loop = 0.0  # metres driven since the last accepted loop closure
         self._track_ok = True  # the last scan was tracked (else its prediction's error carries on)
+        self._track_cov = np.zeros((3, 3))  # the last tracking ICP's covariance (world frame)
         self._pred_cov = np.zeros((3, 3))
+        self._monitor = OdometryMonitor(g) if g.odometry_check else None
 
     # -- pieces ---------------------------------------------------------------------------
     def _scan_points(self, frame: Frame) -> FloatArray:
@@ -176,6 +179,7 @@ class GraphSlam:
             self.track_rejections[v.reason] += 1
             return predicted
         self._track_ok = True
+        self._track_cov = res.covariance
         return res.pose
 
     def _build_target(self, position: FloatArray) -> None:
@@ -424,18 +428,52 @@ class GraphSlam:
                 raise EstimatorError(f"scan {frame.index} at t={frame.stamp:.6f} has no usable beams")
             self._start_active(k_scan, odom)
         else:
-            self._odom.add(self._prev_odom, odom)
             step = geometry.between(self._prev_odom, odom)
             previous = geometry.compose(self._active_world, self._rel)
-            predicted = geometry.compose(previous, step)
             m = self.cfg.motion
-            _, step_cov = odometry_pose_covariance(
-                previous, self._prev_odom, odom, m.alphas, (m.min_std_xy, m.min_std_theta)
-            )
-            # the prediction's uncertainty grows over scans the tracking had to skip
             floor = np.diag([m.min_std_xy**2, m.min_std_xy**2, m.min_std_theta**2])
+            mon = self._monitor
+            dt = frame.stamp - self._stamps[-1]
+            faulty = False
+            if mon is not None:
+                # the odometry step's covariance in the previous robot frame (as the odometry edges')
+                _, odo_cov = odometry_pose_covariance(
+                    np.zeros(3), self._prev_odom, odom, m.alphas, (m.min_std_xy, m.min_std_theta)
+                )
+                odo_cov = odo_cov + floor
+                faulty = mon.screen(k_scan, frame.stamp, dt, step, odo_cov)
+            if faulty:
+                # odometry fault: predict with the tracked velocity, loosely
+                assert mon is not None
+                cv, cv_cov = mon.cv_step(dt)
+                predicted = geometry.compose(previous, cv)
+                c, s = np.cos(previous[2]), np.sin(previous[2])
+                rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+                step_cov = rot @ cv_cov @ rot.T
+            else:
+                predicted = geometry.compose(previous, step)
+                _, step_cov = odometry_pose_covariance(
+                    previous, self._prev_odom, odom, m.alphas, (m.min_std_xy, m.min_std_theta)
+                )
+            # the prediction's uncertainty grows over scans the tracking had to skip
             self._pred_cov = step_cov + floor + (0.0 if self._track_ok else self._pred_cov)
             world = self._track(src, predicted, self._pred_cov)
+            if mon is not None:
+                mon.observe(
+                    k_scan,
+                    frame.stamp,
+                    dt,
+                    step,
+                    odo_cov,
+                    previous,
+                    world,
+                    self._track_cov if self._track_ok else None,
+                )
+            if mon is not None and (faulty or mon.active):
+                # the odometry edges must not carry the faulty increment: the tracked one, loosely
+                self._odom.add_increment(geometry.between(previous, world), mon.cv_step(dt)[1])
+            else:
+                self._odom.add(self._prev_odom, odom)
             self._rel = geometry.between(self._active_world, world)
             g = self.gc
             if float(np.hypot(self._rel[0], self._rel[1])) > g.node_distance or abs(
@@ -534,5 +572,8 @@ class GraphSlam:
             "loop_rejections": dict(self.loop_rejections),
             "tracking_fallbacks": self.n_track_fail,
             "tracking_rejections": dict(self.track_rejections),
+            "odometry_check": self._monitor is not None,
         }
+        if self._monitor is not None:
+            stats.update(self._monitor.stats())
         return SlamResult(Trajectory(np.array(self._stamps), poses), grid, stats)

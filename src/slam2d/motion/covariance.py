@@ -115,3 +115,8 @@ class RelativePoseAccumulator:
         # every step's noise full rank (isotropic x/y floor, yaw floor).
         q = q + np.diag([self.min_std[0] ** 2, self.min_std[0] ** 2, self.min_std[1] ** 2])
         self.pose, self.cov = compound(self.pose, self.cov, delta, q)
+
+    def add_increment(self, delta: ArrayLike, cov: ArrayLike) -> None:
+        """Append an increment ``delta`` ``(3,)`` (previous robot frame) with its own covariance
+        ``cov`` ``(3, 3)`` (e.g. a tracked step standing in for faulty odometry)."""
+        self.pose, self.cov = compound(self.pose, self.cov, delta, cov)

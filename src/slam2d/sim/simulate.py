@@ -36,9 +36,11 @@ from slam2d.types import Frame, LaserScan, OdometryTrack, Trajectory
 FloatArray = NDArray[np.float64]
 
 __all__ = [
+    "OdometryFault",
     "SimResult",
     "beam_angles",
     "follow_wall",
+    "inject_odometry_fault",
     "load_world",
     "plan_trajectory",
     "save_world",
@@ -80,6 +82,7 @@ class SimResult:
         odometry: noisy odometry poses ``T_odom_robot`` at the same stamps.
         frames: one :class:`Frame` per step (scan + odometry pose).
         config: the configuration that produced it.
+        fault: the injected odometry fault (``sim.odom_fault``), None without one.
     """
 
     world: World
@@ -87,6 +90,20 @@ class SimResult:
     odometry: OdometryTrack
     frames: list[Frame]
     config: SimConfig
+    fault: OdometryFault | None = None
+
+
+@dataclass(frozen=True)
+class OdometryFault:
+    """Where an injected odometry fault is: ``kind`` (``sim.odom_fault``), the scans
+    ``start <= k < end`` whose odometry it changes directly (a jump: ``end = start + 1``; the
+    odometry after ``end`` carries its offset on), and ``size``: the jump (m), the truth's turn
+    over a frozen stretch (deg) or the wheel's scale factor."""
+
+    kind: str
+    start: int
+    end: int
+    size: float
 
 
 # --------------------------------------------------------------------------------------------
@@ -430,6 +447,99 @@ def simulate_odometry(
     return np.stack([x, y, geometry.wrap_angle(theta)], axis=1)
 
 
+def _arc(ds: FloatArray, dth: FloatArray) -> FloatArray:
+    """Increments ``(K, 3)`` (previous robot frame) of arcs of length ``ds`` (m) turning ``dth`` (rad)."""
+    h = 0.5 * dth
+    return np.stack([ds * np.cos(h), ds * np.sin(h), dth], axis=1)
+
+
+def _integrate(start: FloatArray, inc: FloatArray) -> FloatArray:
+    """Poses ``(K + 1, 3)`` from ``start`` ``(3,)`` and ``K`` increments ``(K, 3)`` (each in the
+    previous pose's frame)."""
+    theta = start[2] + np.concatenate([[0.0], np.cumsum(inc[:, 2])])
+    c, s = np.cos(theta[:-1]), np.sin(theta[:-1])
+    x = start[0] + np.concatenate([[0.0], np.cumsum(c * inc[:, 0] - s * inc[:, 1])])
+    y = start[1] + np.concatenate([[0.0], np.cumsum(s * inc[:, 0] + c * inc[:, 1])])
+    return np.stack([x, y, geometry.wrap_angle(theta)], axis=1)
+
+
+def _turn_window(truth: FloatArray, start: int, length: int, turn: float) -> int:
+    """First scan ``k0 >= start`` where the truth's heading changes by at least ``turn`` (rad)
+    over ``length`` scans, moved on (within ``length`` scans) to where that change is largest, so
+    the window ``[k0, k0 + length]`` holds the whole turn. Deterministic."""
+    yaw = np.unwrap(truth[:, 2])
+    net = np.abs(yaw[start + length :] - yaw[start : yaw.shape[0] - length])
+    hit = np.flatnonzero(net >= turn)
+    if hit.size == 0:
+        raise SimulationError(
+            f"sim.odom_fault=freeze_turn: no turn of {np.rad2deg(turn):.0f} deg within "
+            f"{length} scans after scan {start}"
+        )
+    k0 = int(hit[0])
+    return start + k0 + int(np.argmax(net[k0 : k0 + length + 1]))
+
+
+def inject_odometry_fault(
+    odom: ArrayLike, truth: ArrayLike, cfg: SimConfig
+) -> tuple[FloatArray, OdometryFault | None]:
+    """The odometry poses ``(K, 3)`` (odom frame) with ``cfg.odom_fault`` injected, and where.
+
+    * ``freeze_turn``: the odometry holds its value at scan ``k0`` for the next
+      ``cfg.odom_fault_duration`` scans (it reports no motion), then goes on with its own
+      increments from there; ``k0`` is the first turn of ``odom_fault_turn_deg`` at or after
+      ``odom_fault_start`` (:func:`_turn_window`).
+    * ``jump``: from scan ``odom_fault_start`` on, every odometry pose is moved by
+      ``odom_fault_jump`` m along ``odom_fault_jump_deg`` (odometry frame): one step jumps.
+    * ``wheel_scale``: from ``odom_fault_start`` for ``odom_fault_duration`` scans (0: to the end)
+      one wheel of a differential drive with wheel base ``b = odom_wheel_base`` reports
+      ``odom_fault_wheel_scale`` times its travel. The wheels' travel comes from the true
+      increment (arc length ``ds``, turn ``dth``: ``ds ± b dth / 2``); the faulty wheel's is
+      scaled, and the difference between the recombined arc and the true one is added to the
+      noisy odometry increment.
+
+    ``odom_fault="none"`` returns the input unchanged (the same array values) and ``None``.
+    """
+    o = np.asarray(odom, dtype=np.float64).reshape(-1, 3)
+    p = np.asarray(truth, dtype=np.float64).reshape(-1, 3)
+    kind = cfg.odom_fault
+    n = o.shape[0]
+    if kind == "none":
+        return o, None
+    if cfg.odom_fault_start >= n:
+        raise SimulationError(f"sim.odom_fault_start={cfg.odom_fault_start} is past the last scan ({n - 1})")
+    inc = geometry.between(o[:-1], o[1:])  # inc[k - 1]: from scan k - 1 to scan k
+    if kind == "jump":
+        k = cfg.odom_fault_start
+        a = math.radians(cfg.odom_fault_jump_deg)
+        out = o.copy()
+        out[k:, 0] += cfg.odom_fault_jump * math.cos(a)
+        out[k:, 1] += cfg.odom_fault_jump * math.sin(a)
+        return out, OdometryFault(kind, k, k + 1, cfg.odom_fault_jump)
+    length = cfg.odom_fault_duration
+    if kind == "freeze_turn":
+        if length < 1 or cfg.odom_fault_start + length >= n:
+            raise SimulationError("sim.odom_fault=freeze_turn needs 1 <= odom_fault_duration < scans left")
+        k0 = _turn_window(p, cfg.odom_fault_start, length, math.radians(cfg.odom_fault_turn_deg))
+        inc[k0 : k0 + length] = 0.0  # scans k0 + 1 .. k0 + length report scan k0's odometry
+        turned = float(np.rad2deg(abs(np.unwrap(p[:, 2])[k0 + length] - np.unwrap(p[:, 2])[k0])))
+        return _integrate(o[0], inc), OdometryFault(kind, k0 + 1, k0 + length + 1, turned)
+    # wheel_scale
+    k0 = cfg.odom_fault_start
+    k1 = n if length == 0 else min(n, k0 + length)
+    true_inc = geometry.between(p[k0 - 1 : k1 - 1], p[k0:k1])
+    dth = geometry.wrap_angle(true_inc[:, 2])
+    ds = np.sign(true_inc[:, 0]) * np.hypot(true_inc[:, 0], true_inc[:, 1])
+    half = 0.5 * cfg.odom_wheel_base * dth
+    right, left = ds + half, ds - half
+    if cfg.odom_fault_wheel == "right":
+        right = right * cfg.odom_fault_wheel_scale
+    else:
+        left = left * cfg.odom_fault_wheel_scale
+    ds2, dth2 = 0.5 * (right + left), (right - left) / cfg.odom_wheel_base
+    inc[k0 - 1 : k1 - 1] += _arc(ds2, dth2) - _arc(ds, dth)
+    return _integrate(o[0], inc), OdometryFault(kind, k0, k1, cfg.odom_fault_wheel_scale)
+
+
 def beam_angles(beams: int, fov_deg: float) -> FloatArray:
     """``(beams,)`` angles (rad, laser frame) evenly over ``fov_deg`` centred on the front (+x)."""
     fov = math.radians(fov_deg)
@@ -481,6 +591,7 @@ def simulate(cfg: SimConfig | None = None, world: World | None = None) -> SimRes
     follow = cfg.trajectory == "wall_follow"
     truth = follow_wall(world, cfg, rng) if follow else plan_trajectory(world, cfg, rng)
     odom = simulate_odometry(truth, cfg.odom_alphas, rng, cfg.odom_trans_bias, cfg.odom_rot_bias)
+    odom, fault = inject_odometry_fault(odom, truth, cfg)
     ranges, angles, t_rl = simulate_scans(world, truth, cfg, rng)
     stamps = T0 + np.arange(cfg.steps) / cfg.rate_hz
     range_min, range_max = 0.0, cfg.max_range
@@ -502,7 +613,7 @@ def simulate(cfg: SimConfig | None = None, world: World | None = None) -> SimRes
         )
         for k in range(cfg.steps)
     ]
-    return SimResult(world, Trajectory(stamps, truth), OdometryTrack(stamps, odom), frames, cfg)
+    return SimResult(world, Trajectory(stamps, truth), OdometryTrack(stamps, odom), frames, cfg, fault)
 
 
 # --------------------------------------------------------------------------------------------

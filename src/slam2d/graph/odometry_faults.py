@@ -1,0 +1,236 @@
+"""Odometry faults: notice when the wheel odometry and the scan matching disagree.
+
+The graph estimator's tracking predicts each scan's pose from the odometry increment. Odometry
+can fail in ways its noise model (``motion.*``) does not cover: it freezes (a stale source keeps
+reporting the same pose while the robot moves or turns), it jumps (one step of metres), or it
+drifts (a wheel slips or has the wrong scale). :class:`OdometryMonitor` runs three tests per
+scan, all in the previous robot frame (m, m, rad; covariances in m², m·rad, rad²):
+
+* **jump** (before tracking): the odometry increment against the constant-velocity prediction
+  from the last tracked steps, squared Mahalanobis distance with the odometry step's covariance
+  plus the prediction's (``graph.fault_cv_std_*`` + ``graph.fault_cv_accel`` dt²);
+* **frozen** (before tracking): the odometry did not change at all while the tracked velocity
+  (the mean and the last step) is above ``graph.fault_stale_speed`` or ``fault_stale_turn_deg``;
+* **disagreement** (after tracking): the tracked motion over the last scan and over the last
+  ``graph.fault_test_scans`` scans against the odometry's over the same scans, squared
+  Mahalanobis distance with the accumulated odometry covariance plus the tracking's (the ICP
+  covariance at both ends, floored at ``graph.fault_min_std_*``; windows with a scan the
+  tracking skipped are not compared). Along a direction the scan
+  does not constrain (a corridor's axis) the ICP covariance is large, so only what the scan sees
+  is compared.
+
+A test above ``graph.fault_gate`` opens a fault window (or extends the open one); the window
+closes when the odometry has agreed for ``graph.fault_window`` scans. While it is open the
+estimator predicts with the constant-velocity model instead of the odometry and feeds the
+tracked increments (with the prediction's loose covariance) to the odometry edges.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from slam2d import geometry
+from slam2d.config import GraphConfig
+from slam2d.motion.covariance import compound
+
+FloatArray = NDArray[np.float64]
+
+__all__ = ["FaultWindow", "OdometryMonitor"]
+
+
+@dataclass
+class FaultWindow:
+    """One stretch of scans over which the odometry was not trusted.
+
+    Attributes:
+        scan: index of the scan at which the fault was noticed (the estimator's frame count).
+        stamp: its timestamp (s).
+        kind: ``"jump"``, ``"frozen"`` or ``"disagreement"`` (the test that opened it).
+        mahalanobis: that test's squared Mahalanobis distance (``inf`` for ``"frozen"``).
+        size_xy: the disagreement's translation (m): odometry step minus prediction (jump), the
+            prediction's step (frozen) or tracked minus odometry motion (disagreement).
+        size_deg: ... and its rotation (deg).
+        end_scan: the last scan of the window.
+        detections: how many scans' tests fired inside it.
+    """
+
+    scan: int
+    stamp: float
+    kind: str
+    mahalanobis: float
+    size_xy: float
+    size_deg: float
+    end_scan: int
+    detections: int = 1
+
+    def as_dict(self) -> dict[str, Any]:
+        """Plain JSON-able values (``inf`` becomes ``None``)."""
+        d = asdict(self)
+        if not np.isfinite(self.mahalanobis):
+            d["mahalanobis"] = None
+        return d
+
+
+def _mahalanobis(e: FloatArray, cov: FloatArray) -> float:
+    """``e^T cov^-1 e`` for a ``(3,)`` error and ``(3, 3)`` covariance."""
+    return float(e @ np.linalg.solve(cov, e))
+
+
+def _rot(theta: float) -> FloatArray:
+    c, s = np.cos(theta), np.sin(theta)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+class OdometryMonitor:
+    """The odometry checks of :mod:`slam2d.graph.odometry_faults` for one run.
+
+    Per scan ``k`` (``k >= 1``): :meth:`screen` with the odometry increment before tracking (it
+    says whether to predict with :meth:`cv_step` instead), then :meth:`observe` with the tracked
+    world pose.
+    """
+
+    def __init__(self, g: GraphConfig) -> None:
+        self.g = g
+        n = max(g.fault_test_scans, 1)
+        # per scan, newest last: (tracked step, odometry step, odometry step's covariance), all
+        # in the previous robot frame, and the tracking ICP's covariance in the scan's robot
+        # frame (None: not tracked). Steps, not world poses: a loop closure moves the world poses.
+        self._steps: deque[tuple[FloatArray, FloatArray, FloatArray]] = deque(maxlen=n)
+        self._icp_cov: deque[FloatArray | None] = deque([None], maxlen=n + 1)
+        self._twists: deque[FloatArray] = deque(maxlen=g.fault_cv_scans)  # tracked velocity (m/s, rad/s)
+        self.windows: list[FaultWindow] = []
+        self._open: FaultWindow | None = None
+        self._quiet = 0  # scans since the last detection in the open window
+        self._explained = False  # this scan's odometry step was flagged before tracking
+
+    @property
+    def active(self) -> bool:
+        """A fault window is open: predict with the constant velocity, not the odometry."""
+        return self._open is not None
+
+    def _twist(self) -> FloatArray | None:
+        return np.mean(np.array(self._twists), axis=0) if self._twists else None
+
+    def cv_step(self, dt: float) -> tuple[FloatArray, FloatArray]:
+        """The constant-velocity increment over ``dt`` s (previous robot frame) and its
+        covariance: ``graph.fault_cv_std_*`` plus ``fault_cv_accel * dt²`` on every axis."""
+        tw = self._twist()
+        step = np.zeros(3) if tw is None else tw * dt
+        g = self.g
+        a = g.fault_cv_accel * dt * dt
+        sx, st = g.fault_cv_std_xy + a, np.deg2rad(g.fault_cv_std_deg) + a
+        return step, np.diag([sx * sx, sx * sx, st * st])
+
+    def _moving(self, twist: FloatArray) -> bool:
+        """``twist`` (m/s, m/s, rad/s) is above ``graph.fault_stale_speed`` or ``fault_stale_turn_deg``."""
+        g = self.g
+        return bool(
+            np.hypot(twist[0], twist[1]) > g.fault_stale_speed
+            or abs(twist[2]) > np.deg2rad(g.fault_stale_turn_deg)
+        )
+
+    def _detect(self, k: int, stamp: float, kind: str, d2: float, err: FloatArray) -> None:
+        self._quiet = 0
+        if self._open is not None:
+            self._open.detections += 1
+            self._open.end_scan = k
+            return
+        self._open = FaultWindow(
+            k, stamp, kind, d2, float(np.hypot(err[0], err[1])), float(np.rad2deg(abs(err[2]))), k
+        )
+        self.windows.append(self._open)
+
+    # -- the tests -------------------------------------------------------------------------
+    def screen(self, k: int, stamp: float, dt: float, odo_step: FloatArray, odo_cov: FloatArray) -> bool:
+        """Before tracking scan ``k``: the jump and frozen tests on the odometry increment
+        ``odo_step`` (previous robot frame) with covariance ``odo_cov``, ``dt`` s after the previous
+        scan. Returns :attr:`active` (True: do not predict with the odometry)."""
+        self._explained = False
+        tw = self._twist()
+        if tw is not None and dt > 0.0:
+            cv, cv_cov = self.cv_step(dt)
+            if not np.any(odo_step):  # frozen: the odometry did not change at all
+                # ... while the robot moves, on average and in the last tracked step (a robot
+                # braking to a stop slows down first)
+                if self._moving(tw) and self._moving(self._twists[-1]):
+                    self._detect(k, stamp, "frozen", float("inf"), cv)
+                    self._explained = True
+            else:
+                e = odo_step - cv
+                e[2] = geometry.wrap_angle(e[2])
+                d2 = _mahalanobis(e, odo_cov + cv_cov)
+                if d2 > self.g.fault_gate:
+                    self._detect(k, stamp, "jump", d2, e)
+                    self._explained = True
+        return self.active
+
+    def observe(
+        self,
+        k: int,
+        stamp: float,
+        dt: float,
+        odo_step: FloatArray,
+        odo_cov: FloatArray,
+        previous: FloatArray,
+        pose: FloatArray,
+        icp_cov: FloatArray | None,
+    ) -> None:
+        """After tracking scan ``k``: the previous scan's world pose ``previous`` and this one's
+        ``pose`` (the same frame: before any graph update), and the tracking ICP's covariance
+        ``icp_cov`` (world frame; ``None`` when the tracking fell back to the prediction). Runs the
+        disagreement test, updates the velocity, and closes the open window after
+        ``graph.fault_window`` quiet scans."""
+        g = self.g
+        trk = geometry.between(previous, pose)
+        if dt > 0.0:
+            self._twists.append(trk / dt)
+        # a flagged step counts as what the tracking says, so that the same fault is not found
+        # again over the next fault_test_scans scans
+        self._steps.append((trk, trk.copy() if self._explained else odo_step, odo_cov))
+        if icp_cov is None:
+            self._icp_cov.append(None)
+        else:
+            r = _rot(-float(pose[2]))
+            self._icp_cov.append(r @ icp_cov @ r.T)
+        fired = self._explained
+        if icp_cov is not None and not self._explained:
+            floor = np.diag([g.fault_min_std_xy, g.fault_min_std_xy, np.deg2rad(g.fault_min_std_deg)]) ** 2
+            for n in sorted({1, len(self._steps)}):
+                if any(c is None for c in list(self._icp_cov)[-1 - n :]):
+                    continue  # a scan the tracking skipped: its re-acquisition is no odometry fault
+                t_rel, o_rel, cov = np.zeros(3), np.zeros(3), np.zeros((3, 3))
+                for step, ostep, q in list(self._steps)[-n:]:
+                    t_rel = geometry.compose(t_rel, step)
+                    o_rel, cov = compound(o_rel, cov, ostep, q)
+                c_start = self._icp_cov[-1 - n]
+                c_end = self._icp_cov[-1]
+                assert c_start is not None and c_end is not None
+                r = _rot(float(t_rel[2]))
+                c_trk = r @ c_end @ r.T + c_start
+                e = t_rel - o_rel
+                e[2] = geometry.wrap_angle(e[2])
+                d2 = _mahalanobis(e, cov + c_trk + floor)
+                if d2 > g.fault_gate:
+                    self._detect(k, stamp, "disagreement", d2, e)
+                    fired = True
+                    break
+        if self._open is not None and not fired:
+            self._quiet += 1
+            self._open.end_scan = k
+            if self._quiet >= g.fault_window:
+                self._open = None
+
+    # -- report ----------------------------------------------------------------------------
+    def stats(self) -> dict[str, Any]:
+        """``odometry_faults`` (windows), ``odometry_fault_scans`` (scans inside them) and the
+        windows as dicts (``odometry_fault_windows``)."""
+        return {
+            "odometry_faults": len(self.windows),
+            "odometry_fault_scans": int(sum(w.end_scan - w.scan + 1 for w in self.windows)),
+            "odometry_fault_windows": [w.as_dict() for w in self.windows],
+        }

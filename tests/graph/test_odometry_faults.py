@@ -1,0 +1,161 @@
+"""Odometry faults: the monitor's tests on synthetic steps, and graph SLAM on simulated runs with
+injected faults (frozen odometry during a turn, a 1 m jump, a 10 % scale error on one wheel)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pytest
+
+from slam2d import geometry
+from slam2d.analysis.metrics import ate
+from slam2d.config import GraphConfig, build_config
+from slam2d.graph.odometry_faults import OdometryMonitor
+from slam2d.pipeline import make_estimator, run_estimator
+from slam2d.sim.simulate import SimResult, simulate
+
+DT = 0.1  # s between scans
+ICP_COV = np.diag([1e-4, 1e-4, 1e-5])  # a well-constrained scan match (world frame)
+ODO_COV = np.diag([1e-4, 1e-4, 1e-4])
+
+
+def _drive(
+    mon: OdometryMonitor,
+    truth_steps: list[np.ndarray],
+    odo_steps: list[np.ndarray],
+    tracked: list[bool] | None = None,
+) -> list[bool]:
+    """Feed the monitor: the tracking follows ``truth_steps`` (previous robot frame), the odometry
+    reports ``odo_steps``. Returns, per scan, whether the monitor said not to use the odometry."""
+    pose = np.zeros(3)
+    out = []
+    for k, (t, o) in enumerate(zip(truth_steps, odo_steps, strict=True), start=1):
+        out.append(mon.screen(k, 1000.0 + k * DT, DT, o, ODO_COV))
+        new = geometry.compose(pose, t)
+        ok = True if tracked is None else tracked[k - 1]
+        mon.observe(k, 1000.0 + k * DT, DT, o, ODO_COV, pose, new, ICP_COV if ok else None)
+        pose = new
+    return out
+
+
+def test_agreeing_odometry_is_no_fault() -> None:
+    mon = OdometryMonitor(GraphConfig())
+    rng = np.random.default_rng(0)
+    steps = [np.array([0.05, 0.0, 0.02]) for _ in range(200)]
+    noisy = [s + rng.normal(0.0, [0.005, 0.002, 0.005]) for s in steps]
+    assert not any(_drive(mon, steps, noisy))
+    assert mon.windows == [] and mon.stats()["odometry_faults"] == 0
+
+
+def test_jump_opens_a_window_that_closes() -> None:
+    g = GraphConfig()
+    mon = OdometryMonitor(g)
+    steps = [np.array([0.05, 0.0, 0.0]) for _ in range(100)]
+    odo = [s.copy() for s in steps]
+    odo[39] = odo[39] + np.array([0.0, 1.0, 0.0])  # scan 40: a 1 m jump sideways
+    used = _drive(mon, steps, odo)
+    assert not any(used[:39]) and used[39]
+    assert len(mon.windows) == 1
+    w = mon.windows[0]
+    assert (w.scan, w.kind) == (40, "jump") and w.size_xy == pytest.approx(1.0, abs=1e-6)
+    assert w.end_scan == 40 + g.fault_window and not any(used[40 + g.fault_window :])
+
+
+def test_frozen_while_moving_but_not_at_standstill() -> None:
+    mon = OdometryMonitor(GraphConfig())
+    moving = [np.array([0.0, 0.0, 0.08]) for _ in range(30)]  # turning on the spot, 46 deg/s
+    odo = moving[:10] + [np.zeros(3)] * 20
+    used = _drive(mon, moving, odo)
+    assert used[10] and not any(used[:10])
+    assert [(w.scan, w.kind) for w in mon.windows] == [(11, "frozen")]
+    assert mon.windows[0].detections == 20  # every frozen scan
+    still = OdometryMonitor(GraphConfig())
+    assert not any(_drive(still, [np.zeros(3)] * 30, [np.zeros(3)] * 30))
+
+
+def test_almost_no_odometry_during_a_turn_is_a_disagreement() -> None:
+    """Freiburg 079's case: the robot turns while the odometry reports almost nothing."""
+    mon = OdometryMonitor(GraphConfig())
+    turn = [np.array([0.02, 0.0, 0.0])] * 20 + [np.array([0.02, 0.0, np.deg2rad(4.0)])] * 10
+    odo = [np.array([0.02, 0.0, 0.0])] * 20 + [np.array([0.02, 0.0, np.deg2rad(0.05)])] * 10
+    used = _drive(mon, turn, odo)
+    assert not any(used[:20])
+    assert [w.kind for w in mon.windows] == ["disagreement"]
+    assert 21 <= mon.windows[0].scan <= 26  # after at most 6 scans (24 deg) of turning
+    # the same turn seen through tracking failures is not compared
+    skip = OdometryMonitor(GraphConfig())
+    _drive(skip, turn, odo, tracked=[k % 2 == 0 for k in range(30)])
+    assert skip.windows == []
+
+
+# --------------------------------------------------------------------------------------------
+# graph SLAM on the simulator
+
+OFFICE = ["sim.seed=1", "sim.steps=600"]  # the office world (seed 0 has a fragile loop closure
+CORRIDOR = ["sim.world=corridor", "sim.steps=600"]  # after its 171 deg turn: docs/graph_slam.md)
+WORLDS = {"office": OFFICE, "corridor": CORRIDOR}
+FAULTS = {
+    "freeze_turn": ["sim.odom_fault_duration=30"],
+    "jump": [],
+    "wheel_scale": ["sim.odom_fault_duration=0"],
+}
+
+
+def _sim(world: str, fault: str) -> tuple[list[str], SimResult]:
+    sets = ["estimator=graph", *WORLDS[world], f"sim.odom_fault={fault}", *FAULTS.get(fault, [])]
+    return sets, simulate(build_config(None, sets).sim)
+
+
+def _run(sets: list[str], sim: SimResult, check: bool) -> tuple[float, dict[str, Any], np.ndarray]:
+    cfg = build_config(None, [*sets, f"graph.odometry_check={str(check).lower()}"])
+    res = run_estimator(make_estimator(cfg), sim.frames).result
+    return float(ate(res.trajectory, sim.truth, align=False)["trans_rmse_m"]), res.stats, res.trajectory.poses
+
+
+@pytest.mark.parametrize("world", ["office", "corridor"])
+def test_no_fault_no_report_and_the_same_run(world: str) -> None:
+    """Without a fault nothing is flagged, and the check changes nothing (bit-identical)."""
+    sets, sim = _sim(world, "none")
+    err, stats, poses = _run(sets, sim, True)
+    assert stats["odometry_check"] and stats["odometry_faults"] == 0 and stats["odometry_fault_windows"] == []
+    _, off_stats, off_poses = _run(sets, sim, False)
+    assert not off_stats["odometry_check"] and "odometry_faults" not in off_stats
+    np.testing.assert_array_equal(poses, off_poses)
+    assert err <= 0.1
+
+
+# (world, fault): the kind reported, and whether the run without the handling fails
+CASES = [
+    ("office", "freeze_turn", "frozen", False),
+    ("office", "jump", "jump", True),
+    ("office", "wheel_scale", None, False),
+    ("corridor", "freeze_turn", "frozen", True),
+    ("corridor", "jump", "jump", True),
+    ("corridor", "wheel_scale", None, False),
+]
+
+
+@pytest.mark.parametrize(("world", "fault", "kind", "old_fails"), CASES)
+def test_fault_handled(world: str, fault: str, kind: str | None, old_fails: bool) -> None:
+    sets, sim = _sim(world, fault)
+    f = sim.fault
+    assert f is not None
+    err, stats, _ = _run(sets, sim, True)
+    assert err <= 0.1, (world, fault, err)
+    windows = stats["odometry_fault_windows"]
+    if kind is None:
+        # a 10 % wheel scale turns the odometry by 0.57 deg per 5 cm driven: the scan tracking
+        # corrects it scan by scan, within what real odometry does (it is not flagged: MIT's
+        # odometry disagrees as much), and the run is as good as without the fault
+        assert all(w["scan"] >= f.start for w in windows)
+    else:
+        assert stats["odometry_faults"] == 1
+        w = windows[0]
+        assert w["kind"] == kind and f.start <= w["scan"] <= f.start + 1, (w, f)
+        assert w["stamp"] == pytest.approx(sim.frames[w["scan"]].stamp)
+        assert w["end_scan"] >= f.end - 1
+    if old_fails:
+        off, off_stats, _ = _run(sets, sim, False)
+        assert "odometry_faults" not in off_stats
+        assert off > 0.3 and off > 5.0 * err, (world, fault, err, off)
