@@ -27,6 +27,7 @@ tracked increments (with the prediction's loose covariance) to the odometry edge
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from dataclasses import asdict, dataclass
 from typing import Any
@@ -34,9 +35,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from slam2d import geometry
 from slam2d.config import GraphConfig
-from slam2d.motion.covariance import compound
 
 FloatArray = NDArray[np.float64]
 
@@ -77,12 +76,37 @@ class FaultWindow:
 
 
 def _mahalanobis(e: FloatArray, cov: FloatArray) -> float:
-    """``e^T cov^-1 e`` for a ``(3,)`` error and ``(3, 3)`` covariance."""
-    return float(e @ np.linalg.solve(cov, e))
+    """``e^T cov^-1 e`` for a ``(3,)`` error and a symmetric positive-definite ``(3, 3)``
+    covariance (the cofactor inverse in floats: per-scan numpy calls cost more than the maths)."""
+    a, b, c = float(cov[0, 0]), float(cov[0, 1]), float(cov[0, 2])
+    d, f, i = float(cov[1, 1]), float(cov[1, 2]), float(cov[2, 2])
+    A, B, C = d * i - f * f, c * f - b * i, b * f - c * d
+    det = a * A + b * B + c * C
+    D, F, Ii = a * i - c * c, b * c - a * f, a * d - b * b
+    x, y, z = float(e[0]), float(e[1]), float(e[2])
+    q = A * x * x + D * y * y + Ii * z * z + 2.0 * (B * x * y + C * x * z + F * y * z)
+    return q / det
+
+
+def _wrap(a: float) -> float:
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def _compose(a: FloatArray, b: FloatArray) -> FloatArray:
+    """``a ⊕ b`` for single poses (:func:`slam2d.geometry.compose`, in floats)."""
+    c, s = math.cos(a[2]), math.sin(a[2])
+    return np.array([a[0] + c * b[0] - s * b[1], a[1] + s * b[0] + c * b[1], _wrap(float(a[2] + b[2]))])
+
+
+def _between(a: FloatArray, b: FloatArray) -> FloatArray:
+    """``a⁻¹ ⊕ b`` for single poses (:func:`slam2d.geometry.between`, in floats)."""
+    c, s = math.cos(a[2]), math.sin(a[2])
+    dx, dy = float(b[0] - a[0]), float(b[1] - a[1])
+    return np.array([c * dx + s * dy, -s * dx + c * dy, _wrap(float(b[2] - a[2]))])
 
 
 def _rot(theta: float) -> FloatArray:
-    c, s = np.cos(theta), np.sin(theta)
+    c, s = math.cos(theta), math.sin(theta)
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
@@ -97,12 +121,21 @@ class OdometryMonitor:
     def __init__(self, g: GraphConfig) -> None:
         self.g = g
         n = max(g.fault_test_scans, 1)
-        # per scan, newest last: (tracked step, odometry step, odometry step's covariance), all
-        # in the previous robot frame, and the tracking ICP's covariance in the scan's robot
-        # frame (None: not tracked). Steps, not world poses: a loop closure moves the world poses.
-        self._steps: deque[tuple[FloatArray, FloatArray, FloatArray]] = deque(maxlen=n)
-        self._icp_cov: deque[FloatArray | None] = deque([None], maxlen=n + 1)
+        # Per scan, newest last, over the last n + 1 scans: the tracked and the odometry poses
+        # chained from their steps in a frame of their own (steps, not world poses: a loop
+        # closure moves the world poses), the sum of the odometry steps' covariances rotated
+        # into the odometry chain's frame (the lever-arm terms of compounding are left out:
+        # within n scans they are far below the floors), and the tracking ICP's covariance in
+        # the scan's robot frame.
+        self._trk: deque[FloatArray] = deque([np.zeros(3)], maxlen=n + 1)
+        self._odo: deque[FloatArray] = deque([np.zeros(3)], maxlen=n + 1)
+        self._cov_sum: deque[FloatArray] = deque([np.zeros((3, 3))], maxlen=n + 1)
+        self._icp_cov: deque[FloatArray] = deque([np.zeros((3, 3))], maxlen=n + 1)
+        self._floor = np.diag([g.fault_min_std_xy, g.fault_min_std_xy, np.deg2rad(g.fault_min_std_deg)]) ** 2
+        self._count = 0  # scans observed
+        self._last_skip = 0  # the last of them the tracking skipped (the first has no ICP)
         self._twists: deque[FloatArray] = deque(maxlen=g.fault_cv_scans)  # tracked velocity (m/s, rad/s)
+        self._twist_sum = np.zeros(3)
         self.windows: list[FaultWindow] = []
         self._open: FaultWindow | None = None
         self._quiet = 0  # scans since the last detection in the open window
@@ -114,7 +147,7 @@ class OdometryMonitor:
         return self._open is not None
 
     def _twist(self) -> FloatArray | None:
-        return np.mean(np.array(self._twists), axis=0) if self._twists else None
+        return self._twist_sum / len(self._twists) if self._twists else None
 
     def cv_step(self, dt: float) -> tuple[FloatArray, FloatArray]:
         """The constant-velocity increment over ``dt`` s (previous robot frame) and its
@@ -162,7 +195,7 @@ class OdometryMonitor:
                     self._explained = True
             else:
                 e = odo_step - cv
-                e[2] = geometry.wrap_angle(e[2])
+                e[2] = _wrap(float(e[2]))
                 d2 = _mahalanobis(e, odo_cov + cv_cov)
                 if d2 > self.g.fault_gate:
                     self._detect(k, stamp, "jump", d2, e)
@@ -186,34 +219,40 @@ class OdometryMonitor:
         disagreement test, updates the velocity, and closes the open window after
         ``graph.fault_window`` quiet scans."""
         g = self.g
-        trk = geometry.between(previous, pose)
+        trk = _between(previous, pose)
         if dt > 0.0:
+            if len(self._twists) == self._twists.maxlen:
+                self._twist_sum = self._twist_sum - self._twists[0]
             self._twists.append(trk / dt)
+            self._twist_sum = self._twist_sum + self._twists[-1]
         # a flagged step counts as what the tracking says, so that the same fault is not found
         # again over the next fault_test_scans scans
-        self._steps.append((trk, trk.copy() if self._explained else odo_step, odo_cov))
+        ostep = trk if self._explained else np.asarray(odo_step, dtype=np.float64)
+        r = _rot(float(self._odo[-1][2]))
+        self._cov_sum.append(self._cov_sum[-1] + r @ odo_cov @ r.T)
+        self._odo.append(_compose(self._odo[-1], ostep))
+        self._trk.append(_compose(self._trk[-1], trk))
+        self._count += 1
         if icp_cov is None:
-            self._icp_cov.append(None)
+            self._last_skip = self._count
+            self._icp_cov.append(np.zeros((3, 3)))
         else:
             r = _rot(-float(pose[2]))
             self._icp_cov.append(r @ icp_cov @ r.T)
         fired = self._explained
         if icp_cov is not None and not self._explained:
-            floor = np.diag([g.fault_min_std_xy, g.fault_min_std_xy, np.deg2rad(g.fault_min_std_deg)]) ** 2
-            for n in sorted({1, len(self._steps)}):
-                if any(c is None for c in list(self._icp_cov)[-1 - n :]):
+            floor = self._floor
+            for n in sorted({1, len(self._trk) - 1}):
+                if self._last_skip >= self._count - n:
                     continue  # a scan the tracking skipped: its re-acquisition is no odometry fault
-                t_rel, o_rel, cov = np.zeros(3), np.zeros(3), np.zeros((3, 3))
-                for step, ostep, q in list(self._steps)[-n:]:
-                    t_rel = geometry.compose(t_rel, step)
-                    o_rel, cov = compound(o_rel, cov, ostep, q)
-                c_start = self._icp_cov[-1 - n]
-                c_end = self._icp_cov[-1]
-                assert c_start is not None and c_end is not None
+                t_rel = _between(self._trk[-1 - n], self._trk[-1])
+                o_rel = _between(self._odo[-1 - n], self._odo[-1])
+                r = _rot(-float(self._odo[-1 - n][2]))
+                cov = r @ (self._cov_sum[-1] - self._cov_sum[-1 - n]) @ r.T
                 r = _rot(float(t_rel[2]))
-                c_trk = r @ c_end @ r.T + c_start
+                c_trk = r @ self._icp_cov[-1] @ r.T + self._icp_cov[-1 - n]
                 e = t_rel - o_rel
-                e[2] = geometry.wrap_angle(e[2])
+                e[2] = _wrap(float(e[2]))
                 d2 = _mahalanobis(e, cov + c_trk + floor)
                 if d2 > g.fault_gate:
                     self._detect(k, stamp, "disagreement", d2, e)

@@ -435,12 +435,10 @@ class GraphSlam:
             mon = self._monitor
             dt = frame.stamp - self._stamps[-1]
             faulty = False
+            before = (self._odom.pose, self._odom.cov)  # (compound makes new arrays)
+            self._odom.add(self._prev_odom, odom)
+            odo_cov = self._odom.last_cov  # the step's covariance, previous robot frame
             if mon is not None:
-                # the odometry step's covariance in the previous robot frame (as the odometry edges')
-                _, odo_cov = odometry_pose_covariance(
-                    np.zeros(3), self._prev_odom, odom, m.alphas, (m.min_std_xy, m.min_std_theta)
-                )
-                odo_cov = odo_cov + floor
                 faulty = mon.screen(k_scan, frame.stamp, dt, step, odo_cov)
             if faulty:
                 # odometry fault: predict with the tracked velocity, loosely
@@ -471,9 +469,8 @@ class GraphSlam:
                 )
             if mon is not None and (faulty or mon.active):
                 # the odometry edges must not carry the faulty increment: the tracked one, loosely
+                self._odom.pose, self._odom.cov = before
                 self._odom.add_increment(geometry.between(previous, world), mon.cv_step(dt)[1])
-            else:
-                self._odom.add(self._prev_odom, odom)
             self._rel = geometry.between(self._active_world, world)
             g = self.gc
             if float(np.hypot(self._rel[0], self._rel[1])) > g.node_distance or abs(

@@ -107,6 +107,7 @@ class RelativePoseAccumulator:
         """Start again at the identity with zero covariance."""
         self.pose = np.zeros(3)
         self.cov = np.zeros((3, 3))
+        self.last_cov = np.zeros((3, 3))
 
     def add(self, odom_prev: ArrayLike, odom_cur: ArrayLike) -> None:
         """Append the increment from ``odom_prev`` to ``odom_cur`` (odometry-frame poses)."""
@@ -114,6 +115,7 @@ class RelativePoseAccumulator:
         # The model's covariance has rank 2 for a pure rotation or translation; the floors make
         # every step's noise full rank (isotropic x/y floor, yaw floor).
         q = q + np.diag([self.min_std[0] ** 2, self.min_std[0] ** 2, self.min_std[1] ** 2])
+        self.last_cov = q  # the increment's covariance (previous robot frame)
         self.pose, self.cov = compound(self.pose, self.cov, delta, q)
 
     def add_increment(self, delta: ArrayLike, cov: ArrayLike) -> None:
