@@ -105,6 +105,34 @@ def _between(a: FloatArray, b: FloatArray) -> FloatArray:
     return np.array([c * dx + s * dy, -s * dx + c * dy, _wrap(float(b[2] - a[2]))])
 
 
+def _chain(steps: list[tuple[float, ...]]) -> tuple[FloatArray, FloatArray]:
+    """The relative pose ``(3,)`` over a chain of increments and its first-order covariance
+    ``(3, 3)`` in the chain's first frame: :func:`slam2d.motion.covariance.compound` step by
+    step, in floats. Each step is ``(dx, dy, dth, xx, xy, xth, yy, yth, thth)``: the increment
+    (previous robot frame) and its covariance's upper triangle."""
+    x = y = t = 0.0
+    xx = xy = xt = yy = yt = tt = 0.0
+    for bx, by, bt, cxx, cxy, cxt, cyy, cyt, ctt in steps:
+        c, s = math.cos(t), math.sin(t)
+        p, q = -s * bx - c * by, c * bx - s * by  # d(position) / d(heading)
+        xx, xy, yy = (
+            xx + 2.0 * p * xt + p * p * tt,
+            xy + q * xt + p * yt + p * q * tt,
+            yy + 2.0 * q * yt + q * q * tt,
+        )
+        xt, yt = xt + p * tt, yt + q * tt
+        cc, ss, cs = c * c, s * s, c * s
+        xx += cc * cxx - 2.0 * cs * cxy + ss * cyy
+        xy += cs * cxx + (cc - ss) * cxy - cs * cyy
+        yy += ss * cxx + 2.0 * cs * cxy + cc * cyy
+        xt += c * cxt - s * cyt
+        yt += s * cxt + c * cyt
+        tt += ctt
+        x, y, t = x + c * bx - s * by, y + s * bx + c * by, t + bt
+    cov = np.array([[xx, xy, xt], [xy, yy, yt], [xt, yt, tt]])
+    return np.array([x, y, _wrap(t)]), cov
+
+
 def _rot(theta: float) -> FloatArray:
     c, s = math.cos(theta), math.sin(theta)
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
@@ -121,15 +149,12 @@ class OdometryMonitor:
     def __init__(self, g: GraphConfig) -> None:
         self.g = g
         n = max(g.fault_test_scans, 1)
-        # Per scan, newest last, over the last n + 1 scans: the tracked and the odometry poses
-        # chained from their steps in a frame of their own (steps, not world poses: a loop
-        # closure moves the world poses), the sum of the odometry steps' covariances rotated
-        # into the odometry chain's frame (the lever-arm terms of compounding are left out:
-        # within n scans they are far below the floors), and the tracking ICP's covariance in
-        # the scan's robot frame.
+        # Per scan, newest last: the tracked poses chained from the tracked steps in a frame of
+        # their own over the last n + 1 scans (steps, not world poses: a loop closure moves the
+        # world poses), the last n odometry steps with their covariances (previous robot frame,
+        # as floats), and the tracking ICP's covariance in the scan's robot frame.
         self._trk: deque[FloatArray] = deque([np.zeros(3)], maxlen=n + 1)
-        self._odo: deque[FloatArray] = deque([np.zeros(3)], maxlen=n + 1)
-        self._cov_sum: deque[FloatArray] = deque([np.zeros((3, 3))], maxlen=n + 1)
+        self._odo: deque[tuple[float, ...]] = deque(maxlen=n)
         self._icp_cov: deque[FloatArray] = deque([np.zeros((3, 3))], maxlen=n + 1)
         self._floor = np.diag([g.fault_min_std_xy, g.fault_min_std_xy, np.deg2rad(g.fault_min_std_deg)]) ** 2
         self._count = 0  # scans observed
@@ -228,9 +253,9 @@ class OdometryMonitor:
         # a flagged step counts as what the tracking says, so that the same fault is not found
         # again over the next fault_test_scans scans
         ostep = trk if self._explained else np.asarray(odo_step, dtype=np.float64)
-        r = _rot(float(self._odo[-1][2]))
-        self._cov_sum.append(self._cov_sum[-1] + r @ odo_cov @ r.T)
-        self._odo.append(_compose(self._odo[-1], ostep))
+        q = odo_cov
+        upper = (q[0, 0], q[0, 1], q[0, 2], q[1, 1], q[1, 2], q[2, 2])
+        self._odo.append(tuple(float(v) for v in (*ostep, *upper)))
         self._trk.append(_compose(self._trk[-1], trk))
         self._count += 1
         if icp_cov is None:
@@ -246,9 +271,7 @@ class OdometryMonitor:
                 if self._last_skip >= self._count - n:
                     continue  # a scan the tracking skipped: its re-acquisition is no odometry fault
                 t_rel = _between(self._trk[-1 - n], self._trk[-1])
-                o_rel = _between(self._odo[-1 - n], self._odo[-1])
-                r = _rot(-float(self._odo[-1 - n][2]))
-                cov = r @ (self._cov_sum[-1] - self._cov_sum[-1 - n]) @ r.T
+                o_rel, cov = _chain(list(self._odo)[-n:])
                 r = _rot(float(t_rel[2]))
                 c_trk = r @ self._icp_cov[-1] @ r.T + self._icp_cov[-1 - n]
                 e = t_rel - o_rel

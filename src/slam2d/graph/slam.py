@@ -7,6 +7,10 @@ Per frame:
    point-to-line ICP against the stored local maps near the robot, starting from the previous
    pose composed with the odometry increment; when the registration is poorly supported the
    odometry prediction is kept. The result is held relative to the *active* local map's origin.
+   With ``graph.odometry_check`` the odometry is checked against the tracking first
+   (:mod:`slam2d.graph.odometry_faults`: jumps, frozen odometry, disagreements); inside a fault
+   window the prediction is the tracked constant velocity instead, and the odometry edges get
+   the tracked increments.
 2. **Local maps.** The scan's hits go into the active map's hash table (``CellHash``). When the
    robot has moved more than ``graph.node_distance`` or turned more than ``graph.node_angle_deg``
    from the active map's origin, that map is closed (its cloud, normals and kd-tree are built)
