@@ -70,8 +70,14 @@ def test_frozen_while_moving_but_not_at_standstill() -> None:
     assert used[10] and not any(used[:10])
     assert [(w.scan, w.kind) for w in mon.windows] == [(11, "frozen")]
     assert mon.windows[0].detections == 20  # every frozen scan
+    # standing still: the odometry never changes while the scan match slides by 8 mm per scan
+    # (8 cm/s: "moving"); Intel's first scans, which an earlier version flagged
+    rng = np.random.default_rng(1)
+    jitter = [
+        np.array([0.008, 0.0, 0.0]) + rng.uniform(-1.0, 1.0, 3) * [0.002, 0.002, 0.002] for _ in range(30)
+    ]
     still = OdometryMonitor(GraphConfig())
-    assert not any(_drive(still, [np.zeros(3)] * 30, [np.zeros(3)] * 30))
+    assert not any(_drive(still, jitter, [np.zeros(3)] * 30))
 
 
 def test_almost_no_odometry_during_a_turn_is_a_disagreement() -> None:

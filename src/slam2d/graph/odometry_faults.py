@@ -9,8 +9,9 @@ scan, all in the previous robot frame (m, m, rad; covariances in m², m·rad, ra
 * **jump** (before tracking): the odometry increment against the constant-velocity prediction
   from the last tracked steps, squared Mahalanobis distance with the odometry step's covariance
   plus the prediction's (``graph.fault_cv_std_*`` + ``graph.fault_cv_accel`` dt²);
-* **frozen** (before tracking): the odometry did not change at all while the tracked velocity
-  (the mean and the last step) is above ``graph.fault_stale_speed`` or ``fault_stale_turn_deg``;
+* **frozen** (before tracking): the odometry stopped changing at all right after it moved (and
+  stays so) while the tracked velocity (the mean and the last step) is above
+  ``graph.fault_stale_speed`` or ``fault_stale_turn_deg``;
 * **disagreement** (after tracking): the tracked motion over the last scan and over the last
   ``graph.fault_test_scans`` scans against the odometry's over the same scans, squared
   Mahalanobis distance with the accumulated odometry covariance plus the tracking's (the ICP
@@ -165,6 +166,8 @@ class OdometryMonitor:
         self._open: FaultWindow | None = None
         self._quiet = 0  # scans since the last detection in the open window
         self._explained = False  # this scan's odometry step was flagged before tracking
+        self._odo_moving = False  # the last odometry step moved (m/s, rad/s above the stale limits)
+        self._frozen = False  # the odometry has been frozen (flagged) since then
 
     @property
     def active(self) -> bool:
@@ -213,11 +216,14 @@ class OdometryMonitor:
         if tw is not None and dt > 0.0:
             cv, cv_cov = self.cv_step(dt)
             if not np.any(odo_step):  # frozen: the odometry did not change at all
-                # ... while the robot moves, on average and in the last tracked step (a robot
-                # braking to a stop slows down first)
-                if self._moving(tw) and self._moving(self._twists[-1]):
+                # ... right after it moved (or it has been frozen since), while the robot moves,
+                # on average and in the last tracked step (a robot braking to a stop slows down
+                # first; a robot standing still is no fault, however its scan match jitters)
+                onset = self._odo_moving or self._frozen
+                if onset and self._moving(tw) and self._moving(self._twists[-1]):
                     self._detect(k, stamp, "frozen", float("inf"), cv)
                     self._explained = True
+                    self._frozen = True
             else:
                 e = odo_step - cv
                 e[2] = _wrap(float(e[2]))
@@ -225,6 +231,9 @@ class OdometryMonitor:
                 if d2 > self.g.fault_gate:
                     self._detect(k, stamp, "jump", d2, e)
                     self._explained = True
+        if np.any(odo_step):
+            self._frozen = False
+        self._odo_moving = bool(dt > 0.0 and np.any(odo_step) and self._moving(np.asarray(odo_step) / dt))
         return self.active
 
     def observe(
