@@ -304,6 +304,9 @@ class GraphConfig(_Model):
     fault_window: int = Field(
         20, ge=1, description="the odometry is not used until it has agreed for this many scans again"
     )
+    fault_max_window: int = Field(
+        100, ge=1, description="... and a fault window closes after this many scans in any case"
+    )
     fault_test_scans: int = Field(
         10, ge=1, description="the odometry and the tracking are also compared over this many scans"
     )

@@ -21,7 +21,8 @@ scan, all in the previous robot frame (m, m, rad; covariances in m², m·rad, ra
   is compared.
 
 A test above ``graph.fault_gate`` opens a fault window (or extends the open one); the window
-closes when the odometry has agreed for ``graph.fault_window`` scans. While it is open the
+closes when the odometry has agreed for ``graph.fault_window`` scans, or after
+``graph.fault_max_window`` scans in any case. While it is open the
 estimator predicts with the constant-velocity model instead of the odometry and feeds the
 tracked increments (with the prediction's loose covariance) to the odometry edges.
 """
@@ -160,8 +161,9 @@ class OdometryMonitor:
         self._floor = np.diag([g.fault_min_std_xy, g.fault_min_std_xy, np.deg2rad(g.fault_min_std_deg)]) ** 2
         self._count = 0  # scans observed
         self._last_skip = 0  # the last of them the tracking skipped (the first has no ICP)
-        self._twists: deque[FloatArray] = deque(maxlen=g.fault_cv_scans)  # tracked velocity (m/s, rad/s)
-        self._twist_sum = np.zeros(3)
+        # the last tracked steps (previous robot frame) and their durations (s): the velocity is
+        # their sum over the summed time (robust to irregular stamps, unlike a mean of ratios)
+        self._recent: deque[tuple[FloatArray, float]] = deque(maxlen=g.fault_cv_scans)
         self.windows: list[FaultWindow] = []
         self._open: FaultWindow | None = None
         self._quiet = 0  # scans since the last detection in the open window
@@ -174,8 +176,13 @@ class OdometryMonitor:
         """A fault window is open: predict with the constant velocity, not the odometry."""
         return self._open is not None
 
-    def _twist(self) -> FloatArray | None:
-        return self._twist_sum / len(self._twists) if self._twists else None
+    def _twist(self, last: int | None = None) -> FloatArray | None:
+        """The tracked velocity (m/s, m/s, rad/s) over the last ``last`` (default all) steps."""
+        items = list(self._recent)[-last:] if last else list(self._recent)
+        t = sum(d for _, d in items)
+        if t <= 0.0:
+            return None
+        return np.sum([st for st, _ in items], axis=0) / t
 
     def cv_step(self, dt: float) -> tuple[FloatArray, FloatArray]:
         """The constant-velocity increment over ``dt`` s (previous robot frame) and its
@@ -220,7 +227,8 @@ class OdometryMonitor:
                 # on average and in the last tracked step (a robot braking to a stop slows down
                 # first; a robot standing still is no fault, however its scan match jitters)
                 onset = self._odo_moving or self._frozen
-                if onset and self._moving(tw) and self._moving(self._twists[-1]):
+                last = self._twist(2)
+                if onset and last is not None and self._moving(tw) and self._moving(last):
                     self._detect(k, stamp, "frozen", float("inf"), cv)
                     self._explained = True
                     self._frozen = True
@@ -255,10 +263,7 @@ class OdometryMonitor:
         g = self.g
         trk = _between(previous, pose)
         if dt > 0.0:
-            if len(self._twists) == self._twists.maxlen:
-                self._twist_sum = self._twist_sum - self._twists[0]
-            self._twists.append(trk / dt)
-            self._twist_sum = self._twist_sum + self._twists[-1]
+            self._recent.append((trk, dt))
         # a flagged step counts as what the tracking says, so that the same fault is not found
         # again over the next fault_test_scans scans
         ostep = trk if self._explained else np.asarray(odo_step, dtype=np.float64)
@@ -290,11 +295,15 @@ class OdometryMonitor:
                     self._detect(k, stamp, "disagreement", d2, e)
                     fired = True
                     break
-        if self._open is not None and not fired:
-            self._quiet += 1
+        if self._open is not None:
             self._open.end_scan = k
-            if self._quiet >= g.fault_window:
+            if not fired:
+                self._quiet += 1
+            # closed once the odometry agreed for fault_window scans, or after fault_max_window
+            # scans in any case (a new detection then opens a new window)
+            if self._quiet >= g.fault_window or k - self._open.scan + 1 >= g.fault_max_window:
                 self._open = None
+                self._quiet = 0
 
     # -- report ----------------------------------------------------------------------------
     def stats(self) -> dict[str, Any]:
