@@ -294,9 +294,10 @@ class GraphConfig(_Model):
         description="polish every scan's pose against the final map (a correlative match; ICP is finer)",
     )
     odometry_check: bool = Field(
-        True,
+        False,
         description="check the odometry against the scan matching (graph/odometry_faults.py): on a jump, "
-        "frozen odometry or a disagreement, predict with the tracked velocity for a window of scans",
+        "frozen odometry or a disagreement, predict with the tracked velocity for a window of scans (off "
+        "by default: on Intel it still raises false alarms that chain, docs/graph_slam.md)",
     )
     fault_gate: float = Field(
         25.0, gt=0.0, description="squared Mahalanobis distance (3 dof) beyond which the odometry disagrees"
