@@ -7,6 +7,10 @@ Per frame:
    point-to-line ICP against the stored local maps near the robot, starting from the previous
    pose composed with the odometry increment; when the registration is poorly supported the
    odometry prediction is kept. The result is held relative to the *active* local map's origin.
+   With ``graph.odometry_check`` the odometry is checked against the tracking first
+   (:mod:`slam2d.graph.odometry_faults`: jumps, frozen odometry, disagreements); inside a fault
+   window the prediction is the tracked constant velocity instead, and the odometry edges get
+   the tracked increments.
 2. **Local maps.** The scan's hits go into the active map's hash table (``CellHash``). When the
    robot has moved more than ``graph.node_distance`` or turned more than ``graph.node_angle_deg``
    from the active map's origin, that map is closed (its cloud, normals and kd-tree are built)
@@ -40,6 +44,7 @@ from slam2d.errors import EstimatorError
 from slam2d.estimator import Estimate, SlamResult
 from slam2d.graph.local_maps import CellHash, LocalMap, LocalMapStore, fuse_cells
 from slam2d.graph.loop_closure import Verdict, correlative_search, loop_candidates, register_maps, verify
+from slam2d.graph.odometry_faults import OdometryMonitor
 from slam2d.graph.pose_graph import Edge, PoseGraph
 from slam2d.maps.occupancy import OccupancyGrid
 from slam2d.matching.icp import IcpResult, estimate_normals, icp_point_to_line
@@ -113,8 +118,9 @@ class GraphSlam:
         self.track_rejections: Counter[str] = Counter()
         self._since_loop = 0.0  # metres driven since the last accepted loop closure
         self._track_ok = True  # the last scan was tracked (else its prediction's error carries on)
+        self._track_cov = np.zeros((3, 3))  # the last tracking ICP's covariance (world frame)
         self._pred_cov = np.zeros((3, 3))
-        self._track_cov = np.zeros((3, 3))  # the last tracked pose's ICP covariance (world frame)
+        self._monitor = OdometryMonitor(g) if g.odometry_check else None
 
     # -- pieces ---------------------------------------------------------------------------
     def _scan_points(self, frame: Frame) -> FloatArray:
@@ -473,18 +479,49 @@ class GraphSlam:
                 raise EstimatorError(f"scan {frame.index} at t={frame.stamp:.6f} has no usable beams")
             self._start_active(k_scan, odom)
         else:
-            self._odom.add(self._prev_odom, odom)
             step = geometry.between(self._prev_odom, odom)
             previous = geometry.compose(self._active_world, self._rel)
-            predicted = geometry.compose(previous, step)
             m = self.cfg.motion
-            _, step_cov = odometry_pose_covariance(
-                previous, self._prev_odom, odom, m.alphas, (m.min_std_xy, m.min_std_theta)
-            )
-            # the prediction's uncertainty grows over scans the tracking had to skip
             floor = np.diag([m.min_std_xy**2, m.min_std_xy**2, m.min_std_theta**2])
+            mon = self._monitor
+            dt = frame.stamp - self._stamps[-1]
+            faulty = False
+            before = (self._odom.pose, self._odom.cov)  # (compound makes new arrays)
+            self._odom.add(self._prev_odom, odom)
+            odo_cov = self._odom.last_cov  # the step's covariance, previous robot frame
+            if mon is not None:
+                faulty = mon.screen(k_scan, frame.stamp, dt, step, odo_cov)
+            if faulty:
+                # odometry fault: predict with the tracked velocity, loosely
+                assert mon is not None
+                cv, cv_cov = mon.cv_step(dt)
+                predicted = geometry.compose(previous, cv)
+                c, s = np.cos(previous[2]), np.sin(previous[2])
+                rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+                step_cov = rot @ cv_cov @ rot.T
+            else:
+                predicted = geometry.compose(previous, step)
+                _, step_cov = odometry_pose_covariance(
+                    previous, self._prev_odom, odom, m.alphas, (m.min_std_xy, m.min_std_theta)
+                )
+            # the prediction's uncertainty grows over scans the tracking had to skip
             self._pred_cov = step_cov + floor + (0.0 if self._track_ok else self._pred_cov)
             world = self._track(src, predicted, self._pred_cov)
+            if mon is not None:
+                mon.observe(
+                    k_scan,
+                    frame.stamp,
+                    dt,
+                    step,
+                    odo_cov,
+                    previous,
+                    world,
+                    self._track_cov if self._track_ok else None,
+                )
+            if mon is not None and (faulty or mon.active):
+                # the odometry edges must not carry the faulty increment: the tracked one, loosely
+                self._odom.pose, self._odom.cov = before
+                self._odom.add_increment(geometry.between(previous, world), mon.cv_step(dt)[1])
             self._rel = geometry.between(self._active_world, world)
             g = self.gc
             if float(np.hypot(self._rel[0], self._rel[1])) > g.node_distance or abs(
@@ -593,5 +630,8 @@ class GraphSlam:
             "tracking_searches": self.n_track_search,
             "tracking_turns_found": self.n_track_turns,
             "tracking_rejections": dict(self.track_rejections),
+            "odometry_check": self._monitor is not None,
         }
+        if self._monitor is not None:
+            stats.update(self._monitor.stats())
         return SlamResult(Trajectory(np.array(self._stamps), poses), grid, stats)

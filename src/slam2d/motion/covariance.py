@@ -107,6 +107,7 @@ class RelativePoseAccumulator:
         """Start again at the identity with zero covariance."""
         self.pose = np.zeros(3)
         self.cov = np.zeros((3, 3))
+        self.last_cov = np.zeros((3, 3))
 
     def add(self, odom_prev: ArrayLike, odom_cur: ArrayLike) -> None:
         """Append the increment from ``odom_prev`` to ``odom_cur`` (odometry-frame poses)."""
@@ -114,4 +115,10 @@ class RelativePoseAccumulator:
         # The model's covariance has rank 2 for a pure rotation or translation; the floors make
         # every step's noise full rank (isotropic x/y floor, yaw floor).
         q = q + np.diag([self.min_std[0] ** 2, self.min_std[0] ** 2, self.min_std[1] ** 2])
+        self.last_cov = q  # the increment's covariance (previous robot frame)
         self.pose, self.cov = compound(self.pose, self.cov, delta, q)
+
+    def add_increment(self, delta: ArrayLike, cov: ArrayLike) -> None:
+        """Append an increment ``delta`` ``(3,)`` (previous robot frame) with its own covariance
+        ``cov`` ``(3, 3)`` (e.g. a tracked step standing in for faulty odometry)."""
+        self.pose, self.cov = compound(self.pose, self.cov, delta, cov)
