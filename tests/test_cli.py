@@ -138,7 +138,7 @@ def test_nan_ranges_are_masked_not_fatal(sim_dir: Path, tmp_path: Path) -> None:
 def test_demo_command_reports_ratio_and_map_error(tmp_path: Path) -> None:
     res = runner.invoke(app, ["demo", "--out", str(tmp_path), "--set", "sim.steps=600"])
     assert res.exit_code == 0, res.output
-    assert "pf / odometry" in res.stdout
+    assert "graph / odometry" in res.stdout  # the default estimator
     report = json.loads((tmp_path / "report.json").read_text())
     m = report["metrics"]
     assert m["ate_ratio"] <= 0.4
@@ -158,7 +158,17 @@ def test_real_sigint_stops_cleanly(tmp_path: Path) -> None:
     assert res.exit_code == 0, res.output
     out = tmp_path / "out"
     proc = subprocess.Popen(
-        [sys.executable, "-m", "slam2d.cli", "run", str(sim / "log.clf"), "--out", str(out)],
+        [
+            sys.executable,
+            "-m",
+            "slam2d.cli",
+            "run",
+            str(sim / "log.clf"),
+            "--out",
+            str(out),
+            "--estimator",
+            "pf",
+        ],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,

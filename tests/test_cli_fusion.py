@@ -71,4 +71,4 @@ def test_texture_without_camera_and_bad_log(tmp_path: Path) -> None:
     assert "bad.npz" in r.output and "encoder_left: missing" in r.output
     assert len(r.output.strip().splitlines()) == 1
     r = runner.invoke(app, ["simulate", "--format", "nope", "--out", str(tmp_path / "s2")])
-    assert r.exit_code != 0 and "carmen or tabular" in r.output
+    assert r.exit_code != 0 and "rosbag or tabular" in r.output

@@ -183,8 +183,8 @@ def run(
     estimator: Annotated[
         str | None,
         typer.Option(
-            help="estimator: pf (seeds 001/002), rbpf (GMapping-class, seed 003), graph (seed 004) "
-            "or multiscan (sparse sensing, seed 000)"
+            help="estimator: graph (default; local-map graph SLAM), rbpf (GMapping-class "
+            "Rao-Blackwellized PF), pf (particle filter, one shared map) or multiscan (sparse sensing)"
         ),
     ] = None,
     relations: Annotated[
