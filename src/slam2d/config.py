@@ -94,6 +94,11 @@ class PFConfig(_Model):
         1.0, gt=0.0, description="floor (deg) of the std of the prior on a particle's search rotation"
     )
     refine: bool = Field(True, description="refine each particle's best window pose to sub-cell accuracy")
+    refine_prior: bool = Field(
+        True,
+        description="keep the search's motion prior in the sub-cell refinement (MAP polish); without "
+        "it the polish slides along corridors towards the mapped frontier",
+    )
     temperature: float = Field(
         10.0, gt=0.0, description="softmax temperature on the correlation, in units of beams"
     )
@@ -115,6 +120,13 @@ class PFConfig(_Model):
     max_beams: int = Field(180, ge=4, description="beams used for the correlation (evenly subsampled)")
     min_valid_beams: int = Field(
         10, ge=1, description="scans with fewer valid beams are predicted only, not matched"
+    )
+    velocity_fraction: float = Field(
+        0.0,
+        ge=0.0,
+        le=1.0,
+        description="share of the motion model that follows the particle's own last increment "
+        "(constant velocity) instead of the odometry: survives odometry that stalls and catches up",
     )
 
     @model_validator(mode="after")

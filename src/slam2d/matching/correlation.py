@@ -286,6 +286,96 @@ def refine_poses(
     return out, scores
 
 
+@njit(cache=True)
+def _refine(
+    score: NDArray[np.float32],
+    origin_x: float,
+    origin_y: float,
+    resolution: float,
+    pts: FloatArray,
+    poses: FloatArray,
+    iterations: int,
+    max_step: float,
+    prior: FloatArray,
+    penalty_xy: float,
+    penalty_yaw: float,
+) -> tuple[FloatArray, FloatArray]:
+    """:func:`refine_poses` maximising ``corr - penalty_xy |xy - prior_xy|^2 - penalty_yaw dyaw^2``
+    (``prior`` ``(K, 3)``); with zero penalties it is exactly :func:`refine_poses`."""
+    inv_res = 1.0 / resolution
+    out = poses.copy()
+    scores = np.zeros(poses.shape[0])
+    n = pts.shape[0]
+    for k in range(poses.shape[0]):
+        x = poses[k, 0]
+        y = poses[k, 1]
+        th = poses[k, 2]
+        px0 = prior[k, 0]
+        py0 = prior[k, 1]
+        pt0 = prior[k, 2]
+        cur = smooth_correlation(score, origin_x, origin_y, resolution, pts, poses[k : k + 1])[0]
+        dth0 = math.atan2(math.sin(th - pt0), math.cos(th - pt0))
+        cur_obj = cur - penalty_xy * ((x - px0) ** 2 + (y - py0) ** 2) - penalty_yaw * dth0 * dth0
+        for _ in range(iterations):
+            c = math.cos(th)
+            s = math.sin(th)
+            h00 = h01 = h02 = h11 = h12 = h22 = 0.0
+            b0 = b1 = b2 = 0.0
+            for i in range(n):
+                px = pts[i, 0]
+                py = pts[i, 1]
+                wx = x + c * px - s * py
+                wy = y + s * px + c * py
+                val, du, dv = _bilinear(score, (wx - origin_x) * inv_res, (wy - origin_y) * inv_res)
+                gx = du * inv_res
+                gy = dv * inv_res
+                jt = gx * (-s * px - c * py) + gy * (c * px - s * py)
+                r = 1.0 - val
+                h00 += gx * gx
+                h01 += gx * gy
+                h02 += gx * jt
+                h11 += gy * gy
+                h12 += gy * jt
+                h22 += jt * jt
+                b0 += gx * r
+                b1 += gy * r
+                b2 += jt * r
+            if penalty_xy > 0.0 or penalty_yaw > 0.0:
+                # The prior as extra residuals; the acceptance test below is on the exact objective.
+                dth = math.atan2(math.sin(th - pt0), math.cos(th - pt0))
+                h00 += penalty_xy
+                h11 += penalty_xy
+                h22 += penalty_yaw
+                b0 -= penalty_xy * (x - px0)
+                b1 -= penalty_xy * (y - py0)
+                b2 -= penalty_yaw * dth
+            hm = np.array([[h00, h01, h02], [h01, h11, h12], [h02, h12, h22]])
+            tr = h00 + h11 + h22
+            if tr <= 1e-12:
+                break
+            hm += np.eye(3) * (1e-3 * tr)
+            step = np.linalg.solve(hm, np.array([b0, b1, b2]))
+            nx = x + step[0]
+            ny = y + step[1]
+            nth = th + step[2]
+            if math.hypot(nx - poses[k, 0], ny - poses[k, 1]) > max_step or abs(nth - poses[k, 2]) > max_step:
+                break
+            cand = np.array([[nx, ny, nth]])
+            sc = smooth_correlation(score, origin_x, origin_y, resolution, pts, cand)[0]
+            ndth = math.atan2(math.sin(nth - pt0), math.cos(nth - pt0))
+            obj = sc - penalty_xy * ((nx - px0) ** 2 + (ny - py0) ** 2) - penalty_yaw * ndth * ndth
+            if obj <= cur_obj:
+                break
+            x, y, th, cur, cur_obj = nx, ny, nth, sc, obj
+            if abs(step[0]) + abs(step[1]) < 1e-4 and abs(step[2]) < 1e-4:
+                break
+        out[k, 0] = x
+        out[k, 1] = y
+        out[k, 2] = math.atan2(math.sin(th), math.cos(th))
+        scores[k] = cur
+    return out, scores
+
+
 def match_poses(
     score: NDArray[np.float32],
     spec: GridSpec,
@@ -297,18 +387,23 @@ def match_poses(
     prior_yaw: float,
     temperature: float,
     refine: bool = True,
+    refine_prior: bool = False,
 ) -> tuple[FloatArray, FloatArray]:
     """Window search then (optionally) Gauss-Newton polish of each pose ``(K, 3)`` on a score field.
 
     The search maximises ``corr / temperature`` minus a Gaussian prior with stds ``prior_xy`` (m)
     and ``prior_yaw`` (rad) on the displacement from each start pose. Returns the poses ``(K, 3)``
-    and their correlations ``(K,)``.
+    and their correlations ``(K,)``. With ``refine_prior`` the polish keeps the same prior (a MAP
+    polish); without it the polish maximises the correlation alone, which in a corridor slides
+    the pose towards where the scan overlaps more of the already mapped walls (the frontier).
     """
     args = (score, spec.origin_x, spec.origin_y, spec.resolution, pts)
     pen_xy = 0.5 * temperature / prior_xy**2
     pen_yaw = 0.5 * temperature / prior_yaw**2
     out, corr = window_search(*args, poses, yaw_offsets, half_cells, pen_xy, pen_yaw)
-    if refine:
+    if refine and refine_prior:
+        out, corr = _refine(*args, out, 10, 2.0 * spec.resolution, poses, pen_xy, pen_yaw)
+    elif refine:
         out, corr = refine_poses(*args, out, 10, 2.0 * spec.resolution)
     return out, corr
 
