@@ -121,13 +121,6 @@ class PFConfig(_Model):
     min_valid_beams: int = Field(
         10, ge=1, description="scans with fewer valid beams are predicted only, not matched"
     )
-    velocity_fraction: float = Field(
-        0.0,
-        ge=0.0,
-        le=1.0,
-        description="share of the motion model that follows the particle's own last increment "
-        "(constant velocity) instead of the odometry: survives odometry that stalls and catches up",
-    )
 
     @model_validator(mode="after")
     def _check(self) -> PFConfig:

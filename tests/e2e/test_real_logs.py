@@ -25,14 +25,27 @@ def _run(data_dir: Path, log: str, rel: str, out: Path, extra: list[str] | None 
     return report
 
 
-def test_mit_csail_relations(data_dir: Path, tmp_path: Path) -> None:
-    report = _run(data_dir, "mit-csail.clf", "mit-csail.relations", tmp_path)
+# Issue 12: a whole-log figure must not hinge on the seed or on the last bits of the ranges (another
+# CPU's rounding). Three perturbations: a plain seed, a seeded 1 mm range jitter, a late start.
+MIT_PF_PERTURBATIONS = [
+    ["--set", "seed=0"],
+    ["--set", "seed=1", "--set", "perturb.range_jitter=0.001"],
+    ["--set", "seed=2", "--set", "perturb.skip_scans=7"],
+]
+
+
+@pytest.mark.parametrize("perturbation", MIT_PF_PERTURBATIONS, ids=["seed0", "seed1-jitter", "seed2-skip7"])
+def test_mit_csail_relations(data_dir: Path, tmp_path: Path, perturbation: list[str]) -> None:
+    report = _run(data_dir, "mit-csail.clf", "mit-csail.relations", tmp_path, perturbation)
     m = report["metrics"]["relations"]
-    assert m["n"] == 1172
-    assert report["processed_scans"] == 1988
-    # Issue bar 0.15 m (odometry alone 1.68 m). Measured 0.057 m / 0.39 deg.
-    assert report["metrics"]["relations_odometry"]["trans_mean_m"] == pytest.approx(1.68, abs=0.01)
-    assert m["trans_mean_m"] <= 0.15
+    skip = 7 if "perturb.skip_scans=7" in perturbation else 0
+    assert report["processed_scans"] == 1988 - skip
+    assert m["n"] == 1172 if skip == 0 else 1000 < m["n"] <= 1172
+    # Issue 12's bar: 0.10 m on the worst perturbation (odometry alone 1.68 m; before issue 12 the
+    # seeds 0-3 gave 0.38 / 0.033 / 0.047 / 0.67 m). Measured 0.035 / 0.063 / see docs/pf_slam.md.
+    if skip == 0:
+        assert report["metrics"]["relations_odometry"]["trans_mean_m"] == pytest.approx(1.68, abs=0.01)
+    assert m["trans_mean_m"] <= 0.10
     assert m["rot_mean_deg"] <= 1.0
 
 

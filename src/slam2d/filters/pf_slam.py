@@ -27,7 +27,7 @@ from slam2d.config import SlamConfig
 from slam2d.errors import EstimatorError
 from slam2d.estimator import Estimate, SlamResult
 from slam2d.filters.particles import n_eff, normalize_log_weights, resample
-from slam2d.geometry import between, transform_points
+from slam2d.geometry import transform_points
 from slam2d.maps.occupancy import OccupancyGrid
 from slam2d.matching.correlation import match_poses, refine_poses, window_search
 from slam2d.motion.odometry import decompose, motion_stds, sample_motion_model_odometry
@@ -48,10 +48,6 @@ class ParticleFilterSlam:
         self.logw = np.zeros(n)
         self.grid = OccupancyGrid(cfg.grid)
         self._prev_odom: FloatArray | None = None
-        self._prev_stamp = 0.0
-        self._dt_prev = 0.0
-        # Each particle's last estimated increment (previous robot frame), its velocity state.
-        self._inc = np.zeros((n, 3))
         self._stamps: list[float] = []
         self._traj: list[FloatArray] = []
         self._count = 0
@@ -70,39 +66,16 @@ class ParticleFilterSlam:
             self.yaw_offsets = np.zeros(1)
 
     # -- filter steps ---------------------------------------------------------------------
-    def _predict(self, odom: FloatArray, dt: float) -> tuple[float, float]:
-        """Sample the motion model for every particle; returns the step's (xy m, yaw rad) spread.
-
-        The motion model is a mixture: with probability ``1 - pf.velocity_fraction`` the odometry
-        increment (alpha1-alpha4 noise), otherwise the particle's own last estimated increment
-        scaled to this step's duration (constant velocity, same noise model). The second
-        component is what the robot does when the odometry stalls and then catches up (MIT
-        reports no motion for three scans at 1 m/s, then 0.83 m at once).
-        """
+    def _predict(self, odom: FloatArray) -> tuple[float, float]:
+        """Sample the motion model for every particle; returns the step's (xy m, yaw rad) spread."""
         assert self._prev_odom is not None
         m = self.cfg.motion
-        mins = (m.min_std_xy, m.min_std_theta)
-        start = self.poses
-        self.poses = sample_motion_model_odometry(self.rng, start, self._prev_odom, odom, m.alphas, mins)
+        self.poses = sample_motion_model_odometry(
+            self.rng, self.poses, self._prev_odom, odom, m.alphas, (m.min_std_xy, m.min_std_theta)
+        )
         rot1, trans, rot2 = decompose(self._prev_odom, odom)
         s_r1, s_t, s_r2 = motion_stds(rot1, trans, rot2, m.alphas)
-        spread_xy = float(np.hypot(s_t, m.min_std_xy))
-        spread_yaw = float(np.sqrt(s_r1**2 + s_r2**2 + m.min_std_theta**2))
-        frac = self.cfg.pf.velocity_fraction
-        if frac > 0.0 and self._dt_prev > 0.0:
-            pick = np.flatnonzero(self.rng.random(start.shape[0]) < frac)
-            scale = min(dt / self._dt_prev, 2.0)
-            zero = np.zeros(3)
-            for k in pick:
-                inc = self._inc[k] * scale
-                self.poses[k] = sample_motion_model_odometry(
-                    self.rng, start[k], zero, inc, m.alphas, mins
-                )[0]
-                r1, tr, r2 = decompose(zero, inc)
-                c_r1, c_t, c_r2 = motion_stds(r1, tr, r2, m.alphas)
-                spread_xy = max(spread_xy, float(np.hypot(c_t, m.min_std_xy)))
-                spread_yaw = max(spread_yaw, float(np.sqrt(c_r1**2 + c_r2**2 + m.min_std_theta**2)))
-        return spread_xy, spread_yaw
+        return float(np.hypot(s_t, m.min_std_xy)), float(np.sqrt(s_r1**2 + s_r2**2 + m.min_std_theta**2))
 
     def _match(self, pts_robot: FloatArray, step_std: tuple[float, float]) -> FloatArray:
         """Window search + refinement for every particle; returns correlations ``(N,)``.
@@ -165,18 +138,12 @@ class ParticleFilterSlam:
         matched = False
         score = float("nan")
         step_std = (0.0, 0.0)
-        recovered = self.n_recovered
-        odom_prev: FloatArray | None = None
         if first:
             self.poses[:] = frame.odom
             self.grid = OccupancyGrid(self.cfg.grid, center=(float(frame.odom[0]), float(frame.odom[1])))
         else:
-            before = self.poses.copy()
-            odom_prev = self._prev_odom
-            step_std = self._predict(frame.odom, frame.stamp - self._prev_stamp)
-            self._dt_prev = frame.stamp - self._prev_stamp
+            step_std = self._predict(frame.odom)
         self._prev_odom = np.asarray(frame.odom, dtype=np.float64).copy()
-        self._prev_stamp = frame.stamp
 
         p = self.cfg.pf
         do_update = (not first) and (self._count % p.predict_update_ratio == 0)
@@ -201,12 +168,6 @@ class ParticleFilterSlam:
                 self.n_rejected += 1
         elif do_update:
             self.n_unmatched += 1
-        if not first:
-            self._inc = between(before, self.poses)
-            if self.n_recovered != recovered:
-                # A recovery's jump corrects the map pose; it is not a velocity.
-                assert odom_prev is not None
-                self._inc[:] = between(odom_prev, frame.odom)
         w = normalize_log_weights(self.logw)
         best = int(np.argmax(w))
         pose = self.poses[best].copy()
@@ -220,7 +181,6 @@ class ParticleFilterSlam:
         if matched and ne < p.neff_threshold * p.n_particles:
             idx = resample(p.resampler, w, self.rng)
             self.poses = self.poses[idx]
-            self._inc = self._inc[idx]
             self.logw = np.zeros(p.n_particles)
             self.n_resamples += 1
 
