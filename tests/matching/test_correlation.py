@@ -163,3 +163,28 @@ def test_corridor_penalty_keeps_start_along_axis(dx_cells: float) -> None:
     ref, _ = refine_poses(*args, best, 10, 2.0 * RES)
     assert abs(ref[0, 0] - start[0, 0]) <= RES + 1e-9
     assert abs(ref[0, 1]) <= 0.01
+
+
+def test_refinement_with_a_prior(scenes: list[tuple[np.ndarray, np.ndarray, OccupancyGrid]]) -> None:
+    """The MAP polish (issue 12): zero penalties give exactly :func:`refine_poses`; with a prior
+    the penalised objective never drops, and a dominant prior holds the pose."""
+    from slam2d.matching.correlation import _refine
+
+    rng = np.random.default_rng(11)
+    for true, pts, grid in scenes[:8]:
+        args = _args(grid, pts)
+        pert = np.column_stack([rng.uniform(-2.0, 2.0, (6, 2)) * RES, np.deg2rad(rng.uniform(-2.0, 2.0, 6))])
+        starts = true + pert
+        plain, plain_sc = refine_poses(*args, starts, 10, 2.0 * RES)
+        same, same_sc = _refine(*args, starts, 10, 2.0 * RES, starts, 0.0, 0.0)
+        np.testing.assert_array_equal(plain, same)
+        np.testing.assert_array_equal(plain_sc, same_sc)
+        pen_xy, pen_yaw = 0.5 * 10.0 / 0.03**2, 0.5 * 10.0 / np.deg2rad(1.0) ** 2
+        ref, ref_sc = _refine(*args, starts, 10, 2.0 * RES, starts, pen_xy, pen_yaw)
+        d = ref - starts
+        objective = ref_sc - pen_xy * (d[:, 0] ** 2 + d[:, 1] ** 2) - pen_yaw * wrap(d[:, 2]) ** 2
+        assert np.all(objective >= smooth_correlation(*args, starts) - 1e-9)
+        moved = np.hypot(*(ref[:, :2] - starts[:, :2]).T)
+        assert np.all(moved <= 2.0 * RES + 1e-12)
+        stiff, _ = _refine(*args, starts, 10, 2.0 * RES, starts, 1e6 * pen_xy, 1e6 * pen_yaw)
+        assert np.abs(stiff - starts).max() < 1e-4  # a prior that dominates holds the pose
