@@ -39,6 +39,7 @@ def main() -> None:
     ap.add_argument("--log", choices=sorted(LOGS), default="intel")
     ap.add_argument("--estimator", choices=["pf", "rbpf", "graph", "multiscan"], default="rbpf")
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    ap.add_argument("--scans", type=int, default=None, help="only the first N scans (a smoke test)")
     ap.add_argument("--set", dest="overrides", action="append", default=[], help="extra key=value")
     args = ap.parse_args()
     d = data_dir()
@@ -54,6 +55,7 @@ def main() -> None:
     for sets in runs:
         cfg = build_config(None, [f"estimator={args.estimator}", *args.overrides, *sets])
         frames = perturb_frames(log.frames, cfg.perturb, cfg.seed)
+        frames = frames if args.scans is None else frames[: args.scans]
         t0 = time.perf_counter()
         out = run_estimator(make_estimator(cfg), frames)
         wall = time.perf_counter() - t0

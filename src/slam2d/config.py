@@ -95,9 +95,10 @@ class PFConfig(_Model):
     )
     refine: bool = Field(True, description="refine each particle's best window pose to sub-cell accuracy")
     refine_prior: bool = Field(
-        True,
+        False,
         description="keep the search's motion prior in the sub-cell refinement (MAP polish); without "
-        "it the polish slides along corridors towards the mapped frontier",
+        "it the polish slides along corridors towards the mapped frontier (issue 12: MIT worst case "
+        "0.67 -> 0.075 m, but Intel 0.115 -> 0.34 m, so off by default; docs/pf_slam.md)",
     )
     temperature: float = Field(
         10.0, gt=0.0, description="softmax temperature on the correlation, in units of beams"
