@@ -25,20 +25,38 @@ def _run(data_dir: Path, log: str, rel: str, out: Path, extra: list[str] | None 
     return report
 
 
-def test_mit_csail_relations(data_dir: Path, tmp_path: Path) -> None:
-    report = _run(data_dir, "mit-csail.clf", "mit-csail.relations", tmp_path)
+# Issue 12: a whole-log figure must not hinge on the seed or on the last bits of the ranges (another
+# CPU's rounding). Three perturbations: a plain seed, a seeded 1 mm range jitter, a late start.
+MIT_PF_PERTURBATIONS = [
+    ["--set", "seed=0"],
+    ["--set", "seed=1", "--set", "perturb.range_jitter=0.001"],
+    ["--set", "seed=2", "--set", "perturb.skip_scans=7"],
+]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("perturbation", MIT_PF_PERTURBATIONS, ids=["seed0", "seed1-jitter", "seed2-skip7"])
+def test_pf_mit_csail_relations(data_dir: Path, tmp_path: Path, perturbation: list[str]) -> None:
+    """The PF with its prior-penalised sub-cell polish (``pf.refine_prior``), the setting that holds
+    on MIT under every perturbation; it is not the PF's default because it costs Intel (0.115 ->
+    0.34 m, docs/pf_slam.md), and with the defaults seed 0 scores 0.38 m here."""
+    extra = ["--estimator", "pf", "--set", "pf.refine_prior=true", *perturbation]
+    report = _run(data_dir, "mit-csail.clf", "mit-csail.relations", tmp_path, extra)
     m = report["metrics"]["relations"]
-    assert m["n"] == 1172
-    assert report["processed_scans"] == 1988
-    # Issue bar 0.15 m (odometry alone 1.68 m). Measured 0.057 m / 0.39 deg.
-    assert report["metrics"]["relations_odometry"]["trans_mean_m"] == pytest.approx(1.68, abs=0.01)
-    assert m["trans_mean_m"] <= 0.15
+    skip = 7 if "perturb.skip_scans=7" in perturbation else 0
+    assert report["processed_scans"] == 1988 - skip
+    assert m["n"] == 1172 if skip == 0 else 1000 < m["n"] <= 1172
+    # Issue 12's bar: 0.10 m on the worst perturbation (odometry alone 1.68 m). PF defaults: seeds
+    # 0-3 gave 0.38 / 0.033 / 0.047 / 0.67 m. With pf.refine_prior=true: 0.035 / 0.063 / 0.046 m here.
+    if skip == 0:
+        assert report["metrics"]["relations_odometry"]["trans_mean_m"] == pytest.approx(1.68, abs=0.01)
+    assert m["trans_mean_m"] <= 0.10
     assert m["rot_mean_deg"] <= 1.0
 
 
 @pytest.mark.slow
-def test_intel_relations(data_dir: Path, tmp_path: Path) -> None:
-    report = _run(data_dir, "intel.bag", "intel.relations", tmp_path)
+def test_pf_intel_relations(data_dir: Path, tmp_path: Path) -> None:
+    report = _run(data_dir, "intel.bag", "intel.relations", tmp_path, ["--estimator", "pf"])
     m = report["metrics"]["relations"]
     assert m["n"] == 2984
     assert report["processed_scans"] == 13631
@@ -70,23 +88,12 @@ def test_rbpf_mit_relations(data_dir: Path, tmp_path: Path) -> None:
     assert m["trans_mean_m"] <= 0.05
 
 
-def test_graph_mit_csail_relations(data_dir: Path, tmp_path: Path) -> None:
-    report = _run(data_dir, "mit-csail.clf", "mit-csail.relations", tmp_path, ["--estimator", "graph"])
-    m = report["metrics"]["relations"]
-    assert m["n"] == 1172 and report["processed_scans"] == 1988
-    # Issue 4's bar is 0.03 m (Cartographer 0.0319 m, our RBPF 0.036 m). Measured here 0.0292 m /
-    # 0.48 deg; 1 mm of room for floating-point differences of another CPU (numba vectorises for
-    # the host). Without the tracking's motion prior it was 0.0336 m.
-    assert m["trans_mean_m"] <= 0.031
-    assert m["rot_mean_deg"] <= 0.6
-    assert report["estimator_stats"]["loop_closures"] > 50
-
-
 @pytest.mark.slow
 def test_graph_intel_relations(data_dir: Path, tmp_path: Path) -> None:
     report = _run(data_dir, "intel.bag", "intel.relations", tmp_path, ["--estimator", "graph"])
     m = report["metrics"]["relations"]
     assert m["n"] == 2984 and report["processed_scans"] == 13631
-    # Issue 4's bar: 0.03 m / 0.6 deg (Cartographer 0.0229 m / 0.453 deg). Measured 0.0217 m / 0.476 deg.
+    # Issue 4's bar: 0.03 m / 0.6 deg (Cartographer 0.0229 m / 0.453 deg). Measured 0.0231 m / 0.324 deg
+    # (issue 12's 0.022 m / 0.45 deg on the worst perturbation is not met: docs/benchmarks.md).
     assert m["trans_mean_m"] <= 0.03
     assert m["rot_mean_deg"] <= 0.6

@@ -97,6 +97,7 @@ class ParticleFilterSlam:
             prior_yaw,
             p.temperature,
             p.refine,
+            p.refine_prior,
         )
         self.poses = poses
         return scores
