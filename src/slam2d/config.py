@@ -234,7 +234,7 @@ class GraphConfig(_Model):
         0.9,
         gt=0.0,
         le=1.0,
-        description="... accepted only if no alignment 0.5 m / 5 deg away scores this fraction of the best",
+        description="... accepted only if no heading 10 deg away scores this fraction of the best",
     )
     max_points: int = Field(
         600, ge=10, description="map registrations use at most this many source points (loop closures twice)"

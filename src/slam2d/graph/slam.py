@@ -179,11 +179,23 @@ class GraphSlam:
 
         def search(syaw: float) -> tuple[IcpResult, float]:
             # a correlative search over the prediction's uncertainty, then ICP from its optimum;
-            # returns the result and the search's ambiguity
+            # returns the result and the search's heading ambiguity (the best score at a heading
+            # 10 deg or more from the optimum, over the optimum's: a corridor's axis is no doubt
+            # about the heading)
             assert t is not None
             sd = np.sqrt(np.maximum(np.diag(pred_cov), 0.0))
             sxy = min(max(g.track_search_xy, 3.0 * float(max(sd[0], sd[1]))), g.max_correction)
-            match = correlative_search(src, t.points, predicted, sxy, syaw, 0.05, max_points=300)
+            match = correlative_search(
+                src,
+                t.points,
+                predicted,
+                sxy,
+                syaw,
+                0.05,
+                max_points=300,
+                distinct_xy=np.inf,
+                distinct_yaw=float(np.deg2rad(10.0)),
+            )
             self.n_track_search += 1
             return run(run(match.pose, g.loop_distance).pose, g.track_distance), match.ambiguity
 
@@ -202,7 +214,7 @@ class GraphSlam:
             if not v.ok and g.track_turn_search:
                 # The odometry may have missed a turn altogether (a wheel off the floor, a stale
                 # odometry message): every heading, accepted only when the fit is good and no
-                # other alignment explains the scan nearly as well.
+                # other heading explains the scan nearly as well.
                 res, ambiguity = search(np.pi)
                 v = check(res, 180.0)
                 if v.ok and ambiguity > g.track_turn_ambiguity:
