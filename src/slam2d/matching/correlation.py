@@ -228,62 +228,7 @@ def refine_poses(
     metres (and ``max_step`` radians per metre... i.e. yaw to ``max_step`` rad) so the search
     result is only polished, never replaced. Returns refined poses and smooth correlations ``(K,)``.
     """
-    inv_res = 1.0 / resolution
-    out = poses.copy()
-    scores = np.zeros(poses.shape[0])
-    n = pts.shape[0]
-    for k in range(poses.shape[0]):
-        x = poses[k, 0]
-        y = poses[k, 1]
-        th = poses[k, 2]
-        cur = smooth_correlation(score, origin_x, origin_y, resolution, pts, poses[k : k + 1])[0]
-        for _ in range(iterations):
-            c = math.cos(th)
-            s = math.sin(th)
-            h00 = h01 = h02 = h11 = h12 = h22 = 0.0
-            b0 = b1 = b2 = 0.0
-            for i in range(n):
-                px = pts[i, 0]
-                py = pts[i, 1]
-                wx = x + c * px - s * py
-                wy = y + s * px + c * py
-                val, du, dv = _bilinear(score, (wx - origin_x) * inv_res, (wy - origin_y) * inv_res)
-                gx = du * inv_res
-                gy = dv * inv_res
-                jt = gx * (-s * px - c * py) + gy * (c * px - s * py)
-                r = 1.0 - val
-                h00 += gx * gx
-                h01 += gx * gy
-                h02 += gx * jt
-                h11 += gy * gy
-                h12 += gy * jt
-                h22 += jt * jt
-                b0 += gx * r
-                b1 += gy * r
-                b2 += jt * r
-            hm = np.array([[h00, h01, h02], [h01, h11, h12], [h02, h12, h22]])
-            tr = h00 + h11 + h22
-            if tr <= 1e-12:
-                break
-            hm += np.eye(3) * (1e-3 * tr)
-            step = np.linalg.solve(hm, np.array([b0, b1, b2]))
-            nx = x + step[0]
-            ny = y + step[1]
-            nth = th + step[2]
-            if math.hypot(nx - poses[k, 0], ny - poses[k, 1]) > max_step or abs(nth - poses[k, 2]) > max_step:
-                break
-            cand = np.array([[nx, ny, nth]])
-            sc = smooth_correlation(score, origin_x, origin_y, resolution, pts, cand)[0]
-            if sc <= cur:
-                break
-            x, y, th, cur = nx, ny, nth, sc
-            if abs(step[0]) + abs(step[1]) < 1e-4 and abs(step[2]) < 1e-4:
-                break
-        out[k, 0] = x
-        out[k, 1] = y
-        out[k, 2] = math.atan2(math.sin(th), math.cos(th))
-        scores[k] = cur
-    return out, scores
+    return _refine(score, origin_x, origin_y, resolution, pts, poses, iterations, max_step, poses, 0.0, 0.0)
 
 
 @njit(cache=True)
