@@ -1,12 +1,15 @@
-"""Graph SLAM from local maps (seed 004): Kd-ICP scan tracking, local-map registration, verified
-loop closures and pose-graph relaxation with GTSAM.
+"""Graph SLAM from local maps (Kd-ICP registration in a pose graph): ICP scan tracking,
+local-map registration, verified loop closures and pose-graph relaxation with GTSAM.
 
 Per frame:
 
 1. **Tracking.** The scan (fused to one point per ``graph.track_cell``) is registered by
    point-to-line ICP against the stored local maps near the robot, starting from the previous
-   pose composed with the odometry increment; when the registration is poorly supported the
-   odometry prediction is kept. The result is held relative to the *active* local map's origin.
+   pose composed with the odometry increment (returns beyond ``graph.map_radius`` left out).
+   When the registration is poorly supported, a wide ICP pass, then a correlative search over
+   the prediction's uncertainty, then one over every heading (a turn the odometry missed,
+   accepted only when unambiguous) are tried before the odometry prediction is kept. The
+   result is held relative to the *active* local map's origin.
    With ``graph.odometry_check`` the odometry is checked against the tracking first
    (:mod:`slam2d.graph.odometry_faults`: jumps, frozen odometry, disagreements); inside a fault
    window the prediction is the tracked constant velocity instead, and the odometry edges get
@@ -17,13 +20,17 @@ Per frame:
    and a new active map starts at the current pose.
 3. **Registration.** A closed map is registered against the recent stored maps within
    ``graph.register_radius``; every verified registration is an edge, and the map's position is
-   the information-weighted mean of what they say (the seed averages them). An odometry edge
-   with the error-propagated covariance (``motion.covariance``) joins it to the previous map.
+   the information-weighted mean of what they say (the seed averages them). Where none is
+   verified, the tracked offset of the map's first scan joins it to the previous map
+   (``graph.track_edges``; keyframe logs, a metre between scans), else an odometry edge with
+   the error-propagated covariance (``motion.covariance``).
 4. **Loop closure.** Older maps near the new one (one per earlier visit) are registered too, in
    two passes (wide, then tight pair distance); a verified result becomes an edge with a robust
    kernel (``graph.kernel``).
 5. **Relaxation.** iSAM2 takes the new node and edges after every map; the result ends with one
-   batch Levenberg-Marquardt pass (``graph.final_batch``).
+   batch Levenberg-Marquardt pass (``graph.final_batch``), a last sweep of loop closures over
+   the relaxed graph, and graduated non-convexity over the loop edges (``graph.loop_gnc``,
+   Yang et al. 2020), which drops the closures the rest of the graph cannot explain.
 
 Output: a pose for every scan (its map's optimised pose composed with the tracked offset,
 optionally polished against the final map, ``graph.relocalize``) and the occupancy grid
