@@ -231,10 +231,17 @@ class GraphConfig(_Model):
         True, description="when that fails too, search every heading (the odometry missed a turn)"
     )
     track_turn_ambiguity: float = Field(
-        0.9,
+        0.75,
         gt=0.0,
         le=1.0,
         description="... accepted only if no heading 10 deg away scores this fraction of the best",
+    )
+    track_turn_min_inliers: float = Field(
+        0.8,
+        ge=0.0,
+        le=1.0,
+        description="... and at least this fraction of the scan's points pair (a missed turn is rare: "
+        "a half-fitting flip in a symmetric hall is not one)",
     )
     max_points: int = Field(
         600, ge=10, description="map registrations use at most this many source points (loop closures twice)"

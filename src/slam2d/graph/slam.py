@@ -224,7 +224,9 @@ class GraphSlam:
                 # other heading explains the scan nearly as well.
                 res, ambiguity = search(np.pi)
                 v = check(res, 180.0)
-                if v.ok and ambiguity > g.track_turn_ambiguity:
+                if v.ok and (
+                    ambiguity > g.track_turn_ambiguity or res.inlier_ratio < g.track_turn_min_inliers
+                ):
                     v = Verdict(False, "ambiguous")
                 if v.ok:
                     self.n_track_turns += 1
