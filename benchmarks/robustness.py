@@ -35,12 +35,7 @@ from typing import Any
 
 import numpy as np
 
-PERTURBATIONS: dict[str, list[str]] = {
-    "base": ["seed=0"],
-    "seed1": ["seed=1", "perturb.range_jitter=0.001"],
-    "seed2": ["seed=2", "perturb.range_jitter=0.001"],
-    "late": ["perturb.skip_scans=7"],
-}
+from slam2d.sensors.perturb import ROBUSTNESS_PERTURBATIONS as PERTURBATIONS
 
 
 def data_dir() -> Path:
@@ -74,21 +69,16 @@ def run_one(log: Path, score: list[str], estimator: str, sets: list[str], out: P
         return {"error": tail[-1] if tail else f"exit {proc.returncode}", "wall_s": wall}
     report = json.loads((out / "report.json").read_text())
     m = report["metrics"]
-    if "relations" in m:
-        r, o = m["relations"], m["relations_odometry"]
-        return {
-            "metric": "relations",
-            "trans": r["trans_mean_m"],
-            "rot_deg": r["rot_mean_deg"],
-            "odometry": o["trans_mean_m"],
-            "wall_s": wall,
-        }
-    a, o = m["ate"], m["ate_odometry"]
+    kind, trans, rot, odo = (
+        ("relations", "trans_mean_m", "rot_mean_deg", "relations_odometry")
+        if "relations" in m
+        else ("ate", "trans_rmse_m", "rot_rmse_deg", "ate_odometry")
+    )
     return {
-        "metric": "ate",
-        "trans": a["trans_rmse_m"],
-        "rot_deg": a["rot_rmse_deg"],
-        "odometry": o["trans_rmse_m"],
+        "metric": kind,
+        "trans": m[kind][trans],
+        "rot_deg": m[kind][rot],
+        "odometry": m[odo][trans],
         "wall_s": wall,
     }
 

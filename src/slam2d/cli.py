@@ -242,7 +242,7 @@ def run(
     outcome = _run_frames(cfg, frames, out_dir, report, f"{cfg.estimator} {log.name}")
     if texture:
         report["texture"] = _write_texture(out_dir, data, outcome.result.trajectory, cfg)
-    metrics = _score(outcome.result.trajectory, data.odometry_trajectory(), rel, tru, outcome.interrupted)
+    metrics = _score(outcome.result.trajectory, data.odometry_trajectory(), rel, tru)
     report.update(
         complete=not outcome.interrupted,
         interrupted=outcome.interrupted,
@@ -288,7 +288,7 @@ def _load_truth(path: Path) -> Any:
     return read_tum(path)
 
 
-def _score(traj: Any, odom: Any, rel: Any, truth: Any, partial: bool) -> dict[str, Any]:
+def _score(traj: Any, odom: Any, rel: Any, truth: Any) -> dict[str, Any]:
     """Metrics of a trajectory (and of raw odometry, as the baseline) against relations / truth."""
     from slam2d.analysis.metrics import ate, relations_error
 

@@ -17,13 +17,7 @@ import pytest
 from typer.testing import CliRunner
 
 from slam2d.cli import app
-
-PERTURBATIONS: dict[str, list[str]] = {
-    "base": ["seed=0"],
-    "seed1": ["seed=1", "perturb.range_jitter=0.001"],
-    "seed2": ["seed=2", "perturb.range_jitter=0.001"],
-    "late": ["perturb.skip_scans=7"],
-}
+from slam2d.sensors.perturb import ROBUSTNESS_PERTURBATIONS as PERTURBATIONS
 
 
 def _run(log: Path, score: list[str], out: Path, sets: list[str]) -> dict:

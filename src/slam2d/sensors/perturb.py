@@ -16,7 +16,16 @@ from slam2d.config import PerturbConfig
 from slam2d.errors import ConfigError
 from slam2d.types import Frame
 
-__all__ = ["perturb_frames"]
+__all__ = ["ROBUSTNESS_PERTURBATIONS", "perturb_frames"]
+
+ROBUSTNESS_PERTURBATIONS: dict[str, list[str]] = {
+    "base": ["seed=0"],
+    "seed1": ["seed=1", "perturb.range_jitter=0.001"],
+    "seed2": ["seed=2", "perturb.range_jitter=0.001"],
+    "late": ["perturb.skip_scans=7"],
+}
+"""The perturbations (``--set`` overrides) a whole-log result is judged over, worst case: seed 0;
+seeds 1 and 2 with a seeded 1 mm range jitter; the log started 7 scans late."""
 
 
 def perturb_frames(frames: list[Frame], cfg: PerturbConfig, run_seed: int) -> list[Frame]:
