@@ -100,6 +100,13 @@ class PFConfig(_Model):
         "it the polish slides along corridors towards the mapped frontier (issue 12: MIT worst case "
         "0.67 -> 0.075 m, but Intel 0.115 -> 0.34 m, so off by default; docs/pf_slam.md)",
     )
+    refine_prior_ratio: float = Field(
+        1.0,
+        ge=0.0,
+        le=1.0,
+        description="with refine_prior: the polish's x/y prior acts only along directions whose scan "
+        "information is below this fraction of the strongest direction's (1: along every direction)",
+    )
     temperature: float = Field(
         10.0, gt=0.0, description="softmax temperature on the correlation, in units of beams"
     )
@@ -149,6 +156,13 @@ class RBPFConfig(_Model):
     resampler: Literal["stratified", "systematic", "multinomial"] = "systematic"
     sigma: float = Field(0.05, gt=0.0, description="end-point likelihood std (m)")
     gain: float = Field(1.0, gt=0.0, description="scale on the scan log-likelihood (beams are correlated)")
+    weight_gain: float = Field(
+        1.0,
+        gt=0.0,
+        description="scale on each processed scan's log weight factor only (the proposal keeps gain): "
+        "flatter weights resample less often and keep more ancestries through a loop, as GMapping's "
+        "1 / (obsSigmaGain * N) weight normalisation does",
+    )
     occ_threshold: float = Field(0.0, description="log-odds above which a cell counts as occupied")
     linear_step: float = Field(0.05, gt=0.0, description="hill-climbing initial x/y step (m)")
     angular_step: float = Field(0.05, gt=0.0, description="hill-climbing initial yaw step (rad)")

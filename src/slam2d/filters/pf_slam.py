@@ -98,6 +98,7 @@ class ParticleFilterSlam:
             p.temperature,
             p.refine,
             p.refine_prior,
+            p.refine_prior_ratio,
         )
         self.poses = poses
         return scores

@@ -203,7 +203,8 @@ class RaoBlackwellizedPF:
                 L = np.sqrt(np.diag(np.diag(c)))
             self.poses[k] = mean[k] + L @ self.rng.standard_normal(3)
         self.poses[:, 2] = geometry.wrap_angle(self.poses[:, 2])
-        self.logw[ok] += log_eta[ok]
+        wg = rc.weight_gain
+        self.logw[ok] += wg * log_eta[ok]
         for k in np.flatnonzero(~ok):
             self.n_fallback += 1
             p = self.poses[k]
@@ -224,7 +225,7 @@ class RaoBlackwellizedPF:
                     mc.tsdf_truncation,
                     mc.tsdf_min_weight,
                 )
-                self.logw[k] += rc.gain * ll
+                self.logw[k] += wg * rc.gain * ll
                 continue
             _, ll, _ = scan_likelihood(
                 mp.pool,
@@ -239,7 +240,7 @@ class RaoBlackwellizedPF:
                 rc.sigma,
                 rc.occ_threshold,
             )
-            self.logw[k] += rc.gain * ll
+            self.logw[k] += wg * rc.gain * ll
         self.logw -= self.logw.max()
 
     # -- the estimator face -------------------------------------------------------------

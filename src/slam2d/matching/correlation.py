@@ -232,6 +232,65 @@ def refine_poses(
 
 
 @njit(cache=True)
+def _weak_prior(
+    score: NDArray[np.float32],
+    origin_x: float,
+    origin_y: float,
+    inv_res: float,
+    pts: FloatArray,
+    x: float,
+    y: float,
+    th: float,
+    penalty: float,
+    weak_ratio: float,
+) -> tuple[float, float, float]:
+    """The x/y prior matrix ``(p00, p01, p11)`` of :func:`_refine`: ``penalty`` along each eigenvector
+    of the scan's x/y Gauss-Newton information at ``(x, y, th)`` whose eigenvalue is below
+    ``weak_ratio`` times the largest, 0 along the others (``penalty * I`` where the scan has no
+    gradient at all)."""
+    c = math.cos(th)
+    s = math.sin(th)
+    a = 0.0
+    b = 0.0
+    d = 0.0
+    for i in range(pts.shape[0]):
+        wx = x + c * pts[i, 0] - s * pts[i, 1]
+        wy = y + s * pts[i, 0] + c * pts[i, 1]
+        _, du, dv = _bilinear(score, (wx - origin_x) * inv_res, (wy - origin_y) * inv_res)
+        a += du * du
+        b += du * dv
+        d += dv * dv
+    half_tr = 0.5 * (a + d)
+    disc = math.sqrt(max(0.25 * (a - d) ** 2 + b * b, 0.0))
+    lam_max = half_tr + disc
+    lam_min = half_tr - disc
+    if lam_max <= 1e-12:
+        return penalty, 0.0, penalty
+    # Unit eigenvector of the larger eigenvalue; the smaller one is orthogonal to it.
+    if abs(b) > 1e-12 * lam_max:
+        vx = lam_max - d
+        vy = b
+    elif a >= d:
+        vx = 1.0
+        vy = 0.0
+    else:
+        vx = 0.0
+        vy = 1.0
+    nrm = math.hypot(vx, vy)
+    vx /= nrm
+    vy /= nrm
+    p00 = 0.0
+    p01 = 0.0
+    p11 = 0.0
+    # The largest direction is never weak (lam_max >= weak_ratio * lam_max for weak_ratio < 1).
+    if lam_min < weak_ratio * lam_max:
+        p00 += penalty * vy * vy
+        p01 -= penalty * vx * vy
+        p11 += penalty * vx * vx
+    return p00, p01, p11
+
+
+@njit(cache=True)
 def _refine(
     score: NDArray[np.float32],
     origin_x: float,
@@ -244,9 +303,17 @@ def _refine(
     prior: FloatArray,
     penalty_xy: float,
     penalty_yaw: float,
+    weak_ratio: float = 1.0,
 ) -> tuple[FloatArray, FloatArray]:
-    """:func:`refine_poses` maximising ``corr - penalty_xy |xy - prior_xy|^2 - penalty_yaw dyaw^2``
-    (``prior`` ``(K, 3)``); with zero penalties it is exactly :func:`refine_poses`."""
+    """:func:`refine_poses` maximising ``corr - d^T P d - penalty_yaw dyaw^2`` with ``d = xy - prior_xy``
+    (``prior`` ``(K, 3)``); with zero penalties it is exactly :func:`refine_poses`.
+
+    ``P = penalty_xy * sum v v^T`` over the eigenvectors ``v`` of the scan's x/y information (the
+    Gauss-Newton Hessian at the start pose) whose eigenvalue is below ``weak_ratio`` times the
+    largest: the prior holds the pose only along the directions the scan does not constrain (a
+    corridor's axis) and leaves the scan free along the others. ``weak_ratio >= 1`` puts the prior
+    on every direction (``P = penalty_xy * I``).
+    """
     inv_res = 1.0 / resolution
     out = poses.copy()
     scores = np.zeros(poses.shape[0])
@@ -259,8 +326,17 @@ def _refine(
         py0 = prior[k, 1]
         pt0 = prior[k, 2]
         cur = smooth_correlation(score, origin_x, origin_y, resolution, pts, poses[k : k + 1])[0]
+        p00 = penalty_xy
+        p01 = 0.0
+        p11 = penalty_xy
+        if penalty_xy > 0.0 and weak_ratio < 1.0:
+            p00, p01, p11 = _weak_prior(
+                score, origin_x, origin_y, inv_res, pts, x, y, th, penalty_xy, weak_ratio
+            )
         dth0 = math.atan2(math.sin(th - pt0), math.cos(th - pt0))
-        cur_obj = cur - penalty_xy * ((x - px0) ** 2 + (y - py0) ** 2) - penalty_yaw * dth0 * dth0
+        ex = x - px0
+        ey = y - py0
+        cur_obj = cur - (p00 * ex * ex + 2.0 * p01 * ex * ey + p11 * ey * ey) - penalty_yaw * dth0 * dth0
         for _ in range(iterations):
             c = math.cos(th)
             s = math.sin(th)
@@ -288,11 +364,12 @@ def _refine(
             if penalty_xy > 0.0 or penalty_yaw > 0.0:
                 # The prior as extra residuals; the acceptance test below is on the exact objective.
                 dth = math.atan2(math.sin(th - pt0), math.cos(th - pt0))
-                h00 += penalty_xy
-                h11 += penalty_xy
+                h00 += p00
+                h01 += p01
+                h11 += p11
                 h22 += penalty_yaw
-                b0 -= penalty_xy * (x - px0)
-                b1 -= penalty_xy * (y - py0)
+                b0 -= p00 * (x - px0) + p01 * (y - py0)
+                b1 -= p01 * (x - px0) + p11 * (y - py0)
                 b2 -= penalty_yaw * dth
             hm = np.array([[h00, h01, h02], [h01, h11, h12], [h02, h12, h22]])
             tr = h00 + h11 + h22
@@ -308,7 +385,9 @@ def _refine(
             cand = np.array([[nx, ny, nth]])
             sc = smooth_correlation(score, origin_x, origin_y, resolution, pts, cand)[0]
             ndth = math.atan2(math.sin(nth - pt0), math.cos(nth - pt0))
-            obj = sc - penalty_xy * ((nx - px0) ** 2 + (ny - py0) ** 2) - penalty_yaw * ndth * ndth
+            ex = nx - px0
+            ey = ny - py0
+            obj = sc - (p00 * ex * ex + 2.0 * p01 * ex * ey + p11 * ey * ey) - penalty_yaw * ndth * ndth
             if obj <= cur_obj:
                 break
             x, y, th, cur, cur_obj = nx, ny, nth, sc, obj
@@ -333,6 +412,7 @@ def match_poses(
     temperature: float,
     refine: bool = True,
     refine_prior: bool = False,
+    weak_ratio: float = 1.0,
 ) -> tuple[FloatArray, FloatArray]:
     """Window search then (optionally) Gauss-Newton polish of each pose ``(K, 3)`` on a score field.
 
@@ -341,13 +421,15 @@ def match_poses(
     and their correlations ``(K,)``. With ``refine_prior`` the polish keeps the same prior (a MAP
     polish); without it the polish maximises the correlation alone, which in a corridor slides
     the pose towards where the scan overlaps more of the already mapped walls (the frontier).
+    ``weak_ratio < 1`` keeps the polish's x/y prior only along the directions the scan constrains
+    weakly (:func:`_refine`).
     """
     args = (score, spec.origin_x, spec.origin_y, spec.resolution, pts)
     pen_xy = 0.5 * temperature / prior_xy**2
     pen_yaw = 0.5 * temperature / prior_yaw**2
     out, corr = window_search(*args, poses, yaw_offsets, half_cells, pen_xy, pen_yaw)
     if refine and refine_prior:
-        out, corr = _refine(*args, out, 10, 2.0 * spec.resolution, poses, pen_xy, pen_yaw)
+        out, corr = _refine(*args, out, 10, 2.0 * spec.resolution, poses, pen_xy, pen_yaw, weak_ratio)
     elif refine:
         out, corr = refine_poses(*args, out, 10, 2.0 * spec.resolution)
     return out, corr
