@@ -99,6 +99,7 @@ class ParticleFilterSlam:
             p.refine,
             p.refine_prior,
             p.refine_prior_ratio,
+            p.refine_min_evidence,
         )
         self.poses = poses
         return scores
