@@ -114,6 +114,11 @@ class PFConfig(_Model):
         description="without refine_prior: the polish uses only the end points whose evidence at the "
         "searched pose is at least this (already on mapped structure); 0: every point",
     )
+    refine_known_only: bool = Field(
+        False,
+        description="without refine_prior: the polish leaves out the end points that fall in never "
+        "observed cells at the searched pose (beyond a corridor's mapped frontier they pull the pose back)",
+    )
     temperature: float = Field(
         10.0, gt=0.0, description="softmax temperature on the correlation, in units of beams"
     )

@@ -100,6 +100,7 @@ class ParticleFilterSlam:
             p.refine_prior,
             p.refine_prior_ratio,
             p.refine_min_evidence,
+            self.grid.logodds if p.refine_known_only else None,
         )
         self.poses = poses
         return scores

@@ -411,9 +411,13 @@ def refine_associated(
     iterations: int,
     max_step: float,
     min_evidence: float,
+    logodds: NDArray[np.float32],
+    known_only: bool,
 ) -> tuple[FloatArray, FloatArray]:
     """:func:`refine_poses` on, per pose, only the end points whose interpolated evidence at that
-    start pose is at least ``min_evidence`` (the points already on mapped structure).
+    start pose is at least ``min_evidence`` (the points already on mapped structure) and, with
+    ``known_only``, that fall in a cell of ``logodds`` (the grid the score field was built from,
+    same shape) that was ever observed (log-odds not 0).
 
     A point that starts off the map (beyond the mapped frontier of a corridor, in unknown space)
     carries no information about the pose, but a polish over every point gains by pulling it onto
@@ -433,7 +437,11 @@ def refine_associated(
         for i in range(n):
             wx = poses[k, 0] + c * pts[i, 0] - s * pts[i, 1]
             wy = poses[k, 1] + s * pts[i, 0] + c * pts[i, 1]
-            val = _bilinear(score, (wx - origin_x) * inv_res, (wy - origin_y) * inv_res)[0]
+            u = (wx - origin_x) * inv_res
+            v = (wy - origin_y) * inv_res
+            val = _bilinear(score, u, v)[0]
+            if known_only and _evidence(logodds, int(math.floor(u)), int(math.floor(v))) == 0.0:
+                continue
             if val >= min_evidence:
                 keep[i] = True
                 m += 1
@@ -467,6 +475,7 @@ def match_poses(
     refine_prior: bool = False,
     weak_ratio: float = 1.0,
     min_evidence: float = 0.0,
+    logodds: NDArray[np.float32] | None = None,
 ) -> tuple[FloatArray, FloatArray]:
     """Window search then (optionally) Gauss-Newton polish of each pose ``(K, 3)`` on a score field.
 
@@ -477,7 +486,8 @@ def match_poses(
     the pose towards where the scan overlaps more of the already mapped walls (the frontier).
     ``weak_ratio < 1`` keeps the polish's x/y prior only along the directions the scan constrains
     weakly (:func:`_refine`). ``min_evidence > 0`` (without ``refine_prior``) polishes each pose on
-    the end points already on mapped structure only (:func:`refine_associated`).
+    the end points already on mapped structure only, and ``logodds`` (the grid behind ``score``) on
+    the end points in observed cells only (:func:`refine_associated`).
     """
     args = (score, spec.origin_x, spec.origin_y, spec.resolution, pts)
     pen_xy = 0.5 * temperature / prior_xy**2
@@ -485,8 +495,10 @@ def match_poses(
     out, corr = window_search(*args, poses, yaw_offsets, half_cells, pen_xy, pen_yaw)
     if refine and refine_prior:
         out, corr = _refine(*args, out, 10, 2.0 * spec.resolution, poses, pen_xy, pen_yaw, weak_ratio)
-    elif refine and min_evidence > 0.0:
-        out, corr = refine_associated(*args, out, 10, 2.0 * spec.resolution, min_evidence)
+    elif refine and (min_evidence > 0.0 or logodds is not None):
+        known = logodds if logodds is not None else score
+        step = 2.0 * spec.resolution
+        out, corr = refine_associated(*args, out, 10, step, min_evidence, known, logodds is not None)
     elif refine:
         out, corr = refine_poses(*args, out, 10, 2.0 * spec.resolution)
     return out, corr
