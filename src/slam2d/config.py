@@ -100,6 +100,9 @@ class PFConfig(_Model):
         "it the polish slides along corridors towards the mapped frontier (issue 12: MIT worst case "
         "0.67 -> 0.075 m, but Intel 0.115 -> 0.34 m, so off by default; docs/pf_slam.md)",
     )
+    refine_prior_yaw: bool = Field(
+        True, description="with refine_prior: the polish keeps the yaw prior too (False: x/y prior only)"
+    )
     refine_prior_ratio: float = Field(
         1.0,
         ge=0.0,

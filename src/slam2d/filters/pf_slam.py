@@ -101,6 +101,7 @@ class ParticleFilterSlam:
             p.refine_prior_ratio,
             p.refine_min_evidence,
             self.grid.logodds if p.refine_known_only else None,
+            p.refine_prior_yaw,
         )
         self.poses = poses
         return scores

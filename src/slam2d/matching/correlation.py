@@ -476,6 +476,7 @@ def match_poses(
     weak_ratio: float = 1.0,
     min_evidence: float = 0.0,
     logodds: NDArray[np.float32] | None = None,
+    prior_yaw_in_polish: bool = True,
 ) -> tuple[FloatArray, FloatArray]:
     """Window search then (optionally) Gauss-Newton polish of each pose ``(K, 3)`` on a score field.
 
@@ -494,7 +495,8 @@ def match_poses(
     pen_yaw = 0.5 * temperature / prior_yaw**2
     out, corr = window_search(*args, poses, yaw_offsets, half_cells, pen_xy, pen_yaw)
     if refine and refine_prior:
-        out, corr = _refine(*args, out, 10, 2.0 * spec.resolution, poses, pen_xy, pen_yaw, weak_ratio)
+        ref_yaw = pen_yaw if prior_yaw_in_polish else 0.0
+        out, corr = _refine(*args, out, 10, 2.0 * spec.resolution, poses, pen_xy, ref_yaw, weak_ratio)
     elif refine and (min_evidence > 0.0 or logodds is not None):
         known = logodds if logodds is not None else score
         step = 2.0 * spec.resolution
