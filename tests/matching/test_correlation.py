@@ -188,3 +188,23 @@ def test_refinement_with_a_prior(scenes: list[tuple[np.ndarray, np.ndarray, Occu
         assert np.all(moved <= 2.0 * RES + 1e-12)
         stiff, _ = _refine(*args, starts, 10, 2.0 * RES, starts, 1e6 * pen_xy, 1e6 * pen_yaw)
         assert np.abs(stiff - starts).max() < 1e-4  # a prior that dominates holds the pose
+
+
+def test_weak_direction_prior() -> None:
+    """Issue 12's polish prior on the weak directions only: in a corridor along x the scan carries
+    no x information, so the prior is all along x; the polish still corrects an offset across."""
+    from slam2d.matching.correlation import _refine, _weak_prior
+
+    grid, pts = _corridor()
+    score, ox, oy, res, _ = _args(grid, pts)
+    pen = 0.5 * 10.0 / 0.03**2
+    p00, p01, p11 = _weak_prior(score, ox, oy, 1.0 / res, pts, 0.3 * RES, 0.4 * RES, 0.0, pen, 0.1)
+    assert p00 == pytest.approx(pen, rel=1e-6)
+    assert abs(p01) < 1e-6 * pen and abs(p11) < 1e-6 * pen
+    # Nothing below 0 % of the strongest direction: no prior at all.
+    assert _weak_prior(score, ox, oy, 1.0 / res, pts, 0.3 * RES, 0.4 * RES, 0.0, pen, 0.0) == (0.0, 0.0, 0.0)
+    prior = np.array([[0.0, 0.0, 0.0]])
+    start = np.array([[0.0, 0.6 * RES, 0.0]])
+    ref, _ = _refine(score, ox, oy, res, pts, start, 10, 2.0 * RES, prior, pen, 0.0, 0.1)
+    assert abs(ref[0, 1]) < 0.2 * abs(start[0, 1])  # across: the scan wins
+    assert abs(ref[0, 0]) < 1e-9  # along: held (no information, and the prior)
