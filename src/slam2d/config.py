@@ -131,11 +131,6 @@ class PFConfig(_Model):
         le=1.0,
         description="a best correlation below this fraction of the recent ones triggers a wide search",
     )
-    recovery_restore: bool = Field(
-        False,
-        description="move the particles to the wide search's pose only if it brings the correlation "
-        "back to recovery_ratio of the recent ones (else the scan sees new ground: keep the local match)",
-    )
     recovery_xy: float = Field(0.5, ge=0.0, description="half-width (m) of the wide recovery search")
     recovery_yaw_deg: float = Field(30.0, ge=0.0, le=180.0, description="half-width of its yaw search, deg")
     accept_ratio: float = Field(

@@ -55,7 +55,6 @@ class ParticleFilterSlam:
         self.n_matched = 0
         self.n_unmatched = 0
         self.n_recovered = 0
-        self.n_recovery_refused = 0
         self.n_rejected = 0
         self._ref_score = 0.0
         self._t_start = time.perf_counter()
@@ -128,12 +127,6 @@ class ParticleFilterSlam:
         if p.refine:
             pose, sc = refine_poses(*args, pose, 10, 2.0 * s.resolution)
         if sc[0] <= scores.max():
-            return scores
-        if p.recovery_restore and sc[0] < p.recovery_ratio * self._ref_score:
-            # The wide search did not bring the match back to the recent level: the scan sees new
-            # ground (a doorway, a room), not an odometry error; the best pose of a wide search
-            # without a prior is then just where the most points overlap the old map.
-            self.n_recovery_refused += 1
             return scores
         self.n_recovered += 1
         self.poses[:] = pose[0]
@@ -209,7 +202,6 @@ class ParticleFilterSlam:
             "unmatched": self.n_unmatched,
             "resamples": self.n_resamples,
             "recoveries": self.n_recovered,
-            "recoveries_refused": self.n_recovery_refused,
             "rejected": self.n_rejected,
             "particles": self.cfg.pf.n_particles,
         }
