@@ -110,18 +110,6 @@ class PFConfig(_Model):
         description="with refine_prior: the polish's x/y prior acts only along directions whose scan "
         "information is below this fraction of the strongest direction's (1: along every direction)",
     )
-    refine_min_evidence: float = Field(
-        0.0,
-        ge=0.0,
-        le=1.0,
-        description="without refine_prior: the polish uses only the end points whose evidence at the "
-        "searched pose is at least this (already on mapped structure); 0: every point",
-    )
-    refine_known_only: bool = Field(
-        False,
-        description="without refine_prior: the polish leaves out the end points that fall in never "
-        "observed cells at the searched pose (beyond a corridor's mapped frontier they pull the pose back)",
-    )
     temperature: float = Field(
         10.0, gt=0.0, description="softmax temperature on the correlation, in units of beams"
     )

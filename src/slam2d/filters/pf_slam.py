@@ -99,8 +99,6 @@ class ParticleFilterSlam:
             p.refine,
             p.refine_prior,
             p.refine_prior_ratio,
-            p.refine_min_evidence,
-            self.grid.logodds if p.refine_known_only else None,
             p.refine_prior_yaw,
         )
         self.poses = poses

@@ -400,67 +400,6 @@ def _refine(
     return out, scores
 
 
-@njit(cache=True)
-def refine_associated(
-    score: NDArray[np.float32],
-    origin_x: float,
-    origin_y: float,
-    resolution: float,
-    pts: FloatArray,
-    poses: FloatArray,
-    iterations: int,
-    max_step: float,
-    min_evidence: float,
-    logodds: NDArray[np.float32],
-    known_only: bool,
-) -> tuple[FloatArray, FloatArray]:
-    """:func:`refine_poses` on, per pose, only the end points whose interpolated evidence at that
-    start pose is at least ``min_evidence`` (the points already on mapped structure) and, with
-    ``known_only``, that fall in a cell of ``logodds`` (the grid the score field was built from,
-    same shape) that was ever observed (log-odds not 0).
-
-    A point that starts off the map (beyond the mapped frontier of a corridor, in unknown space)
-    carries no information about the pose, but a polish over every point gains by pulling it onto
-    the mapped walls' extension, i.e. by sliding back along the corridor, a little every scan. With
-    the association fixed at the start, the polish only aligns what already overlaps. Fewer than 10
-    such points: every point is used. The returned correlations ``(K,)`` are over all points.
-    """
-    inv_res = 1.0 / resolution
-    out = poses.copy()
-    scores = np.zeros(poses.shape[0])
-    n = pts.shape[0]
-    for k in range(poses.shape[0]):
-        c = math.cos(poses[k, 2])
-        s = math.sin(poses[k, 2])
-        keep = np.zeros(n, dtype=np.bool_)
-        m = 0
-        for i in range(n):
-            wx = poses[k, 0] + c * pts[i, 0] - s * pts[i, 1]
-            wy = poses[k, 1] + s * pts[i, 0] + c * pts[i, 1]
-            u = (wx - origin_x) * inv_res
-            v = (wy - origin_y) * inv_res
-            val = _bilinear(score, u, v)[0]
-            if known_only and _evidence(logodds, int(math.floor(u)), int(math.floor(v))) == 0.0:
-                continue
-            if val >= min_evidence:
-                keep[i] = True
-                m += 1
-        sub = pts
-        if m >= 10:
-            sub = np.empty((m, 2))
-            j = 0
-            for i in range(n):
-                if keep[i]:
-                    sub[j, 0] = pts[i, 0]
-                    sub[j, 1] = pts[i, 1]
-                    j += 1
-        start = poses[k : k + 1]
-        pose, _ = refine_poses(score, origin_x, origin_y, resolution, sub, start, iterations, max_step)
-        out[k] = pose[0]
-        scores[k] = smooth_correlation(score, origin_x, origin_y, resolution, pts, pose)[0]
-    return out, scores
-
-
 def match_poses(
     score: NDArray[np.float32],
     spec: GridSpec,
@@ -474,8 +413,6 @@ def match_poses(
     refine: bool = True,
     refine_prior: bool = False,
     weak_ratio: float = 1.0,
-    min_evidence: float = 0.0,
-    logodds: NDArray[np.float32] | None = None,
     prior_yaw_in_polish: bool = True,
 ) -> tuple[FloatArray, FloatArray]:
     """Window search then (optionally) Gauss-Newton polish of each pose ``(K, 3)`` on a score field.
@@ -486,9 +423,7 @@ def match_poses(
     polish); without it the polish maximises the correlation alone, which in a corridor slides
     the pose towards where the scan overlaps more of the already mapped walls (the frontier).
     ``weak_ratio < 1`` keeps the polish's x/y prior only along the directions the scan constrains
-    weakly (:func:`_refine`). ``min_evidence > 0`` (without ``refine_prior``) polishes each pose on
-    the end points already on mapped structure only, and ``logodds`` (the grid behind ``score``) on
-    the end points in observed cells only (:func:`refine_associated`).
+    weakly (:func:`_refine`); ``prior_yaw_in_polish=False`` leaves the yaw prior out of the polish.
     """
     args = (score, spec.origin_x, spec.origin_y, spec.resolution, pts)
     pen_xy = 0.5 * temperature / prior_xy**2
@@ -497,10 +432,6 @@ def match_poses(
     if refine and refine_prior:
         ref_yaw = pen_yaw if prior_yaw_in_polish else 0.0
         out, corr = _refine(*args, out, 10, 2.0 * spec.resolution, poses, pen_xy, ref_yaw, weak_ratio)
-    elif refine and (min_evidence > 0.0 or logodds is not None):
-        known = logodds if logodds is not None else score
-        step = 2.0 * spec.resolution
-        out, corr = refine_associated(*args, out, 10, step, min_evidence, known, logodds is not None)
     elif refine:
         out, corr = refine_poses(*args, out, 10, 2.0 * spec.resolution)
     return out, corr
