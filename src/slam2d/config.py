@@ -95,20 +95,22 @@ class PFConfig(_Model):
     )
     refine: bool = Field(True, description="refine each particle's best window pose to sub-cell accuracy")
     refine_prior: bool = Field(
-        False,
+        True,
         description="keep the search's motion prior in the sub-cell refinement (MAP polish); without "
-        "it the polish slides along corridors towards the mapped frontier (issue 12: MIT worst case "
-        "0.67 -> 0.075 m, but Intel 0.115 -> 0.34 m, so off by default; docs/pf_slam.md)",
+        "it the polish slides along corridors towards the mapped frontier (issue 12, docs/pf_slam.md)",
     )
     refine_prior_yaw: bool = Field(
-        True, description="with refine_prior: the polish keeps the yaw prior too (False: x/y prior only)"
+        False,
+        description="with refine_prior: the polish keeps the yaw prior too (False: x/y prior only; the "
+        "yaw prior held Intel's rotations: 0.165 -> 0.36 m)",
     )
     refine_prior_ratio: float = Field(
-        1.0,
+        0.1,
         ge=0.0,
         le=1.0,
         description="with refine_prior: the polish's x/y prior acts only along directions whose scan "
-        "information is below this fraction of the strongest direction's (1: along every direction)",
+        "information is below this fraction of the strongest direction's (a corridor's axis; "
+        "1: along every direction)",
     )
     temperature: float = Field(
         10.0, gt=0.0, description="softmax temperature on the correlation, in units of beams"

@@ -12,6 +12,7 @@ import pytest
 from typer.testing import CliRunner
 
 from slam2d.cli import app
+from slam2d.sensors.perturb import ROBUSTNESS_PERTURBATIONS as PERTURBATIONS
 
 
 def _run(data_dir: Path, log: str, rel: str, out: Path, extra: list[str] | None = None) -> dict:
@@ -26,28 +27,26 @@ def _run(data_dir: Path, log: str, rel: str, out: Path, extra: list[str] | None 
 
 
 # Issue 12: a whole-log figure must not hinge on the seed or on the last bits of the ranges (another
-# CPU's rounding). Three perturbations: a plain seed, a seeded 1 mm range jitter, a late start.
-MIT_PF_PERTURBATIONS = [
-    ["--set", "seed=0"],
-    ["--set", "seed=1", "--set", "perturb.range_jitter=0.001"],
-    ["--set", "seed=2", "--set", "perturb.skip_scans=7"],
-]
+# CPU's rounding): the four perturbations of benchmarks/robustness.py (seed 0; seeds 1 and 2 with a
+# seeded 1 mm range jitter; the log started 7 scans late).
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("perturbation", MIT_PF_PERTURBATIONS, ids=["seed0", "seed1-jitter", "seed2-skip7"])
-def test_pf_mit_csail_relations(data_dir: Path, tmp_path: Path, perturbation: list[str]) -> None:
-    """The PF with its prior-penalised sub-cell polish (``pf.refine_prior``), the setting that holds
-    on MIT under every perturbation; it is not the PF's default because it costs Intel (0.115 ->
-    0.34 m, docs/pf_slam.md), and with the defaults seed 0 scores 0.38 m here."""
-    extra = ["--estimator", "pf", "--set", "pf.refine_prior=true", *perturbation]
+@pytest.mark.parametrize("perturbation", list(PERTURBATIONS))
+def test_pf_mit_csail_relations(data_dir: Path, tmp_path: Path, perturbation: str) -> None:
+    """The PF defaults (the MAP polish with its x/y prior on the scan's weak directions only,
+    docs/pf_slam.md); about 20-40 s a perturbation on a 2-core machine."""
+    extra = ["--estimator", "pf"]
+    for s in PERTURBATIONS[perturbation]:
+        extra += ["--set", s]
     report = _run(data_dir, "mit-csail.clf", "mit-csail.relations", tmp_path, extra)
     m = report["metrics"]["relations"]
-    skip = 7 if "perturb.skip_scans=7" in perturbation else 0
+    skip = 7 if perturbation == "late" else 0
     assert report["processed_scans"] == 1988 - skip
     assert m["n"] == 1172 if skip == 0 else 1000 < m["n"] <= 1172
-    # Issue 12's bar: 0.10 m on the worst perturbation (odometry alone 1.68 m). PF defaults: seeds
-    # 0-3 gave 0.38 / 0.033 / 0.047 / 0.67 m. With pf.refine_prior=true: 0.035 / 0.063 / 0.046 m here.
+    # Issue 12's bar: 0.10 m on the worst perturbation (odometry alone 1.68 m). Before (polish
+    # without a prior) seeds 0-3 gave 0.38 / 0.033 / 0.047 / 0.67 m. Measured with the defaults:
+    # base 0.049, seed1 0.032, seed2 0.038, late 0.032 m, at most 0.40 deg.
     if skip == 0:
         assert report["metrics"]["relations_odometry"]["trans_mean_m"] == pytest.approx(1.68, abs=0.01)
     assert m["trans_mean_m"] <= 0.10
@@ -60,7 +59,8 @@ def test_pf_intel_relations(data_dir: Path, tmp_path: Path) -> None:
     m = report["metrics"]["relations"]
     assert m["n"] == 2984
     assert report["processed_scans"] == 13631
-    # Issue bar 0.25 m (odometry alone 7.38 m). Measured 0.115 m / 0.55 deg.
+    # Issue bar 0.25 m (odometry alone 7.38 m). Measured 0.165 m / 0.55 deg (seed 0; the worst of
+    # the four perturbations 0.52 m, before the weak-direction MAP polish 6.58 m; docs/pf_slam.md).
     assert report["metrics"]["relations_odometry"]["trans_mean_m"] == pytest.approx(7.38, abs=0.05)
     assert m["trans_mean_m"] <= 0.25
     assert m["rot_mean_deg"] <= 1.5
