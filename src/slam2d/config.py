@@ -178,6 +178,12 @@ class RBPFConfig(_Model):
     )
     min_std_xy: float = Field(0.01, gt=0.0, description="floor of the proposal's x/y std (m)")
     min_std_theta: float = Field(0.002, gt=0.0, description="floor of the proposal's yaw std (rad)")
+    proposal_floor: float = Field(
+        0.01,
+        gt=0.0,
+        description="covariance added to each particle's fitted proposal before sampling, as a "
+        "fraction of diag(min_std_xy, min_std_xy, min_std_theta)^2 (1: those stds)",
+    )
     deskew: bool = Field(True, description="undo motion distortion when scans carry per-beam times")
     relocalize: bool = Field(
         True, description="polish every scan's output pose against the final (best particle's) map"

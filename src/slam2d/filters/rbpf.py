@@ -194,7 +194,7 @@ class RaoBlackwellizedPF:
         # The proposal means are the per-step estimates reported on the output trajectory; the
         # particles themselves move to samples drawn around them.
         self._means = np.where(ok[:, None], mean, predicted)
-        floor = np.diag([rc.min_std_xy, rc.min_std_xy, rc.min_std_theta]) ** 2 * 0.01
+        floor = np.diag([rc.min_std_xy, rc.min_std_xy, rc.min_std_theta]) ** 2 * rc.proposal_floor
         for k in np.flatnonzero(ok):
             c = cov[k] + floor
             try:
