@@ -95,10 +95,22 @@ class PFConfig(_Model):
     )
     refine: bool = Field(True, description="refine each particle's best window pose to sub-cell accuracy")
     refine_prior: bool = Field(
-        False,
+        True,
         description="keep the search's motion prior in the sub-cell refinement (MAP polish); without "
-        "it the polish slides along corridors towards the mapped frontier (issue 12: MIT worst case "
-        "0.67 -> 0.075 m, but Intel 0.115 -> 0.34 m, so off by default; docs/pf_slam.md)",
+        "it the polish slides along corridors towards the mapped frontier (issue 12, docs/pf_slam.md)",
+    )
+    refine_prior_yaw: bool = Field(
+        False,
+        description="with refine_prior: the polish keeps the yaw prior too (False: x/y prior only; the "
+        "yaw prior held Intel's rotations: 0.165 -> 0.36 m)",
+    )
+    refine_prior_ratio: float = Field(
+        0.1,
+        ge=0.0,
+        le=1.0,
+        description="with refine_prior: the polish's x/y prior acts only along directions whose scan "
+        "information is below this fraction of the strongest direction's (a corridor's axis; "
+        "1: along every direction)",
     )
     temperature: float = Field(
         10.0, gt=0.0, description="softmax temperature on the correlation, in units of beams"
@@ -149,6 +161,13 @@ class RBPFConfig(_Model):
     resampler: Literal["stratified", "systematic", "multinomial"] = "systematic"
     sigma: float = Field(0.05, gt=0.0, description="end-point likelihood std (m)")
     gain: float = Field(1.0, gt=0.0, description="scale on the scan log-likelihood (beams are correlated)")
+    weight_gain: float = Field(
+        1.0,
+        gt=0.0,
+        description="scale on each processed scan's log weight factor only (the proposal keeps gain): "
+        "flatter weights resample less often and keep more ancestries through a loop, as GMapping's "
+        "1 / (obsSigmaGain * N) weight normalisation does",
+    )
     occ_threshold: float = Field(0.0, description="log-odds above which a cell counts as occupied")
     linear_step: float = Field(0.05, gt=0.0, description="hill-climbing initial x/y step (m)")
     angular_step: float = Field(0.05, gt=0.0, description="hill-climbing initial yaw step (rad)")
@@ -159,6 +178,12 @@ class RBPFConfig(_Model):
     )
     min_std_xy: float = Field(0.01, gt=0.0, description="floor of the proposal's x/y std (m)")
     min_std_theta: float = Field(0.002, gt=0.0, description="floor of the proposal's yaw std (rad)")
+    proposal_floor: float = Field(
+        0.01,
+        gt=0.0,
+        description="covariance added to each particle's fitted proposal before sampling, as a "
+        "fraction of diag(min_std_xy, min_std_xy, min_std_theta)^2 (1: those stds)",
+    )
     deskew: bool = Field(True, description="undo motion distortion when scans carry per-beam times")
     relocalize: bool = Field(
         True, description="polish every scan's output pose against the final (best particle's) map"

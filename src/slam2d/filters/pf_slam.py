@@ -98,6 +98,8 @@ class ParticleFilterSlam:
             p.temperature,
             p.refine,
             p.refine_prior,
+            p.refine_prior_ratio,
+            p.refine_prior_yaw,
         )
         self.poses = poses
         return scores
