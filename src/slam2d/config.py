@@ -298,6 +298,29 @@ class GraphConfig(_Model):
     )
     loop_drift_deg: float = Field(0.2, ge=0.0, description="... and by this many degrees per metre")
     loop_search_max: float = Field(4.0, gt=0.0, description="... up to this half-width (m)")
+    loop_window_sigma: float = Field(
+        3.0,
+        ge=0.0,
+        description="the window is this many standard deviations of the pose uncertainty propagated "
+        "along the graph since the last closure, when that is wider than the distance rule above (0: "
+        "distance rule only)",
+    )
+    loop_group: bool = Field(
+        True,
+        description="a closure that moves the graph more than loop_accept_xy / loop_accept_deg waits "
+        "until another closure of the same loop agrees with it (pairwise consistency)",
+    )
+    loop_accept_xy: float = Field(
+        0.25, gt=0.0, description="a closure this close (m) to the graph's estimate is accepted alone"
+    )
+    loop_accept_deg: float = Field(3.0, gt=0.0, description="... and this close in yaw (deg)")
+    loop_group_gap: int = Field(
+        15, ge=1, description="two closures are of the same loop when both ends lie within this many maps"
+    )
+    loop_group_xy: float = Field(
+        0.2, gt=0.0, description="... and they agree when the cycle they close is off by at most this (m)"
+    )
+    loop_group_deg: float = Field(2.0, gt=0.0, description="... and this much in yaw (deg)")
     loop_min_score: float = Field(
         0.5, ge=0.0, le=1.0, description="fraction of points that must fall on the old map's surfaces"
     )

@@ -39,6 +39,8 @@ rendered from all scans at those poses.
 
 from __future__ import annotations
 
+import os
+import sys
 from collections import Counter
 from dataclasses import dataclass, field
 
@@ -56,12 +58,13 @@ from slam2d.graph.pose_graph import Edge, PoseGraph
 from slam2d.maps.occupancy import OccupancyGrid
 from slam2d.matching.icp import IcpResult, estimate_normals, icp_point_to_line
 from slam2d.matching.nearest import PointGrid
-from slam2d.motion.covariance import RelativePoseAccumulator
+from slam2d.motion.covariance import RelativePoseAccumulator, compound
 from slam2d.motion.odometry import odometry_pose_covariance
 from slam2d.sensors.preprocess import prepare_scan
 from slam2d.types import Frame, Trajectory
 
 FloatArray = NDArray[np.float64]
+_DEBUG = bool(os.environ.get("SLAM2D_LOOPDEBUG"))
 
 
 @dataclass
@@ -76,6 +79,19 @@ class _ActiveMap:
     odom_pose: FloatArray = field(default_factory=lambda: np.zeros(3))
     odom_cov: FloatArray = field(default_factory=lambda: np.zeros((3, 3)))
     track_cov: FloatArray | None = None  # covariance of from_prev (frame of the previous node)
+
+
+@dataclass(frozen=True)
+class _Closure:
+    """A verified loop closure ``T_j_i`` = ``z`` (covariance ``cov``, frame ``j``) between an old
+    map ``j`` and a new one ``i``; ``correction`` is how far (m, rad) it moves the graph's
+    estimate."""
+
+    j: int
+    i: int
+    z: FloatArray
+    cov: FloatArray
+    correction: tuple[float, float]
 
 
 @dataclass
@@ -124,6 +140,14 @@ class GraphSlam:
         self.loop_rejections: Counter[str] = Counter()
         self.track_rejections: Counter[str] = Counter()
         self._since_loop = 0.0  # metres driven since the last accepted loop closure
+        # pose uncertainty propagated along the graph since the last closure (frame of that node)
+        self._chain_pose = np.zeros(3)
+        self._chain_cov = np.zeros((3, 3))
+        self._pending: list[_Closure] = []  # closures that wait for another of the same loop
+        self.n_loops_alone = 0
+        self.n_loops_grouped = 0
+        self.n_loops_expired = 0
+        self.n_wide_windows = 0
         self._track_ok = True  # the last scan was tracked (else its prediction's error carries on)
         self._track_cov = np.zeros((3, 3))  # the last tracking ICP's covariance (world frame)
         self._pred_cov = np.zeros((3, 3))
@@ -261,9 +285,10 @@ class GraphSlam:
 
     def _register_local(
         self, lm: LocalMap, pose: FloatArray
-    ) -> tuple[FloatArray, list[tuple[int, IcpResult]]]:
-        """Register a closed map against recent stored ones; returns the combined world pose and
-        the accepted registrations ``(j, result)``."""
+    ) -> tuple[FloatArray, list[tuple[int, IcpResult]], FloatArray]:
+        """Register a closed map against recent stored ones; returns the combined world pose, the
+        accepted registrations ``(j, result)`` and the combined pose's covariance ``(3, 3)``
+        (world frame; zeros when none was accepted)."""
         g = self.gc
         i = lm.index
         near = [int(j) for j in self.store.near(pose, g.register_radius) if i - int(j) < g.loop_gap]
@@ -289,7 +314,7 @@ class GraphSlam:
             else:
                 self.n_local_rejected += 1
         if not accepted:
-            return pose, accepted
+            return pose, accepted, np.zeros((3, 3))
         # Information-weighted mean of the implied world poses, in the tangent space at `pose`.
         info_sum = np.zeros((3, 3))
         vec = np.zeros(3)
@@ -306,7 +331,8 @@ class GraphSlam:
         delta = np.linalg.solve(info_sum, vec)
         out = pose + delta
         out[2] = geometry.wrap_angle(out[2])
-        return out, accepted
+        cov = np.linalg.inv(info_sum)
+        return out, accepted, 0.5 * (cov + cov.T)
 
     def _close_loops(self, lm: LocalMap, pose: FloatArray) -> int:
         g = self.gc
@@ -315,8 +341,19 @@ class GraphSlam:
         source = self.store.run_around(i, g.loop_window, 0)
         # The search window grows with the distance driven since the last closure (the drift
         # the tracking may have accumulated), up to graph.loop_search_max.
-        search_xy = min(g.loop_search_xy + g.loop_drift * self._since_loop, g.loop_search_max)
-        search_deg = min(g.loop_search_deg + g.loop_drift_deg * self._since_loop, 45.0)
+        search_xy = g.loop_search_xy + g.loop_drift * self._since_loop
+        search_deg = g.loop_search_deg + g.loop_drift_deg * self._since_loop
+        if g.loop_window_sigma > 0.0:
+            # ... or with the uncertainty propagated along the graph since then, when wider (the
+            # xy block's largest eigenvalue does not depend on the frame it is expressed in)
+            c = self._chain_cov
+            sd_xy = g.loop_window_sigma * float(np.sqrt(max(np.linalg.eigvalsh(c[:2, :2])[-1], 0.0)))
+            sd_deg = g.loop_window_sigma * float(np.rad2deg(np.sqrt(max(c[2, 2], 0.0))))
+            if sd_xy > search_xy or sd_deg > search_deg:
+                self.n_wide_windows += 1
+            search_xy, search_deg = max(search_xy, sd_xy), max(search_deg, sd_deg)
+        search_xy = min(search_xy, g.loop_search_max)
+        search_deg = min(search_deg, 45.0)
         radius = g.loop_radius + search_xy - g.loop_search_xy
         resolution = max(0.1, search_xy / 15.0)
         for j in loop_candidates(self.store, pose[:2], i, radius, g.loop_gap, g.loop_candidates):
@@ -349,12 +386,60 @@ class GraphSlam:
             if not v.ok:
                 self.loop_rejections[v.reason] += 1
                 continue
-            self.graph.add_edge(j, i, res.pose, self._edge_cov(res), kind="loop", robust=True)
-            added += 1
+            e = geometry.between(init, res.pose)
+            closure = _Closure(j, i, res.pose, self._edge_cov(res), (float(np.hypot(e[0], e[1])), abs(float(e[2]))))
+            added += self._accept(closure)
         self.n_loops += added
         if added:
             self._since_loop = 0.0
+            self._chain_pose = np.zeros(3)
+            self._chain_cov = np.zeros((3, 3))
         return added
+
+    def _consistent(self, a: _Closure, b: _Closure) -> bool:
+        """Whether closures ``a`` and ``b`` are of the same loop (both ends within
+        ``graph.loop_group_gap`` maps) and agree: the cycle ``a.z^-1 T_ja_jb b.z T_ib_ia``, with the
+        graph's estimates between the old maps and between the new ones, is near the identity."""
+        g = self.gc
+        if a.i == b.i or abs(a.i - b.i) > g.loop_group_gap or abs(a.j - b.j) > g.loop_group_gap:
+            return False
+        p = self.store.poses
+        cycle = geometry.compose(
+            geometry.compose(geometry.between(a.z, geometry.between(p[a.j], p[b.j])), b.z),
+            geometry.between(p[b.i], p[a.i]),
+        )
+        if _DEBUG:
+            print(f"CYCLE {a.i},{a.j} {b.i},{b.j} {np.hypot(cycle[0], cycle[1]):.3f} {np.rad2deg(cycle[2]):.2f}", file=sys.stderr)
+        return bool(
+            np.hypot(cycle[0], cycle[1]) <= g.loop_group_xy
+            and abs(float(geometry.wrap_angle(cycle[2]))) <= np.deg2rad(g.loop_group_deg)
+        )
+
+    def _accept(self, c: _Closure) -> int:
+        """Add closure ``c`` as a robust loop edge if it is close to the graph's estimate, or once
+        another closure of the same loop agrees with it (then both); else it waits
+        ``graph.loop_group_gap`` maps. Returns how many edges were added."""
+        g = self.gc
+        keep = [p for p in self._pending if p.i >= c.i - g.loop_group_gap]
+        self.n_loops_expired += len(self._pending) - len(keep)
+        self._pending = keep
+        if _DEBUG:
+            print(f"LOOP i={c.i} j={c.j} corr={c.correction[0]:.3f} {np.rad2deg(c.correction[1]):.2f}", file=sys.stderr)
+        small = c.correction[0] <= g.loop_accept_xy and c.correction[1] <= np.deg2rad(g.loop_accept_deg)
+        group = [c]
+        if g.loop_group and not small:
+            partners = [p for p in self._pending if self._consistent(p, c)]
+            if not partners:
+                self._pending.append(c)
+                return 0
+            self._pending = [p for p in self._pending if p not in partners]
+            group += partners
+            self.n_loops_grouped += len(group)
+        else:
+            self.n_loops_alone += 1
+        for m in group:
+            self.graph.add_edge(m.j, m.i, m.z, m.cov, kind="loop", robust=True)
+        return len(group)
 
     def _prune_loops(self, poses: FloatArray, newest: int) -> int:
         """Take out loop edges that the relaxed graph ``poses`` ``(K, 3)`` still contradicts by
@@ -430,10 +515,11 @@ class GraphSlam:
         lm = LocalMap.from_cells(a.index, a.scan_index, a.cells, g.map_radius, g.min_hits)
         self._since_loop += float(np.hypot(a.from_prev[0], a.from_prev[1])) if a.index else 0.0
         pose = self._active_world.copy()
+        reg_cov = np.zeros((3, 3))
         if a.index == 0 or len(lm) < 10:
             accepted: list[tuple[int, IcpResult]] = []
         else:
-            pose, accepted = self._register_local(lm, pose)
+            pose, accepted, reg_cov = self._register_local(lm, pose)
         k = self.graph.add_node(pose)
         assert k == a.index
         self.store.add(lm, pose)
@@ -453,6 +539,22 @@ class GraphSlam:
         for j, res in accepted:
             self.graph.add_edge(j, k, res.pose, self._edge_cov(res), kind="local", robust=g.robust_all)
         self.n_local_edges += len(accepted)
+        if k > 0:
+            # the uncertainty since the last closure grows by this map's (error propagation along
+            # the chain: seed 004, appendix B): the registrations' combined covariance, else the
+            # tracking edge's, else the odometry edge's, in the previous map's frame
+            prev = self.store.poses[k - 1]
+            if accepted:
+                c, s = np.cos(prev[2]), np.sin(prev[2])
+                rot = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
+                step_cov = rot @ reg_cov @ rot.T
+            elif a.track_cov is not None and g.track_edges:
+                step_cov = a.track_cov
+            else:
+                step_cov = a.odom_cov
+            self._chain_pose, self._chain_cov = compound(
+                self._chain_pose, self._chain_cov, geometry.between(prev, pose), step_cov
+            )
         try_loops = k > 0 and k % g.loop_every == 0 and len(lm) >= 10 and g.loop_candidates > 0
         loops = self._close_loops(lm, pose) if try_loops else 0
         # Between loop-closure attempts only the recent maps' poses are read (tracking and
@@ -645,6 +747,10 @@ class GraphSlam:
             "final_loop_closures": final_loops,
             "loop_closures_pruned": self.n_pruned,
             "loop_closures_rejected_final": loops_rejected,
+            "loop_closures_alone": self.n_loops_alone,
+            "loop_closures_grouped": self.n_loops_grouped,
+            "loop_closures_unconfirmed": len(self._pending) + self.n_loops_expired,
+            "loop_windows_widened": self.n_wide_windows,
             "loop_rejections": dict(self.loop_rejections),
             "tracking_edges": self.n_track_edges,
             "tracking_fallbacks": self.n_track_fail,
