@@ -224,6 +224,13 @@ class GraphConfig(_Model):
         "3 sigma of the prediction if wider; 0: no search)",
     )
     track_search_deg: float = Field(10.0, ge=0.0, description="... and at least this wide in yaw (deg)")
+    track_second_start: bool = Field(
+        True,
+        description="a scan that corrects its prediction by more than track_recheck_xy / _deg is tracked "
+        "again from the prediction corrected as the last scan was, and the better fit kept",
+    )
+    track_recheck_xy: float = Field(0.1, gt=0.0, description="... (m)")
+    track_recheck_deg: float = Field(3.0, gt=0.0, description="... (deg)")
     track_edges: bool = Field(
         True, description="a map that does not register is joined by its first scan's tracking, not odometry"
     )

@@ -42,6 +42,7 @@ from __future__ import annotations
 import os
 import sys
 from collections import Counter
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -132,6 +133,9 @@ class GraphSlam:
         self.n_track_edges = 0
         self.n_track_search = 0
         self.n_track_turns = 0
+        self.n_track_rechecks = 0
+        self.n_track_second = 0
+        self._last_corr = np.zeros(3)  # the last tracked scan's correction of its prediction
         self.n_local_edges = 0
         self.n_local_rejected = 0
         self.n_loop_tried = 0
@@ -232,6 +236,8 @@ class GraphSlam:
 
         res = run(predicted, g.track_distance)
         v = check(res)
+        if v.ok and g.track_second_start:
+            res = self._second_start(src, res, predicted, run, check)
         if not v.ok:  # the odometry may be far off: a wide pass first, then the tight one
             res = run(run(predicted, g.loop_distance).pose, g.track_distance)
             v = check(res)
@@ -260,7 +266,47 @@ class GraphSlam:
             return predicted
         self._track_ok = True
         self._track_cov = res.covariance
+        self._last_corr = geometry.between(predicted, res.pose)
         return res.pose
+
+    def _second_start(
+        self,
+        src: FloatArray,
+        res: IcpResult,
+        predicted: FloatArray,
+        run: Callable[[FloatArray, float], IcpResult],
+        check: Callable[[IcpResult], Verdict],
+    ) -> IcpResult:
+        """A tracking result that corrects the prediction by more than ``graph.track_recheck_xy``
+        / ``track_recheck_deg`` is checked against ICP from a second start, the prediction
+        corrected as the last scan was (odometry errors persist for a few scans: slip in a turn,
+        a lagging stamp); the start whose result fits more of the scan wins (the fraction of
+        points within ``track_cell`` of the target)."""
+        g = self.gc
+        d = geometry.between(predicted, res.pose)
+        if float(np.hypot(d[0], d[1])) <= g.track_recheck_xy and abs(float(d[2])) <= np.deg2rad(
+            g.track_recheck_deg
+        ):
+            return res
+        start = geometry.compose(predicted, self._last_corr)
+        if float(np.linalg.norm(geometry.between(start, res.pose)[:2])) < 0.5 * g.track_recheck_xy:
+            return res  # the same start, near enough
+        alt = run(start, g.track_distance)
+        if not check(alt).ok:
+            return res
+        self.n_track_rechecks += 1
+        if self._fit(src, alt.pose) > self._fit(src, res.pose):
+            self.n_track_second += 1
+            return alt
+        return res
+
+    def _fit(self, src: FloatArray, pose: FloatArray) -> float:
+        """Fraction of the scan's points ``src`` (robot frame) at ``pose`` within
+        ``graph.track_cell`` of a target point."""
+        t = self._target
+        assert t is not None
+        dist, _ = t.grid.query(geometry.transform_points(pose, src), self.gc.track_cell)
+        return float(np.mean(np.isfinite(dist)))
 
     def _build_target(self, position: FloatArray) -> None:
         g = self.gc
@@ -756,6 +802,8 @@ class GraphSlam:
             "tracking_fallbacks": self.n_track_fail,
             "tracking_searches": self.n_track_search,
             "tracking_turns_found": self.n_track_turns,
+            "tracking_rechecks": self.n_track_rechecks,
+            "tracking_second_starts": self.n_track_second,
             "tracking_rejections": dict(self.track_rejections),
             "odometry_check": self._monitor is not None,
         }

@@ -1,0 +1,88 @@
+"""Scan tracking's second start: a large correction of the prediction is checked against ICP from
+the prediction corrected as the last scan was, and the start whose result fits more of the scan
+wins."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from slam2d import geometry
+from slam2d.config import build_config
+from slam2d.graph.loop_closure import Verdict
+from slam2d.graph.slam import GraphSlam, _Target
+from slam2d.matching.icp import IcpResult, estimate_normals, icp_point_to_line
+from slam2d.matching.nearest import PointGrid
+
+
+def _room(rng: np.random.Generator) -> np.ndarray:
+    walls = [
+        np.column_stack([np.linspace(-4, 4, 400), np.full(400, 3.0)]),
+        np.column_stack([np.full(300, 4.0), np.linspace(-3, 3, 300)]),
+        np.column_stack([np.linspace(-4, 1, 250), np.full(250, -3.0)]),
+        np.column_stack([np.full(100, -4.0), np.linspace(0, 3, 100)]),
+        np.column_stack([np.linspace(-1, 0, 50), np.full(50, 0.5)]),  # a cupboard
+        np.column_stack([np.full(50, -1.0), np.linspace(0, 0.5, 50)]),
+    ]
+    return np.vstack(walls) + rng.normal(0.0, 0.003, (1150, 2))
+
+
+def _setup() -> tuple[GraphSlam, np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(3)
+    est = GraphSlam(build_config(None, ["estimator=graph"]))
+    target = _room(rng)
+    est._target = _Target(target, estimate_normals(target, 8), PointGrid(target))
+    true = np.array([0.3, -0.2, np.deg2rad(4.0)])
+    src = geometry.transform_points(geometry.inverse(true), _room(rng)[::3])
+    return est, src, true
+
+
+def _runner(est: GraphSlam, src: np.ndarray, calls: list[np.ndarray]):  # type: ignore[no-untyped-def]
+    t = est._target
+    assert t is not None
+
+    def run(start: np.ndarray, distance: float) -> IcpResult:
+        calls.append(start)
+        return icp_point_to_line(src, t.points, t.normals, t.grid, start, distance)
+
+    return run
+
+
+def _fake(pose: np.ndarray) -> IcpResult:
+    return IcpResult(pose, np.eye(3) * 1e-4, 0.9, 0.01, 5, True, np.zeros(0, dtype=np.int64))
+
+
+def test_a_wrong_large_correction_loses_to_the_second_start() -> None:
+    est, src, true = _setup()
+    bias = np.array([0.25, 0.0, np.deg2rad(2.0)])  # the odometry fell short, as for the last scan
+    predicted = geometry.compose(true, geometry.inverse(bias))
+    est._last_corr = bias
+    wrong = geometry.compose(predicted, np.array([-0.1, -0.2, np.deg2rad(6.0)]))  # a wrong minimum
+    calls: list[np.ndarray] = []
+    out = est._second_start(src, _fake(wrong), predicted, _runner(est, src, calls), lambda r: Verdict(True))
+    assert len(calls) == 1
+    np.testing.assert_allclose(calls[0], geometry.compose(predicted, bias), atol=1e-12)
+    assert np.hypot(*(out.pose[:2] - true[:2])) < 0.01
+    assert abs(out.pose[2] - true[2]) < np.deg2rad(0.3)
+    assert est.n_track_rechecks == 1 and est.n_track_second == 1
+
+
+def test_a_right_large_correction_is_kept() -> None:
+    est, src, true = _setup()
+    predicted = geometry.compose(true, geometry.inverse(np.array([0.2, 0.1, 0.0])))
+    est._last_corr = np.array([-0.3, 0.0, np.deg2rad(-3.0)])  # the last scan erred the other way
+    right = icp_point_to_line(
+        src, est._target.points, est._target.normals, est._target.grid, true, 0.3  # type: ignore[union-attr]
+    )
+    calls: list[np.ndarray] = []
+    out = est._second_start(src, right, predicted, _runner(est, src, calls), lambda r: Verdict(True))
+    assert len(calls) == 1 and out is right
+
+
+def test_a_small_correction_is_not_checked_again() -> None:
+    est, src, true = _setup()
+    predicted = geometry.compose(true, np.array([0.03, 0.0, 0.01]))
+    est._last_corr = np.array([0.3, 0.0, 0.0])
+    calls: list[np.ndarray] = []
+    res = _fake(true)
+    out = est._second_start(src, res, predicted, _runner(est, src, calls), lambda r: Verdict(True))
+    assert out is res and not calls
