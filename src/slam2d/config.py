@@ -313,9 +313,16 @@ class GraphConfig(_Model):
         "distance rule only)",
     )
     loop_group: bool = Field(
-        True,
+        False,
         description="a closure that moves the graph more than loop_accept_xy / loop_accept_deg waits "
         "until another closure of the same loop agrees with it (pairwise consistency)",
+    )
+    loop_check_every: int = Field(
+        0,
+        ge=0,
+        description="after a closure that moves the graph more than loop_accept_xy / _deg, at most every "
+        "this many maps: graduated non-convexity over the loop edges so far, and the closures it "
+        "rejects are taken out (0: only the final pass)",
     )
     loop_accept_xy: float = Field(
         0.25, gt=0.0, description="a closure this close (m) to the graph's estimate is accepted alone"
@@ -372,6 +379,17 @@ class GraphConfig(_Model):
         False,
         description="polish every scan's pose against the final map (a correlative match; ICP is finer)",
     )
+    polish: bool = Field(
+        True,
+        description="register every scan once more by ICP against the relaxed local maps around it "
+        "(its own left out), after the last relaxation",
+    )
+    polish_radius: float = Field(4.0, gt=0.0, description="... against the maps this close (m)")
+    polish_maps: int = Field(20, ge=1, description="... at most this many of them, nearest first")
+    polish_max_xy: float = Field(
+        0.5, gt=0.0, description="... keeping results that move it at most this far (m)"
+    )
+    polish_max_deg: float = Field(5.0, gt=0.0, description="... and turn it at most this much (deg)")
     odometry_check: bool = Field(
         False,
         description="check the odometry against the scan matching (graph/odometry_faults.py): on a jump, "

@@ -50,3 +50,28 @@ def test_checkpoints_do_not_change_the_run() -> None:
     ).result.trajectory.poses
     assert len(calls) == 300
     np.testing.assert_array_equal(a, b)
+
+
+def test_polish_pulls_a_misplaced_scan_back_onto_the_map() -> None:
+    """The tracking may misplace one scan (a wrong ICP minimum in a turn); only whole maps move in
+    the graph, so the final per-scan polish is what puts it back."""
+    cfg = build_config(None, ["estimator=graph", "sim.steps=300"])
+    sim = simulate(cfg.sim)
+    est = make_estimator(cfg)
+    run_estimator(est, sim.frames)
+    k = 200
+    est._scan_rel[k] = est._scan_rel[k] + np.array([0.25, -0.15, np.deg2rad(3.0)])  # type: ignore[attr-defined]
+    res = est.result()
+    truth = sim.truth.poses
+    err = np.hypot(*(res.trajectory.poses[:, :2] - truth[:, :2]).T)
+    assert err[k] < 0.03, err[k]
+    assert res.stats["scans_polished"] > 0.9 * len(sim.frames)
+    cfg_off = build_config(None, ["estimator=graph", "sim.steps=300", "graph.polish=false"])
+    est_off = make_estimator(cfg_off)
+    run_estimator(est_off, sim.frames)
+    est_off._scan_rel[k] = est_off._scan_rel[k] + np.array([0.25, -0.15, np.deg2rad(3.0)])  # type: ignore[attr-defined]
+    off = est_off.result().trajectory.poses
+    assert np.hypot(*(off[k, :2] - truth[k, :2])) > 0.2  # without the polish it stays off
+    # and the polish does not make the rest worse
+    err_off = np.hypot(*(off[:, :2] - truth[:, :2]).T)
+    assert np.sqrt(np.mean(np.delete(err, k) ** 2)) <= np.sqrt(np.mean(np.delete(err_off, k) ** 2)) + 0.002

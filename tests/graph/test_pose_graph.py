@@ -113,3 +113,36 @@ def test_removing_a_wrong_loop_edge_restores_the_map() -> None:
     assert wrong in g.removed
     assert np.hypot(*(inc[:, :2] - truth[:, :2]).T).max() < 0.2
     assert np.hypot(*(g.optimize()[:, :2] - truth[:, :2]).T).max() < 0.2
+
+
+def test_the_in_run_check_takes_a_wrong_closure_out() -> None:
+    """GraphSlam's loop check (graph.loop_check_every): GNC over the loop edges so far, and the
+    closures it rejects leave iSAM2 during the run, not only at the end."""
+    from slam2d.config import build_config
+    from slam2d.graph.slam import GraphSlam
+
+    rng = np.random.default_rng(4)
+    truth = _square_truth()
+    g = PoseGraph(kernel="huber", kernel_k=1.0)
+    sd = np.array([0.02, 0.02, 0.01])
+    est_pose = truth[0].copy()
+    g.add_node(est_pose)
+    for k in range(1, truth.shape[0]):  # unbiased odometry, as its covariance says
+        z = geometry.between(truth[k - 1], truth[k]) + rng.normal(0.0, sd)
+        est_pose = geometry.compose(est_pose, z)
+        g.add_node(est_pose)
+        g.add_edge(k - 1, k, z, np.diag(sd**2))
+    loop_cov = np.diag([0.01, 0.01, 0.005]) ** 2
+    last = truth.shape[0] - 1
+    g.add_edge(0, last, geometry.between(truth[0], truth[last]), loop_cov, kind="loop", robust=True)
+    g.add_edge(5, 25, np.zeros(3), loop_cov, kind="loop", robust=True)  # wrong: 5 m apart
+    g.update(iterations=3)
+    est = GraphSlam(build_config(None, ["estimator=graph", "graph.loop_check_every=1"]))
+    est.graph = g
+    est._unchecked = True
+    before = np.hypot(*(g.estimate()[:, :2] - truth[:, :2]).T).max()
+    poses = est._check_loops(g.estimate())
+    wrong = len(g.edges) - 1
+    assert g.removed == {wrong} and est.n_loops_removed == 1 and not est._unchecked
+    after = np.hypot(*(poses[:, :2] - truth[:, :2]).T).max()
+    assert before > 0.5 and after < 0.1, (before, after)

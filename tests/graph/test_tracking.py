@@ -71,7 +71,12 @@ def test_a_right_large_correction_is_kept() -> None:
     predicted = geometry.compose(true, geometry.inverse(np.array([0.2, 0.1, 0.0])))
     est._last_corr = np.array([-0.3, 0.0, np.deg2rad(-3.0)])  # the last scan erred the other way
     right = icp_point_to_line(
-        src, est._target.points, est._target.normals, est._target.grid, true, 0.3  # type: ignore[union-attr]
+        src,
+        est._target.points,
+        est._target.normals,
+        est._target.grid,
+        true,
+        0.3,  # type: ignore[union-attr]
     )
     calls: list[np.ndarray] = []
     out = est._second_start(src, right, predicted, _runner(est, src, calls), lambda r: Verdict(True))

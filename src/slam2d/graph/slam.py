@@ -39,8 +39,6 @@ rendered from all scans at those poses.
 
 from __future__ import annotations
 
-import os
-import sys
 from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -65,7 +63,6 @@ from slam2d.sensors.preprocess import prepare_scan
 from slam2d.types import Frame, Trajectory
 
 FloatArray = NDArray[np.float64]
-_DEBUG = bool(os.environ.get("SLAM2D_LOOPDEBUG"))
 
 
 @dataclass
@@ -152,6 +149,9 @@ class GraphSlam:
         self.n_loops_grouped = 0
         self.n_loops_expired = 0
         self.n_wide_windows = 0
+        self.n_loops_removed = 0
+        self._unchecked = False  # a closure that moved the graph far was added since the last check
+        self._last_check = 0
         self._track_ok = True  # the last scan was tracked (else its prediction's error carries on)
         self._track_cov = np.zeros((3, 3))  # the last tracking ICP's covariance (world frame)
         self._pred_cov = np.zeros((3, 3))
@@ -433,7 +433,8 @@ class GraphSlam:
                 self.loop_rejections[v.reason] += 1
                 continue
             e = geometry.between(init, res.pose)
-            closure = _Closure(j, i, res.pose, self._edge_cov(res), (float(np.hypot(e[0], e[1])), abs(float(e[2]))))
+            moved = (float(np.hypot(e[0], e[1])), abs(float(e[2])))
+            closure = _Closure(j, i, res.pose, self._edge_cov(res), moved)
             added += self._accept(closure)
         self.n_loops += added
         if added:
@@ -454,8 +455,6 @@ class GraphSlam:
             geometry.compose(geometry.between(a.z, geometry.between(p[a.j], p[b.j])), b.z),
             geometry.between(p[b.i], p[a.i]),
         )
-        if _DEBUG:
-            print(f"CYCLE {a.i},{a.j} {b.i},{b.j} {np.hypot(cycle[0], cycle[1]):.3f} {np.rad2deg(cycle[2]):.2f}", file=sys.stderr)
         return bool(
             np.hypot(cycle[0], cycle[1]) <= g.loop_group_xy
             and abs(float(geometry.wrap_angle(cycle[2]))) <= np.deg2rad(g.loop_group_deg)
@@ -469,8 +468,6 @@ class GraphSlam:
         keep = [p for p in self._pending if p.i >= c.i - g.loop_group_gap]
         self.n_loops_expired += len(self._pending) - len(keep)
         self._pending = keep
-        if _DEBUG:
-            print(f"LOOP i={c.i} j={c.j} corr={c.correction[0]:.3f} {np.rad2deg(c.correction[1]):.2f}", file=sys.stderr)
         small = c.correction[0] <= g.loop_accept_xy and c.correction[1] <= np.deg2rad(g.loop_accept_deg)
         group = [c]
         if g.loop_group and not small:
@@ -483,6 +480,8 @@ class GraphSlam:
             self.n_loops_grouped += len(group)
         else:
             self.n_loops_alone += 1
+        if not small:
+            self._unchecked = True
         for m in group:
             self.graph.add_edge(m.j, m.i, m.z, m.cov, kind="loop", robust=True)
         return len(group)
@@ -513,6 +512,22 @@ class GraphSlam:
             self.graph.remove_edges(out)
             self.n_pruned += len(out)
         return len(out)
+
+    def _check_loops(self, poses: FloatArray) -> FloatArray:
+        """Graduated non-convexity over the loop edges of the graph so far (``graph.loop_gnc``'s
+        quantile, from the relaxed ``poses`` ``(K, 3)``): closures the rest of the graph now
+        contradicts are taken out of iSAM2. Returns the relaxed poses."""
+        self._unchecked = False
+        _, kept = self.graph.solve_gnc(None, poses, self.gc.loop_gnc)
+        loops = [
+            k for k, e in enumerate(self.graph.edges) if e.kind == "loop" and k not in self.graph.removed
+        ]
+        bad = [loops[int(t)] for t in np.flatnonzero(~kept)]
+        if not bad:
+            return poses
+        self.graph.remove_edges(bad)
+        self.n_loops_removed += len(bad)
+        return self.graph.update()
 
     def _final_loop_edges(self, poses: FloatArray) -> list[Edge]:
         """One more pass of loop closures over the relaxed graph ``poses`` ``(K, 3)``: every
@@ -611,6 +626,9 @@ class GraphSlam:
         poses = self.graph.update(iterations=2 if loops else 1, recent=None if full else window)
         if full and g.loop_prune_xy > 0.0 and self._prune_loops(poses, k):
             poses = self.graph.update()
+        if full and g.loop_check_every > 0 and self._unchecked and k - self._last_check >= g.loop_check_every:
+            poses = self._check_loops(poses)
+            self._last_check = k
         self.store.set_poses(poses)
 
     def _start_active(self, scan_index: int, from_prev: FloatArray, tracked: bool = False) -> None:
@@ -719,6 +737,72 @@ class GraphSlam:
         active = geometry.compose(poses[-1], self._active.from_prev) if poses.shape[0] else self._active_world
         return np.vstack([poses, active[None, :]])
 
+    def _polish(self, nodes: FloatArray, poses: FloatArray) -> tuple[FloatArray, int]:
+        """Every scan registered once more, by ICP against the relaxed local maps around its own
+        (``graph.track_radius``, at most ``track_maps``, its own map left out), from its pose in
+        the relaxed graph ``poses`` ``(S, 3)``; ``nodes`` ``(K + 1, 3)`` are the maps' relaxed
+        poses. The tracking placed each scan against the maps *before* the loops were closed, so
+        a scan it misplaced stays misplaced in the graph (only whole maps move); the polish
+        pulls it onto the consistent map. A result is kept when it passes the tracking's checks
+        within ``graph.polish_max_xy`` / ``polish_max_deg``. Returns the poses and how many
+        scans moved."""
+        g = self.gc
+        n = len(self.store)
+        saved = self.store.poses.copy()
+        self.store.set_poses(nodes[:n])
+        out = poses.copy()
+        node_of = np.array(self._scan_node, dtype=np.int64)
+        lo = np.diag(
+            [g.track_prior_min_std_xy, g.track_prior_min_std_xy, np.deg2rad(g.track_prior_min_std_deg)]
+        )
+        prior_info = g.track_point_std**2 * np.linalg.inv(lo**2)
+        moved = 0
+        try:
+            order = np.argsort(node_of, kind="stable")
+            bounds = np.flatnonzero(np.diff(node_of[order])) + 1
+            for scans in np.split(order, bounds):
+                k = int(node_of[scans[0]])
+                near = [int(j) for j in self.store.near(nodes[k][:2], g.polish_radius) if int(j) != k]
+                near = near[: g.polish_maps]
+                if not near:
+                    continue
+                pts, nrm = self.store.cloud(np.array(near))
+                if pts.shape[0] < 10:
+                    continue
+                tree = PointGrid(pts)
+                for i in scans.tolist():
+                    pts_all, mask, T_rl = self._scan_beams[i]
+                    src, _ = fuse_cells(geometry.transform_points(T_rl, pts_all[mask]), g.track_cell)
+                    src = src[np.einsum("ij,ij->i", src, src) <= g.map_radius**2]
+                    if src.shape[0] < 10:
+                        continue
+                    res = icp_point_to_line(
+                        src,
+                        pts,
+                        nrm,
+                        tree,
+                        poses[i],
+                        g.track_distance,
+                        max_iterations=g.icp_iterations,
+                        prior=(poses[i], prior_info) if g.track_point_std > 0.0 else None,
+                        prior_ratio=g.track_prior_ratio,
+                    )
+                    v = verify(
+                        res,
+                        poses[i],
+                        g.min_inlier_ratio,
+                        g.track_max_residual,
+                        g.polish_max_xy,
+                        np.deg2rad(g.polish_max_deg),
+                        require_converged=False,
+                    )
+                    if v.ok:
+                        out[i] = res.pose
+                        moved += 1
+        finally:
+            self.store.set_poses(saved)
+        return out, moved
+
     def _render(self, poses: FloatArray) -> OccupancyGrid:
         grid = OccupancyGrid(self.cfg.grid, center=(float(poses[0, 0]), float(poses[0, 1])))
         for pose, (pts, mask, T_rl) in zip(poses, self._scan_beams, strict=True):
@@ -780,6 +864,9 @@ class GraphSlam:
         idx = np.array(self._scan_node, dtype=np.int64)
         rel = np.array(self._scan_rel, dtype=np.float64).reshape(-1, 3)
         poses = geometry.compose(nodes[idx], rel)
+        n_polished = 0
+        if final and self.gc.polish:
+            poses, n_polished = self._polish(nodes, poses)
         grid = self._render(poses)
         if self.gc.relocalize:
             poses = self._relocalize(grid, poses)
@@ -797,6 +884,7 @@ class GraphSlam:
             "loop_closures_grouped": self.n_loops_grouped,
             "loop_closures_unconfirmed": len(self._pending) + self.n_loops_expired,
             "loop_windows_widened": self.n_wide_windows,
+            "loop_closures_removed": self.n_loops_removed,
             "loop_rejections": dict(self.loop_rejections),
             "tracking_edges": self.n_track_edges,
             "tracking_fallbacks": self.n_track_fail,
@@ -806,6 +894,7 @@ class GraphSlam:
             "tracking_second_starts": self.n_track_second,
             "tracking_rejections": dict(self.track_rejections),
             "odometry_check": self._monitor is not None,
+            "scans_polished": n_polished,
         }
         if self._monitor is not None:
             stats.update(self._monitor.stats())
