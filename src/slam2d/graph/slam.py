@@ -150,6 +150,7 @@ class GraphSlam:
         self.n_loops_expired = 0
         self.n_wide_windows = 0
         self.n_loops_removed = 0
+        self.n_loop_checks = 0
         self._unchecked = False  # a closure that moved the graph far was added since the last check
         self._last_check = 0
         self._track_ok = True  # the last scan was tracked (else its prediction's error carries on)
@@ -518,6 +519,7 @@ class GraphSlam:
         quantile, from the relaxed ``poses`` ``(K, 3)``): closures the rest of the graph now
         contradicts are taken out of iSAM2. Returns the relaxed poses."""
         self._unchecked = False
+        self.n_loop_checks += 1
         _, kept = self.graph.solve_gnc(None, poses, self.gc.loop_gnc)
         loops = [
             k for k, e in enumerate(self.graph.edges) if e.kind == "loop" and k not in self.graph.removed
@@ -885,6 +887,7 @@ class GraphSlam:
             "loop_closures_unconfirmed": len(self._pending) + self.n_loops_expired,
             "loop_windows_widened": self.n_wide_windows,
             "loop_closures_removed": self.n_loops_removed,
+            "loop_checks": self.n_loop_checks,
             "loop_rejections": dict(self.loop_rejections),
             "tracking_edges": self.n_track_edges,
             "tracking_fallbacks": self.n_track_fail,
