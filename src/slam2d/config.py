@@ -225,7 +225,7 @@ class GraphConfig(_Model):
     )
     track_search_deg: float = Field(10.0, ge=0.0, description="... and at least this wide in yaw (deg)")
     track_second_start: bool = Field(
-        True,
+        False,
         description="a scan that corrects its prediction by more than track_recheck_xy / _deg is tracked "
         "again from the prediction corrected as the last scan was, and the better fit kept",
     )
@@ -306,7 +306,7 @@ class GraphConfig(_Model):
     loop_drift_deg: float = Field(0.2, ge=0.0, description="... and by this many degrees per metre")
     loop_search_max: float = Field(4.0, gt=0.0, description="... up to this half-width (m)")
     loop_window_sigma: float = Field(
-        3.0,
+        0.0,
         ge=0.0,
         description="the window is this many standard deviations of the pose uncertainty propagated "
         "along the graph since the last closure, when that is wider than the distance rule above (0: "
@@ -389,7 +389,7 @@ class GraphConfig(_Model):
     polish_max_xy: float = Field(
         0.5, gt=0.0, description="... keeping results that move it at most this far (m)"
     )
-    polish_max_deg: float = Field(5.0, gt=0.0, description="... and turn it at most this much (deg)")
+    polish_max_deg: float = Field(10.0, gt=0.0, description="... and turn it at most this much (deg)")
     odometry_check: bool = Field(
         False,
         description="check the odometry against the scan matching (graph/odometry_faults.py): on a jump, "

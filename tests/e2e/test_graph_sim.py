@@ -75,3 +75,17 @@ def test_polish_pulls_a_misplaced_scan_back_onto_the_map() -> None:
     # and the polish does not make the rest worse
     err_off = np.hypot(*(off[:, :2] - truth[:, :2]).T)
     assert np.sqrt(np.mean(np.delete(err, k) ** 2)) <= np.sqrt(np.mean(np.delete(err_off, k) ** 2)) + 0.002
+
+
+def test_loop_window_grows_with_the_propagated_uncertainty() -> None:
+    """In a corridor the registrations leave the axis loose: the pose uncertainty propagated
+    along the graph since the last closure outgrows the distance rule, and the search window
+    follows it (graph.loop_window_sigma); the loops are still closed."""
+    sets = ["estimator=graph", "sim.world=corridor", "sim.rate_hz=2", "sim.steps=600"]
+    sim = simulate(build_config(None, sets).sim)
+    wide = run_estimator(make_estimator(build_config(None, [*sets, "graph.loop_window_sigma=3"])), sim.frames)
+    s = wide.result.stats
+    assert s["loop_windows_widened"] > 0 and s["loop_closures"] > 0
+    assert ate(wide.result.trajectory, sim.truth, align=False)["trans_rmse_m"] < 0.4
+    off = run_estimator(make_estimator(build_config(None, [*sets, "graph.loop_window_sigma=0"])), sim.frames)
+    assert off.result.stats["loop_windows_widened"] == 0
