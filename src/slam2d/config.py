@@ -249,6 +249,13 @@ class GraphConfig(_Model):
         "3 sigma of the prediction if wider; 0: no search)",
     )
     track_search_deg: float = Field(10.0, ge=0.0, description="... and at least this wide in yaw (deg)")
+    track_second_start: bool = Field(
+        False,
+        description="a scan that corrects its prediction by more than track_recheck_xy / _deg is tracked "
+        "again from the prediction corrected as the last scan was, and the better fit kept",
+    )
+    track_recheck_xy: float = Field(0.1, gt=0.0, description="... (m)")
+    track_recheck_deg: float = Field(3.0, gt=0.0, description="... (deg)")
     track_edges: bool = Field(
         True, description="a map that does not register is joined by its first scan's tracking, not odometry"
     )
@@ -323,6 +330,36 @@ class GraphConfig(_Model):
     )
     loop_drift_deg: float = Field(0.2, ge=0.0, description="... and by this many degrees per metre")
     loop_search_max: float = Field(4.0, gt=0.0, description="... up to this half-width (m)")
+    loop_window_sigma: float = Field(
+        0.0,
+        ge=0.0,
+        description="the window is this many standard deviations of the pose uncertainty propagated "
+        "along the graph since the last closure, when that is wider than the distance rule above (0: "
+        "distance rule only)",
+    )
+    loop_group: bool = Field(
+        False,
+        description="a closure that moves the graph more than loop_accept_xy / loop_accept_deg waits "
+        "until another closure of the same loop agrees with it (pairwise consistency)",
+    )
+    loop_check_every: int = Field(
+        0,
+        ge=0,
+        description="after a closure that moves the graph more than loop_accept_xy / _deg, at most every "
+        "this many maps: graduated non-convexity over the loop edges so far, and the closures it "
+        "rejects are taken out (0: only the final pass)",
+    )
+    loop_accept_xy: float = Field(
+        0.25, gt=0.0, description="a closure this close (m) to the graph's estimate is accepted alone"
+    )
+    loop_accept_deg: float = Field(3.0, gt=0.0, description="... and this close in yaw (deg)")
+    loop_group_gap: int = Field(
+        15, ge=1, description="two closures are of the same loop when both ends lie within this many maps"
+    )
+    loop_group_xy: float = Field(
+        0.2, gt=0.0, description="... and they agree when the cycle they close is off by at most this (m)"
+    )
+    loop_group_deg: float = Field(2.0, gt=0.0, description="... and this much in yaw (deg)")
     loop_min_score: float = Field(
         0.5, ge=0.0, le=1.0, description="fraction of points that must fall on the old map's surfaces"
     )
@@ -367,6 +404,17 @@ class GraphConfig(_Model):
         False,
         description="polish every scan's pose against the final map (a correlative match; ICP is finer)",
     )
+    polish: bool = Field(
+        True,
+        description="register every scan once more by ICP against the relaxed local maps around it "
+        "(its own left out), after the last relaxation",
+    )
+    polish_radius: float = Field(4.0, gt=0.0, description="... against the maps this close (m)")
+    polish_maps: int = Field(20, ge=1, description="... at most this many of them, nearest first")
+    polish_max_xy: float = Field(
+        0.5, gt=0.0, description="... keeping results that move it at most this far (m)"
+    )
+    polish_max_deg: float = Field(10.0, gt=0.0, description="... and turn it at most this much (deg)")
     odometry_check: bool = Field(
         False,
         description="check the odometry against the scan matching (graph/odometry_faults.py): on a jump, "

@@ -40,6 +40,7 @@ rendered from all scans at those poses.
 from __future__ import annotations
 
 from collections import Counter
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -56,7 +57,7 @@ from slam2d.graph.pose_graph import Edge, PoseGraph
 from slam2d.maps.occupancy import OccupancyGrid
 from slam2d.matching.icp import IcpResult, estimate_normals, icp_point_to_line
 from slam2d.matching.nearest import PointGrid
-from slam2d.motion.covariance import RelativePoseAccumulator
+from slam2d.motion.covariance import RelativePoseAccumulator, compound
 from slam2d.motion.odometry import odometry_pose_covariance
 from slam2d.sensors.preprocess import prepare_scan
 from slam2d.types import Frame, Trajectory
@@ -76,6 +77,19 @@ class _ActiveMap:
     odom_pose: FloatArray = field(default_factory=lambda: np.zeros(3))
     odom_cov: FloatArray = field(default_factory=lambda: np.zeros((3, 3)))
     track_cov: FloatArray | None = None  # covariance of from_prev (frame of the previous node)
+
+
+@dataclass(frozen=True)
+class _Closure:
+    """A verified loop closure ``T_j_i`` = ``z`` (covariance ``cov``, frame ``j``) between an old
+    map ``j`` and a new one ``i``; ``correction`` is how far (m, rad) it moves the graph's
+    estimate."""
+
+    j: int
+    i: int
+    z: FloatArray
+    cov: FloatArray
+    correction: tuple[float, float]
 
 
 @dataclass
@@ -116,6 +130,9 @@ class GraphSlam:
         self.n_track_edges = 0
         self.n_track_search = 0
         self.n_track_turns = 0
+        self.n_track_rechecks = 0
+        self.n_track_second = 0
+        self._last_corr = np.zeros(3)  # the last tracked scan's correction of its prediction
         self.n_local_edges = 0
         self.n_local_rejected = 0
         self.n_loop_tried = 0
@@ -124,6 +141,18 @@ class GraphSlam:
         self.loop_rejections: Counter[str] = Counter()
         self.track_rejections: Counter[str] = Counter()
         self._since_loop = 0.0  # metres driven since the last accepted loop closure
+        # pose uncertainty propagated along the graph since the last closure (frame of that node)
+        self._chain_pose = np.zeros(3)
+        self._chain_cov = np.zeros((3, 3))
+        self._pending: list[_Closure] = []  # closures that wait for another of the same loop
+        self.n_loops_alone = 0
+        self.n_loops_grouped = 0
+        self.n_loops_expired = 0
+        self.n_wide_windows = 0
+        self.n_loops_removed = 0
+        self.n_loop_checks = 0
+        self._unchecked = False  # a closure that moved the graph far was added since the last check
+        self._last_check = 0
         self._track_ok = True  # the last scan was tracked (else its prediction's error carries on)
         self._track_cov = np.zeros((3, 3))  # the last tracking ICP's covariance (world frame)
         self._pred_cov = np.zeros((3, 3))
@@ -208,6 +237,8 @@ class GraphSlam:
 
         res = run(predicted, g.track_distance)
         v = check(res)
+        if v.ok and g.track_second_start:
+            res = self._second_start(src, res, predicted, run, check)
         if not v.ok:  # the odometry may be far off: a wide pass first, then the tight one
             res = run(run(predicted, g.loop_distance).pose, g.track_distance)
             v = check(res)
@@ -236,7 +267,47 @@ class GraphSlam:
             return predicted
         self._track_ok = True
         self._track_cov = res.covariance
+        self._last_corr = geometry.between(predicted, res.pose)
         return res.pose
+
+    def _second_start(
+        self,
+        src: FloatArray,
+        res: IcpResult,
+        predicted: FloatArray,
+        run: Callable[[FloatArray, float], IcpResult],
+        check: Callable[[IcpResult], Verdict],
+    ) -> IcpResult:
+        """A tracking result that corrects the prediction by more than ``graph.track_recheck_xy``
+        / ``track_recheck_deg`` is checked against ICP from a second start, the prediction
+        corrected as the last scan was (odometry errors persist for a few scans: slip in a turn,
+        a lagging stamp); the start whose result fits more of the scan wins (the fraction of
+        points within ``track_cell`` of the target)."""
+        g = self.gc
+        d = geometry.between(predicted, res.pose)
+        if float(np.hypot(d[0], d[1])) <= g.track_recheck_xy and abs(float(d[2])) <= np.deg2rad(
+            g.track_recheck_deg
+        ):
+            return res
+        start = geometry.compose(predicted, self._last_corr)
+        if float(np.linalg.norm(geometry.between(start, res.pose)[:2])) < 0.5 * g.track_recheck_xy:
+            return res  # the same start, near enough
+        alt = run(start, g.track_distance)
+        if not check(alt).ok:
+            return res
+        self.n_track_rechecks += 1
+        if self._fit(src, alt.pose) > self._fit(src, res.pose):
+            self.n_track_second += 1
+            return alt
+        return res
+
+    def _fit(self, src: FloatArray, pose: FloatArray) -> float:
+        """Fraction of the scan's points ``src`` (robot frame) at ``pose`` within
+        ``graph.track_cell`` of a target point."""
+        t = self._target
+        assert t is not None
+        dist, _ = t.grid.query(geometry.transform_points(pose, src), self.gc.track_cell)
+        return float(np.mean(np.isfinite(dist)))
 
     def _build_target(self, position: FloatArray) -> None:
         g = self.gc
@@ -261,9 +332,10 @@ class GraphSlam:
 
     def _register_local(
         self, lm: LocalMap, pose: FloatArray
-    ) -> tuple[FloatArray, list[tuple[int, IcpResult]]]:
-        """Register a closed map against recent stored ones; returns the combined world pose and
-        the accepted registrations ``(j, result)``."""
+    ) -> tuple[FloatArray, list[tuple[int, IcpResult]], FloatArray]:
+        """Register a closed map against recent stored ones; returns the combined world pose, the
+        accepted registrations ``(j, result)`` and the combined pose's covariance ``(3, 3)``
+        (world frame; zeros when none was accepted)."""
         g = self.gc
         i = lm.index
         near = [int(j) for j in self.store.near(pose, g.register_radius) if i - int(j) < g.loop_gap]
@@ -289,7 +361,7 @@ class GraphSlam:
             else:
                 self.n_local_rejected += 1
         if not accepted:
-            return pose, accepted
+            return pose, accepted, np.zeros((3, 3))
         # Information-weighted mean of the implied world poses, in the tangent space at `pose`.
         info_sum = np.zeros((3, 3))
         vec = np.zeros(3)
@@ -306,7 +378,8 @@ class GraphSlam:
         delta = np.linalg.solve(info_sum, vec)
         out = pose + delta
         out[2] = geometry.wrap_angle(out[2])
-        return out, accepted
+        cov = np.linalg.inv(info_sum)
+        return out, accepted, 0.5 * (cov + cov.T)
 
     def _close_loops(self, lm: LocalMap, pose: FloatArray) -> int:
         g = self.gc
@@ -315,8 +388,19 @@ class GraphSlam:
         source = self.store.run_around(i, g.loop_window, 0)
         # The search window grows with the distance driven since the last closure (the drift
         # the tracking may have accumulated), up to graph.loop_search_max.
-        search_xy = min(g.loop_search_xy + g.loop_drift * self._since_loop, g.loop_search_max)
-        search_deg = min(g.loop_search_deg + g.loop_drift_deg * self._since_loop, 45.0)
+        search_xy = g.loop_search_xy + g.loop_drift * self._since_loop
+        search_deg = g.loop_search_deg + g.loop_drift_deg * self._since_loop
+        if g.loop_window_sigma > 0.0:
+            # ... or with the uncertainty propagated along the graph since then, when wider (the
+            # xy block's largest eigenvalue does not depend on the frame it is expressed in)
+            c = self._chain_cov
+            sd_xy = g.loop_window_sigma * float(np.sqrt(max(np.linalg.eigvalsh(c[:2, :2])[-1], 0.0)))
+            sd_deg = g.loop_window_sigma * float(np.rad2deg(np.sqrt(max(c[2, 2], 0.0))))
+            if sd_xy > search_xy or sd_deg > search_deg:
+                self.n_wide_windows += 1
+            search_xy, search_deg = max(search_xy, sd_xy), max(search_deg, sd_deg)
+        search_xy = min(search_xy, g.loop_search_max)
+        search_deg = min(search_deg, 45.0)
         radius = g.loop_radius + search_xy - g.loop_search_xy
         resolution = max(0.1, search_xy / 15.0)
         for j in loop_candidates(self.store, pose[:2], i, radius, g.loop_gap, g.loop_candidates):
@@ -349,12 +433,59 @@ class GraphSlam:
             if not v.ok:
                 self.loop_rejections[v.reason] += 1
                 continue
-            self.graph.add_edge(j, i, res.pose, self._edge_cov(res), kind="loop", robust=True)
-            added += 1
+            e = geometry.between(init, res.pose)
+            moved = (float(np.hypot(e[0], e[1])), abs(float(e[2])))
+            closure = _Closure(j, i, res.pose, self._edge_cov(res), moved)
+            added += self._accept(closure)
         self.n_loops += added
         if added:
             self._since_loop = 0.0
+            self._chain_pose = np.zeros(3)
+            self._chain_cov = np.zeros((3, 3))
         return added
+
+    def _consistent(self, a: _Closure, b: _Closure) -> bool:
+        """Whether closures ``a`` and ``b`` are of the same loop (both ends within
+        ``graph.loop_group_gap`` maps) and agree: the cycle ``a.z^-1 T_ja_jb b.z T_ib_ia``, with the
+        graph's estimates between the old maps and between the new ones, is near the identity."""
+        g = self.gc
+        if a.i == b.i or abs(a.i - b.i) > g.loop_group_gap or abs(a.j - b.j) > g.loop_group_gap:
+            return False
+        p = self.store.poses
+        cycle = geometry.compose(
+            geometry.compose(geometry.between(a.z, geometry.between(p[a.j], p[b.j])), b.z),
+            geometry.between(p[b.i], p[a.i]),
+        )
+        return bool(
+            np.hypot(cycle[0], cycle[1]) <= g.loop_group_xy
+            and abs(float(geometry.wrap_angle(cycle[2]))) <= np.deg2rad(g.loop_group_deg)
+        )
+
+    def _accept(self, c: _Closure) -> int:
+        """Add closure ``c`` as a robust loop edge if it is close to the graph's estimate, or once
+        another closure of the same loop agrees with it (then both); else it waits
+        ``graph.loop_group_gap`` maps. Returns how many edges were added."""
+        g = self.gc
+        keep = [p for p in self._pending if p.i >= c.i - g.loop_group_gap]
+        self.n_loops_expired += len(self._pending) - len(keep)
+        self._pending = keep
+        small = c.correction[0] <= g.loop_accept_xy and c.correction[1] <= np.deg2rad(g.loop_accept_deg)
+        group = [c]
+        if g.loop_group and not small:
+            partners = [p for p in self._pending if self._consistent(p, c)]
+            if not partners:
+                self._pending.append(c)
+                return 0
+            self._pending = [p for p in self._pending if p not in partners]
+            group += partners
+            self.n_loops_grouped += len(group)
+        else:
+            self.n_loops_alone += 1
+        if not small:
+            self._unchecked = True
+        for m in group:
+            self.graph.add_edge(m.j, m.i, m.z, m.cov, kind="loop", robust=True)
+        return len(group)
 
     def _prune_loops(self, poses: FloatArray, newest: int) -> int:
         """Take out loop edges that the relaxed graph ``poses`` ``(K, 3)`` still contradicts by
@@ -382,6 +513,23 @@ class GraphSlam:
             self.graph.remove_edges(out)
             self.n_pruned += len(out)
         return len(out)
+
+    def _check_loops(self, poses: FloatArray) -> FloatArray:
+        """Graduated non-convexity over the loop edges of the graph so far (``graph.loop_gnc``'s
+        quantile, from the relaxed ``poses`` ``(K, 3)``): closures the rest of the graph now
+        contradicts are taken out of iSAM2. Returns the relaxed poses."""
+        self._unchecked = False
+        self.n_loop_checks += 1
+        _, kept = self.graph.solve_gnc(None, poses, self.gc.loop_gnc)
+        loops = [
+            k for k, e in enumerate(self.graph.edges) if e.kind == "loop" and k not in self.graph.removed
+        ]
+        bad = [loops[int(t)] for t in np.flatnonzero(~kept)]
+        if not bad:
+            return poses
+        self.graph.remove_edges(bad)
+        self.n_loops_removed += len(bad)
+        return self.graph.update()
 
     def _final_loop_edges(self, poses: FloatArray) -> list[Edge]:
         """One more pass of loop closures over the relaxed graph ``poses`` ``(K, 3)``: every
@@ -430,10 +578,11 @@ class GraphSlam:
         lm = LocalMap.from_cells(a.index, a.scan_index, a.cells, g.map_radius, g.min_hits)
         self._since_loop += float(np.hypot(a.from_prev[0], a.from_prev[1])) if a.index else 0.0
         pose = self._active_world.copy()
+        reg_cov = np.zeros((3, 3))
         if a.index == 0 or len(lm) < 10:
             accepted: list[tuple[int, IcpResult]] = []
         else:
-            pose, accepted = self._register_local(lm, pose)
+            pose, accepted, reg_cov = self._register_local(lm, pose)
         k = self.graph.add_node(pose)
         assert k == a.index
         self.store.add(lm, pose)
@@ -453,6 +602,22 @@ class GraphSlam:
         for j, res in accepted:
             self.graph.add_edge(j, k, res.pose, self._edge_cov(res), kind="local", robust=g.robust_all)
         self.n_local_edges += len(accepted)
+        if k > 0:
+            # the uncertainty since the last closure grows by this map's (error propagation along
+            # the chain: seed 004, appendix B): the registrations' combined covariance, else the
+            # tracking edge's, else the odometry edge's, in the previous map's frame
+            prev = self.store.poses[k - 1]
+            if accepted:
+                c, s = np.cos(prev[2]), np.sin(prev[2])
+                rot = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
+                step_cov = rot @ reg_cov @ rot.T
+            elif a.track_cov is not None and g.track_edges:
+                step_cov = a.track_cov
+            else:
+                step_cov = a.odom_cov
+            self._chain_pose, self._chain_cov = compound(
+                self._chain_pose, self._chain_cov, geometry.between(prev, pose), step_cov
+            )
         try_loops = k > 0 and k % g.loop_every == 0 and len(lm) >= 10 and g.loop_candidates > 0
         loops = self._close_loops(lm, pose) if try_loops else 0
         # Between loop-closure attempts only the recent maps' poses are read (tracking and
@@ -463,6 +628,9 @@ class GraphSlam:
         poses = self.graph.update(iterations=2 if loops else 1, recent=None if full else window)
         if full and g.loop_prune_xy > 0.0 and self._prune_loops(poses, k):
             poses = self.graph.update()
+        if full and g.loop_check_every > 0 and self._unchecked and k - self._last_check >= g.loop_check_every:
+            poses = self._check_loops(poses)
+            self._last_check = k
         self.store.set_poses(poses)
 
     def _start_active(self, scan_index: int, from_prev: FloatArray, tracked: bool = False) -> None:
@@ -571,6 +739,72 @@ class GraphSlam:
         active = geometry.compose(poses[-1], self._active.from_prev) if poses.shape[0] else self._active_world
         return np.vstack([poses, active[None, :]])
 
+    def _polish(self, nodes: FloatArray, poses: FloatArray) -> tuple[FloatArray, int]:
+        """Every scan registered once more, by ICP against the relaxed local maps around its own
+        (``graph.track_radius``, at most ``track_maps``, its own map left out), from its pose in
+        the relaxed graph ``poses`` ``(S, 3)``; ``nodes`` ``(K + 1, 3)`` are the maps' relaxed
+        poses. The tracking placed each scan against the maps *before* the loops were closed, so
+        a scan it misplaced stays misplaced in the graph (only whole maps move); the polish
+        pulls it onto the consistent map. A result is kept when it passes the tracking's checks
+        within ``graph.polish_max_xy`` / ``polish_max_deg``. Returns the poses and how many
+        scans moved."""
+        g = self.gc
+        n = len(self.store)
+        saved = self.store.poses.copy()
+        self.store.set_poses(nodes[:n])
+        out = poses.copy()
+        node_of = np.array(self._scan_node, dtype=np.int64)
+        lo = np.diag(
+            [g.track_prior_min_std_xy, g.track_prior_min_std_xy, np.deg2rad(g.track_prior_min_std_deg)]
+        )
+        prior_info = g.track_point_std**2 * np.linalg.inv(lo**2)
+        moved = 0
+        try:
+            order = np.argsort(node_of, kind="stable")
+            bounds = np.flatnonzero(np.diff(node_of[order])) + 1
+            for scans in np.split(order, bounds):
+                k = int(node_of[scans[0]])
+                near = [int(j) for j in self.store.near(nodes[k][:2], g.polish_radius) if int(j) != k]
+                near = near[: g.polish_maps]
+                if not near:
+                    continue
+                pts, nrm = self.store.cloud(np.array(near))
+                if pts.shape[0] < 10:
+                    continue
+                tree = PointGrid(pts)
+                for i in scans.tolist():
+                    pts_all, mask, T_rl = self._scan_beams[i]
+                    src, _ = fuse_cells(geometry.transform_points(T_rl, pts_all[mask]), g.track_cell)
+                    src = src[np.einsum("ij,ij->i", src, src) <= g.map_radius**2]
+                    if src.shape[0] < 10:
+                        continue
+                    res = icp_point_to_line(
+                        src,
+                        pts,
+                        nrm,
+                        tree,
+                        poses[i],
+                        g.track_distance,
+                        max_iterations=g.icp_iterations,
+                        prior=(poses[i], prior_info) if g.track_point_std > 0.0 else None,
+                        prior_ratio=g.track_prior_ratio,
+                    )
+                    v = verify(
+                        res,
+                        poses[i],
+                        g.min_inlier_ratio,
+                        g.track_max_residual,
+                        g.polish_max_xy,
+                        np.deg2rad(g.polish_max_deg),
+                        require_converged=False,
+                    )
+                    if v.ok:
+                        out[i] = res.pose
+                        moved += 1
+        finally:
+            self.store.set_poses(saved)
+        return out, moved
+
     def _render(self, poses: FloatArray) -> OccupancyGrid:
         grid = OccupancyGrid(self.cfg.grid, center=(float(poses[0, 0]), float(poses[0, 1])))
         for pose, (pts, mask, T_rl) in zip(poses, self._scan_beams, strict=True):
@@ -632,6 +866,9 @@ class GraphSlam:
         idx = np.array(self._scan_node, dtype=np.int64)
         rel = np.array(self._scan_rel, dtype=np.float64).reshape(-1, 3)
         poses = geometry.compose(nodes[idx], rel)
+        n_polished = 0
+        if final and self.gc.polish:
+            poses, n_polished = self._polish(nodes, poses)
         grid = self._render(poses)
         if self.gc.relocalize:
             poses = self._relocalize(grid, poses)
@@ -645,13 +882,22 @@ class GraphSlam:
             "final_loop_closures": final_loops,
             "loop_closures_pruned": self.n_pruned,
             "loop_closures_rejected_final": loops_rejected,
+            "loop_closures_alone": self.n_loops_alone,
+            "loop_closures_grouped": self.n_loops_grouped,
+            "loop_closures_unconfirmed": len(self._pending) + self.n_loops_expired,
+            "loop_windows_widened": self.n_wide_windows,
+            "loop_closures_removed": self.n_loops_removed,
+            "loop_checks": self.n_loop_checks,
             "loop_rejections": dict(self.loop_rejections),
             "tracking_edges": self.n_track_edges,
             "tracking_fallbacks": self.n_track_fail,
             "tracking_searches": self.n_track_search,
             "tracking_turns_found": self.n_track_turns,
+            "tracking_rechecks": self.n_track_rechecks,
+            "tracking_second_starts": self.n_track_second,
             "tracking_rejections": dict(self.track_rejections),
             "odometry_check": self._monitor is not None,
+            "scans_polished": n_polished,
         }
         if self._monitor is not None:
             stats.update(self._monitor.stats())
