@@ -252,7 +252,8 @@ class GraphConfig(_Model):
     track_second_start: bool = Field(
         False,
         description="a scan that corrects its prediction by more than track_recheck_xy / _deg is tracked "
-        "again from the prediction corrected as the last scan was, and the better fit kept",
+        "again from the prediction corrected as the last scan was, and the better fit kept (off: "
+        "measured in docs/graph_slam.md)",
     )
     track_recheck_xy: float = Field(0.1, gt=0.0, description="... (m)")
     track_recheck_deg: float = Field(3.0, gt=0.0, description="... (deg)")
@@ -334,20 +335,21 @@ class GraphConfig(_Model):
         0.0,
         ge=0.0,
         description="the window is this many standard deviations of the pose uncertainty propagated "
-        "along the graph since the last closure, when that is wider than the distance rule above (0: "
-        "distance rule only)",
+        "along the graph since the last closure, when that is wider than the distance rule above (0, "
+        "the default: distance rule only; 3 measured in docs/graph_slam.md)",
     )
     loop_group: bool = Field(
         False,
         description="a closure that moves the graph more than loop_accept_xy / loop_accept_deg waits "
-        "until another closure of the same loop agrees with it (pairwise consistency)",
+        "until another closure of the same loop agrees with it (pairwise consistency; off: measured "
+        "worse where a building repeats itself, docs/graph_slam.md)",
     )
     loop_check_every: int = Field(
         0,
         ge=0,
         description="after a closure that moves the graph more than loop_accept_xy / _deg, at most every "
         "this many maps: graduated non-convexity over the loop edges so far, and the closures it "
-        "rejects are taken out (0: only the final pass)",
+        "rejects are taken out (0, the default: only the final pass; 10 measured in docs/graph_slam.md)",
     )
     loop_accept_xy: float = Field(
         0.25, gt=0.0, description="a closure this close (m) to the graph's estimate is accepted alone"

@@ -94,7 +94,7 @@ def test_graph_intel_relations(data_dir: Path, tmp_path: Path) -> None:
     m = report["metrics"]["relations"]
     assert m["n"] == 2984 and report["processed_scans"] == 13631
     # Issue 12's bar: 0.022 m / 0.45 deg on the worst perturbation (Cartographer 0.0229 m / 0.453
-    # deg). Measured 0.0194 m / 0.308 deg here, worst of four perturbations 0.0203 m / 0.309 deg
+    # deg). Measured 0.0180 m / 0.267 deg here, worst of four perturbations 0.0187 m / 0.267 deg
     # (benchmarks/robustness.py); 2 mm of room for another CPU's rounding.
     assert m["trans_mean_m"] <= 0.022
     assert m["rot_mean_deg"] <= 0.45
