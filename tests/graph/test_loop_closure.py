@@ -8,24 +8,14 @@ from slam2d import geometry
 from slam2d.graph.local_maps import LocalMap
 from slam2d.graph.loop_closure import correlative_search, register_maps, verify
 
-
-def _room(rng: np.random.Generator) -> np.ndarray:
-    walls = [
-        np.column_stack([np.linspace(-4, 4, 400), np.full(400, 3.0)]),
-        np.column_stack([np.full(300, 4.0), np.linspace(-3, 3, 300)]),
-        np.column_stack([np.linspace(-4, 1, 250), np.full(250, -3.0)]),
-        np.column_stack([np.full(100, -4.0), np.linspace(0, 3, 100)]),
-        np.column_stack([np.linspace(-1, 0, 50), np.full(50, 0.5)]),  # a cupboard
-        np.column_stack([np.full(50, -1.0), np.linspace(0, 0.5, 50)]),
-    ]
-    return np.vstack(walls) + rng.normal(0.0, 0.005, (1150, 2))
+from .shapes import room as make_room
 
 
 def test_correlative_search_then_icp_recovers_a_far_offset() -> None:
     rng = np.random.default_rng(0)
-    target = _room(rng)
+    target = make_room(rng)
     true = np.array([0.9, -0.7, np.deg2rad(14.0)])  # far outside ICP's basin
-    source = geometry.transform_points(geometry.inverse(true), _room(rng))
+    source = geometry.transform_points(geometry.inverse(true), make_room(rng))
     match = correlative_search(source, target, np.zeros(3), 1.5, np.deg2rad(20.0))
     assert match.score > 0.8
     assert np.hypot(*(match.pose[:2] - true[:2])) < 0.2
@@ -47,13 +37,13 @@ def test_a_corridor_is_ambiguous_along_its_axis() -> None:
     ) + rng.normal(0.0, 0.005, (1200, 2))
     match = correlative_search(corridor, corridor, np.zeros(3), 1.5, np.deg2rad(10.0))
     assert match.ambiguity > 0.95
-    room = _room(rng)
+    room = make_room(rng)
     assert correlative_search(room, room, np.zeros(3), 1.5, np.deg2rad(10.0)).ambiguity < 0.9
 
 
 def test_unrelated_clouds_are_rejected() -> None:
     rng = np.random.default_rng(2)
-    room = LocalMap.from_points(0, _room(rng), 0.05, 10.0)
+    room = LocalMap.from_points(0, make_room(rng), 0.05, 10.0)
     pts = rng.uniform(-4, 4, (500, 2))
     noise = LocalMap.from_points(1, pts, 0.05, 10.0)
     res = register_maps(noise, room, np.zeros(3), 0.3, 30)
@@ -95,7 +85,7 @@ def test_branch_and_bound_gives_exactly_the_exhaustive_optimum() -> None:
     corridor = np.vstack([np.column_stack([np.linspace(-6, 6, 600), np.full(600, y)]) for y in (-1.0, 1.0)])
     for trial in range(12):
         kind = trial % 3
-        target = _room(rng) if kind == 0 else corridor if kind == 1 else rng.uniform(-4, 4, (600, 2))
+        target = make_room(rng) if kind == 0 else corridor if kind == 1 else rng.uniform(-4, 4, (600, 2))
         true = np.array([rng.uniform(-1, 1), rng.uniform(-1, 1), rng.uniform(-0.3, 0.3)])
         source = geometry.transform_points(geometry.inverse(true), target + rng.normal(0, 0.01, target.shape))
         initial = np.array([rng.uniform(-0.3, 0.3), rng.uniform(-0.3, 0.3), rng.uniform(-0.1, 0.1)])

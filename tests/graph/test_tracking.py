@@ -13,26 +13,16 @@ from slam2d.graph.slam import GraphSlam, _Target
 from slam2d.matching.icp import IcpResult, estimate_normals, icp_point_to_line
 from slam2d.matching.nearest import PointGrid
 
-
-def _room(rng: np.random.Generator) -> np.ndarray:
-    walls = [
-        np.column_stack([np.linspace(-4, 4, 400), np.full(400, 3.0)]),
-        np.column_stack([np.full(300, 4.0), np.linspace(-3, 3, 300)]),
-        np.column_stack([np.linspace(-4, 1, 250), np.full(250, -3.0)]),
-        np.column_stack([np.full(100, -4.0), np.linspace(0, 3, 100)]),
-        np.column_stack([np.linspace(-1, 0, 50), np.full(50, 0.5)]),  # a cupboard
-        np.column_stack([np.full(50, -1.0), np.linspace(0, 0.5, 50)]),
-    ]
-    return np.vstack(walls) + rng.normal(0.0, 0.003, (1150, 2))
+from .shapes import room
 
 
 def _setup() -> tuple[GraphSlam, np.ndarray, np.ndarray]:
     rng = np.random.default_rng(3)
     est = GraphSlam(build_config(None, ["estimator=graph"]))
-    target = _room(rng)
+    target = room(rng, 0.003)
     est._target = _Target(target, estimate_normals(target, 8), PointGrid(target))
     true = np.array([0.3, -0.2, np.deg2rad(4.0)])
-    src = geometry.transform_points(geometry.inverse(true), _room(rng)[::3])
+    src = geometry.transform_points(geometry.inverse(true), room(rng, 0.003)[::3])
     return est, src, true
 
 
