@@ -338,6 +338,13 @@ class GraphConfig(_Model):
         "along the graph since the last closure, when that is wider than the distance rule above (0, "
         "the default: distance rule only; 3 measured in docs/graph_slam.md)",
     )
+    loop_cross_check: bool = Field(
+        False,
+        description="a closure must also hold against the maps before and after the old one, each "
+        "registered on its own (verification against independent local maps)",
+    )
+    loop_cross_xy: float = Field(0.1, gt=0.0, description="... each within this much of the closure (m)")
+    loop_cross_deg: float = Field(1.0, gt=0.0, description="... and this much in yaw (deg)")
     loop_group: bool = Field(
         False,
         description="a closure that moves the graph more than loop_accept_xy / loop_accept_deg waits "

@@ -97,3 +97,35 @@ def test_branch_and_bound_gives_exactly_the_exhaustive_optimum() -> None:
         np.testing.assert_array_equal(match.pose, pose)
         assert match.score == best
         assert match.ambiguity == (second / best if best > 0 else 1.0)
+
+
+def test_cross_check_asks_the_maps_before_and_after_on_their_own() -> None:
+    """graph.loop_cross_check: the closure's pose must hold against the run before the old map
+    and the run after it, each registered alone; a pose they both pull away from is refused."""
+    from slam2d.config import build_config
+    from slam2d.graph.slam import GraphSlam
+    from slam2d.matching.icp import IcpResult
+
+    rng = np.random.default_rng(5)
+    est = GraphSlam(
+        build_config(None, ["estimator=graph", "graph.loop_cross_check=true", "graph.loop_window=2"])
+    )
+    # five old maps of the same room seen from poses 0.25 m apart (each in its own frame)
+    for k in range(5):
+        pose = np.array([0.25 * k - 0.5, 0.0, 0.0])
+        pts = geometry.transform_points(geometry.inverse(pose), make_room(rng))
+        est.store.add(LocalMap.from_points(k, pts, 0.05, 10.0), pose)
+    true = np.array([0.4, -0.3, np.deg2rad(5.0)])  # the new map, in the frame of old map 2
+    source = LocalMap.from_points(
+        9, geometry.transform_points(geometry.inverse(true), make_room(rng)), 0.05, 10.0
+    )
+
+    def result(pose: np.ndarray) -> IcpResult:
+        return IcpResult(pose, np.eye(3) * 1e-4, 0.9, 0.01, 5, True, np.zeros(0, dtype=np.int64))
+
+    assert est._cross_check(source, 2, result(true))
+    wrong = geometry.compose(true, np.array([0.2, 0.0, np.deg2rad(2.0)]))
+    assert not est._cross_check(source, 2, result(wrong))
+    # a closure with nothing of the old run in view cannot be confirmed
+    far = LocalMap.from_points(9, rng.uniform(20.0, 30.0, (400, 2)), 0.05, 40.0)
+    assert not est._cross_check(far, 2, result(true))

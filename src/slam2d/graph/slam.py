@@ -433,6 +433,9 @@ class GraphSlam:
             if not v.ok:
                 self.loop_rejections[v.reason] += 1
                 continue
+            if g.loop_cross_check and not self._cross_check(source, j, res):
+                self.loop_rejections["cross_check"] += 1
+                continue
             e = geometry.between(init, res.pose)
             moved = (float(np.hypot(e[0], e[1])), abs(float(e[2])))
             closure = _Closure(j, i, res.pose, self._edge_cov(res), moved)
@@ -443,6 +446,36 @@ class GraphSlam:
             self._chain_pose = np.zeros(3)
             self._chain_cov = np.zeros((3, 3))
         return added
+
+    def _cross_check(self, source: LocalMap, j: int, res: IcpResult) -> bool:
+        """Verify a closure ``res`` (``T_j_source``) against two independent sets of local maps:
+        the run before map ``j`` and the run after it (``graph.loop_window`` maps each, each joined
+        in ``j``'s frame), registered on their own from ``res``'s pose. Every half that overlaps
+        the source (at least half ``graph.loop_min_inlier_ratio`` paired) must converge within
+        ``graph.loop_cross_xy`` m / ``loop_cross_deg`` deg of it, and one half at least must
+        overlap: an alignment that fits the joined cloud by pairing its walls with different
+        halves' walls does not pass."""
+        g = self.gc
+        w = g.loop_window
+        n = len(self.store)
+        halves = [np.arange(max(j - w, 0), j + 1), np.arange(j, min(j + w + 1, n))]
+        overlap = 0
+        for idx in halves:
+            if idx.shape[0] < 2:
+                continue
+            target = self.store.submap(j, idx)
+            if len(target) < 10:
+                continue
+            r = register_maps(source, target, res.pose, g.track_distance, g.icp_iterations, 2 * g.max_points)
+            if not np.isfinite(r.residual) or r.inlier_ratio < 0.5 * g.loop_min_inlier_ratio:
+                continue
+            overlap += 1
+            d = geometry.between(res.pose, r.pose)
+            if float(np.hypot(d[0], d[1])) > g.loop_cross_xy or abs(float(d[2])) > np.deg2rad(
+                g.loop_cross_deg
+            ):
+                return False
+        return overlap > 0
 
     def _consistent(self, a: _Closure, b: _Closure) -> bool:
         """Whether closures ``a`` and ``b`` are of the same loop (both ends within
