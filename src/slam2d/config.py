@@ -459,6 +459,19 @@ class GraphConfig(_Model):
         "(m/s) is frozen",
     )
     fault_stale_turn_deg: float = Field(5.0, gt=0.0, description="... or its turn rate above this (deg/s)")
+    fault_agree_xy: float = Field(
+        0.01,
+        gt=0.0,
+        description="a suspected scan is tracked from the odometry's and the constant-velocity prediction: "
+        "results this close (m) are the same pose (the odometry's is kept)",
+    )
+    fault_agree_deg: float = Field(0.25, gt=0.0, description="... and this close in yaw (deg)")
+    fault_fit_margin: float = Field(
+        0.02,
+        ge=0.0,
+        description="... else the odometry's result is kept only if it fits this fraction more of the "
+        "scan's points (within track_cell of the target)",
+    )
 
 
 class SimConfig(_Model):

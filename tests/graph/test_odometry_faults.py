@@ -11,7 +11,7 @@ import pytest
 from slam2d import geometry
 from slam2d.analysis.metrics import ate
 from slam2d.config import GraphConfig, build_config
-from slam2d.graph.odometry_faults import OdometryMonitor
+from slam2d.graph.odometry_faults import OdometryMonitor, prefer_cv
 from slam2d.pipeline import make_estimator, run_estimator
 from slam2d.sim.simulate import SimResult, simulate
 
@@ -25,14 +25,31 @@ def _drive(
     truth_steps: list[np.ndarray],
     odo_steps: list[np.ndarray],
     tracked: list[bool] | None = None,
+    basin: tuple[float, float] = (0.02, 0.5),
 ) -> list[bool]:
     """Feed the monitor: the tracking follows ``truth_steps`` (previous robot frame), the odometry
-    reports ``odo_steps``. Returns, per scan, whether the monitor said not to use the odometry."""
+    reports ``odo_steps``. Where the monitor asks for both predictions, the tracking from each
+    finds the truth when the prediction is within ``basin`` (m, deg) of it and fails otherwise
+    (a scan that corrects its prediction only that much), and :func:`prefer_cv` decides. Returns,
+    per scan, whether the constant-velocity result was kept (the odometry not used)."""
     pose = np.zeros(3)
     out = []
+    g = mon.g
+
+    def track(predicted: np.ndarray, truth: np.ndarray) -> tuple[np.ndarray, bool, float]:
+        d = geometry.between(truth, predicted)
+        ok = bool(np.hypot(d[0], d[1]) <= basin[0] and abs(d[2]) <= np.deg2rad(basin[1]))
+        return (truth, True, 1.0) if ok else (predicted, False, 0.0)
+
     for k, (t, o) in enumerate(zip(truth_steps, odo_steps, strict=True), start=1):
-        out.append(mon.screen(k, 1000.0 + k * DT, DT, o, ODO_COV))
         new = geometry.compose(pose, t)
+        use_cv = False
+        if mon.screen(k, 1000.0 + k * DT, DT, o, ODO_COV):
+            a = track(geometry.compose(pose, o), new)
+            b = track(geometry.compose(pose, mon.cv_step(DT)[0]), new)
+            use_cv = prefer_cv(g, a, b)
+            mon.resolve(k, 1000.0 + k * DT, use_cv, b[1])
+        out.append(use_cv)
         ok = True if tracked is None else tracked[k - 1]
         mon.observe(k, 1000.0 + k * DT, DT, o, ODO_COV, pose, new, ICP_COV if ok else None)
         pose = new
@@ -131,19 +148,23 @@ def test_no_fault_no_report_and_the_same_run(world: str) -> None:
     assert err <= 0.1
 
 
-# (world, fault): the kind reported, and whether the run without the handling fails
+# (world, fault): the kinds the window may be reported as, and whether the run without the
+# handling fails. A frozen turn is tracked from both predictions; where both find the same pose
+# (a room: ICP corrects 4.6 deg per scan; most of the corridor's turn) the suspicion is dropped
+# and the odometry's result kept, so the window opens where the two first part (corridor) or
+# where the 10-scan disagreement test fires (office, after 19 scans): somewhere inside the fault.
 CASES = [
-    ("office", "freeze_turn", "frozen", False),
-    ("office", "jump", "jump", True),
+    ("office", "freeze_turn", ("frozen", "disagreement"), False),
+    ("office", "jump", ("jump",), True),
     ("office", "wheel_scale", None, False),
-    ("corridor", "freeze_turn", "frozen", True),
-    ("corridor", "jump", "jump", True),
+    ("corridor", "freeze_turn", ("frozen", "disagreement"), True),
+    ("corridor", "jump", ("jump",), True),
     ("corridor", "wheel_scale", None, False),
 ]
 
 
 @pytest.mark.parametrize(("world", "fault", "kind", "old_fails"), CASES)
-def test_fault_handled(world: str, fault: str, kind: str | None, old_fails: bool) -> None:
+def test_fault_handled(world: str, fault: str, kind: tuple[str, ...] | None, old_fails: bool) -> None:
     sets, sim = _sim(world, fault)
     f = sim.fault
     assert f is not None
@@ -158,7 +179,8 @@ def test_fault_handled(world: str, fault: str, kind: str | None, old_fails: bool
     else:
         assert stats["odometry_faults"] == 1
         w = windows[0]
-        assert w["kind"] == kind and f.start <= w["scan"] <= f.start + 1, (w, f)
+        last = f.start + 1 if kind == ("jump",) else f.end
+        assert w["kind"] in kind and f.start <= w["scan"] <= last, (w, f)
         assert w["stamp"] == pytest.approx(sim.frames[w["scan"]].stamp)
         assert w["end_scan"] >= f.end - 1
     if old_fails:

@@ -41,7 +41,7 @@ from slam2d.config import GraphConfig
 
 FloatArray = NDArray[np.float64]
 
-__all__ = ["FaultWindow", "OdometryMonitor"]
+__all__ = ["FaultWindow", "OdometryMonitor", "prefer_cv"]
 
 
 @dataclass
@@ -135,6 +135,29 @@ def _chain(steps: list[tuple[float, ...]]) -> tuple[FloatArray, FloatArray]:
     return np.array([x, y, _wrap(t)]), cov
 
 
+def prefer_cv(
+    g: GraphConfig,
+    odo: tuple[FloatArray, bool, float],
+    cv: tuple[FloatArray, bool, float],
+) -> bool:
+    """Which of two trackings of one scan to keep: ``odo`` from the odometry's prediction, ``cv``
+    from the constant-velocity one, each ``(world pose, tracking succeeded, fit)`` (the fraction
+    of the scan's points near the target). The constant velocity is kept when its tracking
+    succeeded and the odometry's failed, or ended elsewhere (beyond ``graph.fault_agree_xy`` /
+    ``fault_agree_deg``) without fitting the scan better by more than ``graph.fault_fit_margin``
+    (a tie, e.g. along a corridor's axis, leaves the suspicion standing). Where both ended at
+    the same pose the scan holds either prediction: the odometry's result is kept."""
+    (pa, oka, fa), (pb, okb, fb) = odo, cv
+    if not okb:
+        return False
+    if not oka:
+        return True
+    d = _between(pa, pb)
+    if float(np.hypot(d[0], d[1])) <= g.fault_agree_xy and abs(float(d[2])) <= np.deg2rad(g.fault_agree_deg):
+        return False
+    return fb + g.fault_fit_margin >= fa
+
+
 def _rot(theta: float) -> FloatArray:
     c, s = math.cos(theta), math.sin(theta)
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
@@ -169,7 +192,9 @@ class OdometryMonitor:
         self._quiet = 0  # scans since the last detection in the open window
         self._explained = False  # this scan's odometry step was flagged before tracking
         self._odo_moving = False  # the last odometry step moved (m/s, rad/s above the stale limits)
-        self._frozen = False  # the odometry has been frozen (flagged) since then
+        self._frozen = False  # the odometry has been frozen (suspected) since then
+        self._suspect: tuple[str, float, FloatArray] | None = None  # this scan's (kind, d2, error)
+        self.refuted: dict[str, int] = {"jump": 0, "frozen": 0}  # suspicions the tracking dropped
 
     @property
     def active(self) -> bool:
@@ -217,32 +242,54 @@ class OdometryMonitor:
     def screen(self, k: int, stamp: float, dt: float, odo_step: FloatArray, odo_cov: FloatArray) -> bool:
         """Before tracking scan ``k``: the jump and frozen tests on the odometry increment
         ``odo_step`` (previous robot frame) with covariance ``odo_cov``, ``dt`` s after the previous
-        scan. Returns :attr:`active` (True: do not predict with the odometry)."""
+        scan. A test that fires is a *suspicion*, not yet a fault: :meth:`resolve` says, after the
+        scan was tracked from both predictions, whether the tracking supports it. Returns whether
+        to track from the constant-velocity prediction as well (a suspicion or an open window)."""
         self._explained = False
+        self._suspect = None
         tw = self._twist()
         if tw is not None and dt > 0.0:
             cv, cv_cov = self.cv_step(dt)
             if not np.any(odo_step):  # frozen: the odometry did not change at all
-                # ... right after it moved (or it has been frozen since), while the robot moves,
-                # on average and in the last tracked step (a robot braking to a stop slows down
-                # first; a robot standing still is no fault, however its scan match jitters)
+                # ... right after it moved (or it has been suspected frozen since), while the robot
+                # moves, on average and in the last tracked step (a robot braking to a stop slows
+                # down first; a robot standing still is no fault, however its scan match jitters)
                 onset = self._odo_moving or self._frozen
                 last = self._twist(2)
                 if onset and last is not None and self._moving(tw) and self._moving(last):
-                    self._detect(k, stamp, "frozen", float("inf"), cv)
-                    self._explained = True
+                    self._suspect = ("frozen", float("inf"), cv)
                     self._frozen = True
             else:
                 e = odo_step - cv
                 e[2] = _wrap(float(e[2]))
                 d2 = _mahalanobis(e, odo_cov + cv_cov)
                 if d2 > self.g.fault_gate:
-                    self._detect(k, stamp, "jump", d2, e)
-                    self._explained = True
+                    self._suspect = ("jump", d2, e)
         if np.any(odo_step):
             self._frozen = False
         self._odo_moving = bool(dt > 0.0 and np.any(odo_step) and self._moving(np.asarray(odo_step) / dt))
-        return self.active
+        return self._suspect is not None or self.active
+
+    def resolve(self, k: int, stamp: float, use_cv: bool, cv_tracked: bool) -> None:
+        """After scan ``k`` was tracked from both predictions (only when :meth:`screen` returned
+        True): ``use_cv`` whether the result from the constant-velocity prediction was kept (the
+        tracking supports it better than the odometry's), ``cv_tracked`` whether that tracking
+        succeeded at all. A kept constant-velocity result confirms the suspicion (a fault window
+        opens or is extended); otherwise the suspicion is dropped, and an open window closes when
+        the tracking from the constant velocity failed (the odometry is the better guess then)."""
+        s = self._suspect
+        self._suspect = None
+        if use_cv:
+            if s is not None:
+                self._detect(k, stamp, *s)
+                self._explained = True
+            return
+        if s is not None:
+            self.refuted[s[0]] += 1
+        if not cv_tracked and self._open is not None:
+            self._open.end_scan = max(self._open.scan, k - 1)
+            self._open = None
+            self._quiet = 0
 
     def observe(
         self,
@@ -313,4 +360,5 @@ class OdometryMonitor:
             "odometry_faults": len(self.windows),
             "odometry_fault_scans": int(sum(w.end_scan - w.scan + 1 for w in self.windows)),
             "odometry_fault_windows": [w.as_dict() for w in self.windows],
+            "odometry_suspicions_dropped": dict(self.refuted),
         }

@@ -52,7 +52,7 @@ from slam2d.errors import EstimatorError
 from slam2d.estimator import Estimate, SlamResult
 from slam2d.graph.local_maps import CellHash, LocalMap, LocalMapStore, fuse_cells
 from slam2d.graph.loop_closure import Verdict, correlative_search, loop_candidates, register_maps, verify
-from slam2d.graph.odometry_faults import OdometryMonitor
+from slam2d.graph.odometry_faults import OdometryMonitor, prefer_cv
 from slam2d.graph.pose_graph import Edge, PoseGraph
 from slam2d.maps.occupancy import OccupancyGrid
 from slam2d.matching.icp import IcpResult, estimate_normals, icp_point_to_line
@@ -269,6 +269,28 @@ class GraphSlam:
         self._track_cov = res.covariance
         self._last_corr = geometry.between(predicted, res.pose)
         return res.pose
+
+    def _track_counts(self) -> tuple[int, int, int, int, int, Counter[str]]:
+        """The tracking's counters (:meth:`_track` adds to them), to undo a tracking not kept."""
+        return (
+            self.n_track_fail,
+            self.n_track_search,
+            self.n_track_turns,
+            self.n_track_rechecks,
+            self.n_track_second,
+            self.track_rejections.copy(),
+        )
+
+    def _set_track_counts(self, c: tuple[int, int, int, int, int, Counter[str]]) -> None:
+        (
+            self.n_track_fail,
+            self.n_track_search,
+            self.n_track_turns,
+            self.n_track_rechecks,
+            self.n_track_second,
+            rejections,
+        ) = c
+        self.track_rejections = rejections.copy()
 
     def _second_start(
         self,
@@ -674,28 +696,45 @@ class GraphSlam:
             floor = np.diag([m.min_std_xy**2, m.min_std_xy**2, m.min_std_theta**2])
             mon = self._monitor
             dt = frame.stamp - self._stamps[-1]
-            faulty = False
             before = (self._odom.pose, self._odom.cov)  # (compound makes new arrays)
             self._odom.add(self._prev_odom, odom)
             odo_cov = self._odom.last_cov  # the step's covariance, previous robot frame
-            if mon is not None:
-                faulty = mon.screen(k_scan, frame.stamp, dt, step, odo_cov)
-            if faulty:
-                # odometry fault: predict with the tracked velocity, loosely
-                assert mon is not None
+            try_cv = mon is not None and mon.screen(k_scan, frame.stamp, dt, step, odo_cov)
+            predicted = geometry.compose(previous, step)
+            _, step_cov = odometry_pose_covariance(
+                previous, self._prev_odom, odom, m.alphas, (m.min_std_xy, m.min_std_theta)
+            )
+            # the prediction's uncertainty grows over scans the tracking had to skip
+            carried = 0.0 if self._track_ok else self._pred_cov
+            self._pred_cov = step_cov + floor + carried
+            counts = self._track_counts() if try_cv else None
+            last_corr = self._last_corr
+            world = self._track(src, predicted, self._pred_cov)
+            faulty = False
+            if try_cv:
+                # an odometry fault is suspected (or a window is open): the scan is tracked from
+                # the tracked velocity's prediction (loosely) as well, and the better-supported
+                # result kept
+                assert mon is not None and counts is not None
+                kept = (world, self._track_ok, self._track_cov, self._last_corr, self._pred_cov)
+                counts_odo = self._track_counts()
+                self._set_track_counts(counts)
+                self._last_corr = last_corr
                 cv, cv_cov = mon.cv_step(dt)
-                predicted = geometry.compose(previous, cv)
                 c, s = np.cos(previous[2]), np.sin(previous[2])
                 rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-                step_cov = rot @ cv_cov @ rot.T
-            else:
-                predicted = geometry.compose(previous, step)
-                _, step_cov = odometry_pose_covariance(
-                    previous, self._prev_odom, odom, m.alphas, (m.min_std_xy, m.min_std_theta)
-                )
-            # the prediction's uncertainty grows over scans the tracking had to skip
-            self._pred_cov = step_cov + floor + (0.0 if self._track_ok else self._pred_cov)
-            world = self._track(src, predicted, self._pred_cov)
+                self._pred_cov = rot @ cv_cov @ rot.T + floor + carried
+                world_cv = self._track(src, geometry.compose(previous, cv), self._pred_cov)
+                cv_ok = self._track_ok
+                fit_odo = self._fit(src, world) if kept[1] else 0.0
+                fit_cv = self._fit(src, world_cv) if cv_ok else 0.0
+                faulty = prefer_cv(self.gc, (world, kept[1], fit_odo), (world_cv, cv_ok, fit_cv))
+                if faulty:
+                    world = world_cv
+                else:
+                    world, self._track_ok, self._track_cov, self._last_corr, self._pred_cov = kept
+                    self._set_track_counts(counts_odo)
+                mon.resolve(k_scan, frame.stamp, faulty, cv_ok)
             if mon is not None:
                 mon.observe(
                     k_scan,
