@@ -419,9 +419,10 @@ class GraphConfig(_Model):
     polish_max_deg: float = Field(10.0, gt=0.0, description="... and turn it at most this much (deg)")
     odometry_check: bool = Field(
         False,
-        description="check the odometry against the scan matching (graph/odometry_faults.py): on a jump, "
-        "frozen odometry or a disagreement, predict with the tracked velocity for a window of scans (off "
-        "by default: on Intel it still raises false alarms that chain, docs/graph_slam.md)",
+        description="check the odometry against the scan matching (graph/odometry_faults.py): a suspected "
+        "jump or frozen odometry is tracked from the tracked velocity's prediction as well and kept where "
+        "the scan supports it better; then, or on a disagreement, both predictions are tried for a window "
+        "of scans (measured in docs/graph_slam.md)",
     )
     fault_gate: float = Field(
         25.0, gt=0.0, description="squared Mahalanobis distance (3 dof) beyond which the odometry disagrees"

@@ -20,11 +20,19 @@ scan, all in the previous robot frame (m, m, rad; covariances in m², m·rad, ra
   does not constrain (a corridor's axis) the ICP covariance is large, so only what the scan sees
   is compared.
 
-A test above ``graph.fault_gate`` opens a fault window (or extends the open one); the window
-closes when the odometry has agreed for ``graph.fault_window`` scans, or after
-``graph.fault_max_window`` scans in any case. While it is open the
-estimator predicts with the constant-velocity model instead of the odometry and feeds the
-tracked increments (with the prediction's loose covariance) to the odometry edges.
+The jump and frozen tests only raise a *suspicion*: the estimator then tracks the scan from the
+constant-velocity prediction as well as from the odometry's and keeps the better-supported
+result (:func:`prefer_cv`): the constant velocity's where the odometry's tracking failed, or
+ended elsewhere without fitting the scan better; the odometry's where both found the same pose
+(the scan holds either prediction, so the odometry was no fault to act on) or where the
+constant velocity's tracking failed. Only a kept constant-velocity result confirms the
+suspicion and opens a fault window (or extends the open one); the disagreement test opens one
+directly. Inside a window every scan is tracked from both predictions in the same way; the
+window closes when the odometry has agreed for ``graph.fault_window`` scans, after
+``graph.fault_max_window`` scans in any case, or at once when the tracking from the constant
+velocity fails (the odometry is the better guess then, and a velocity the tracking no longer
+supports would feed the jump test). While it is open the odometry edges get the tracked
+increments (with the prediction's loose covariance).
 """
 
 from __future__ import annotations

@@ -11,9 +11,10 @@ Per frame:
    accepted only when unambiguous) are tried before the odometry prediction is kept. The
    result is held relative to the *active* local map's origin.
    With ``graph.odometry_check`` the odometry is checked against the tracking first
-   (:mod:`slam2d.graph.odometry_faults`: jumps, frozen odometry, disagreements); inside a fault
-   window the prediction is the tracked constant velocity instead, and the odometry edges get
-   the tracked increments.
+   (:mod:`slam2d.graph.odometry_faults`: jumps, frozen odometry, disagreements); a suspected
+   step, and every scan inside a fault window, is tracked from the tracked constant velocity's
+   prediction as well, and that result is kept only where the tracking supports it better
+   (then the odometry edges get the tracked increments).
 2. **Local maps.** The scan's hits go into the active map's hash table (``CellHash``). When the
    robot has moved more than ``graph.node_distance`` or turned more than ``graph.node_angle_deg``
    from the active map's origin, that map is closed (its cloud, normals and kd-tree are built)
