@@ -47,7 +47,7 @@ def _drive(
         if mon.screen(k, 1000.0 + k * DT, DT, o, ODO_COV):
             a = track(geometry.compose(pose, o), new)
             b = track(geometry.compose(pose, mon.cv_step(DT)[0]), new)
-            use_cv = prefer_cv(g, a, b)
+            use_cv = prefer_cv(g, a, b, mon.suspected)
             mon.resolve(k, 1000.0 + k * DT, use_cv, b[1])
         out.append(use_cv)
         ok = True if tracked is None else tracked[k - 1]

@@ -147,14 +147,16 @@ def prefer_cv(
     g: GraphConfig,
     odo: tuple[FloatArray, bool, float],
     cv: tuple[FloatArray, bool, float],
+    suspected: bool = True,
 ) -> bool:
     """Which of two trackings of one scan to keep: ``odo`` from the odometry's prediction, ``cv``
     from the constant-velocity one, each ``(world pose, tracking succeeded, fit)`` (the fraction
-    of the scan's points near the target). The constant velocity is kept when its tracking
+    of the scan's points near the target). The constant velocity's is kept when its tracking
     succeeded and the odometry's failed, or ended elsewhere (beyond ``graph.fault_agree_xy`` /
-    ``fault_agree_deg``) without fitting the scan better by more than ``graph.fault_fit_margin``
-    (a tie, e.g. along a corridor's axis, leaves the suspicion standing). Where both ended at
-    the same pose the scan holds either prediction: the odometry's result is kept."""
+    ``fault_agree_deg``) and fits the scan better by more than ``graph.fault_fit_margin``; for a
+    ``suspected`` step (the jump or frozen test fired) a tie is enough (the scan cannot tell,
+    e.g. along a corridor's axis, and the suspicion stands). Where both found the same pose the
+    scan holds either prediction: the odometry's result is kept."""
     (pa, oka, fa), (pb, okb, fb) = odo, cv
     if not okb:
         return False
@@ -163,7 +165,9 @@ def prefer_cv(
     d = _between(pa, pb)
     if float(np.hypot(d[0], d[1])) <= g.fault_agree_xy and abs(float(d[2])) <= np.deg2rad(g.fault_agree_deg):
         return False
-    return fb + g.fault_fit_margin >= fa
+    if suspected:
+        return fb + g.fault_fit_margin >= fa
+    return fb > fa + g.fault_fit_margin
 
 
 def _rot(theta: float) -> FloatArray:
@@ -203,6 +207,11 @@ class OdometryMonitor:
         self._frozen = False  # the odometry has been frozen (suspected) since then
         self._suspect: tuple[str, float, FloatArray] | None = None  # this scan's (kind, d2, error)
         self.refuted: dict[str, int] = {"jump": 0, "frozen": 0}  # suspicions the tracking dropped
+
+    @property
+    def suspected(self) -> bool:
+        """:meth:`screen`'s jump or frozen test fired on this scan (not yet resolved)."""
+        return self._suspect is not None
 
     @property
     def active(self) -> bool:

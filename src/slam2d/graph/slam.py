@@ -729,7 +729,9 @@ class GraphSlam:
                 cv_ok = self._track_ok
                 fit_odo = self._fit(src, world) if kept[1] else 0.0
                 fit_cv = self._fit(src, world_cv) if cv_ok else 0.0
-                faulty = prefer_cv(self.gc, (world, kept[1], fit_odo), (world_cv, cv_ok, fit_cv))
+                faulty = prefer_cv(
+                    self.gc, (world, kept[1], fit_odo), (world_cv, cv_ok, fit_cv), mon.suspected
+                )
                 if faulty:
                     world = world_cv
                 else:
