@@ -11,7 +11,7 @@ import pytest
 from slam2d import geometry
 from slam2d.analysis.metrics import ate
 from slam2d.config import GraphConfig, build_config
-from slam2d.graph.odometry_faults import OdometryMonitor, prefer_cv
+from slam2d.graph.odometry_faults import OdometryMonitor, nearer_cv, prefer_cv
 from slam2d.pipeline import make_estimator, run_estimator
 from slam2d.sim.simulate import SimResult, simulate
 
@@ -48,7 +48,11 @@ def _drive(
             a = track(geometry.compose(pose, o), new)
             b = track(geometry.compose(pose, mon.cv_step(DT)[0]), new)
             use_cv = prefer_cv(g, a, b, mon.suspected)
-            mon.resolve(k, 1000.0 + k * DT, use_cv, b[1])
+            cov = np.diag([0.01, 0.01, 0.01])
+            near = nearer_cv(
+                b[0], (geometry.compose(pose, o), cov), (geometry.compose(pose, mon.cv_step(DT)[0]), cov)
+            )
+            mon.resolve(k, 1000.0 + k * DT, use_cv, b[1], near)
         out.append(use_cv)
         ok = True if tracked is None else tracked[k - 1]
         mon.observe(k, 1000.0 + k * DT, DT, o, ODO_COV, pose, new, ICP_COV if ok else None)

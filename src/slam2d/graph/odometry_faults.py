@@ -49,7 +49,7 @@ from slam2d.config import GraphConfig
 
 FloatArray = NDArray[np.float64]
 
-__all__ = ["FaultWindow", "OdometryMonitor", "prefer_cv"]
+__all__ = ["FaultWindow", "OdometryMonitor", "nearer_cv", "prefer_cv"]
 
 
 @dataclass
@@ -170,6 +170,27 @@ def prefer_cv(
     return fb > fa + g.fault_fit_margin
 
 
+def nearer_cv(
+    pose: FloatArray,
+    odo: tuple[FloatArray, FloatArray],
+    cv: tuple[FloatArray, FloatArray],
+) -> bool:
+    """Whether the kept tracking result ``pose`` (world) is explained better by the
+    constant-velocity prediction ``cv`` than by the odometry's ``odo``, each ``(predicted world
+    pose, its covariance (3, 3), world frame)``: the larger Gaussian likelihood (squared
+    Mahalanobis distance plus the log-determinant, so that a prediction made vague by a long
+    gap between stamps explains nothing for free). A result that fits the scan better from the
+    constant velocity but lands where the odometry said (its prediction was right, the velocity
+    wrong) confirms no fault."""
+
+    def nll(pred: FloatArray, cov: FloatArray) -> float:
+        e = np.asarray(pose, dtype=np.float64) - pred
+        e[2] = _wrap(float(e[2]))
+        return _mahalanobis(e, cov) + math.log(max(float(np.linalg.det(cov)), 1e-300))
+
+    return nll(*cv) < nll(*odo)
+
+
 def _rot(theta: float) -> FloatArray:
     c, s = math.cos(theta), math.sin(theta)
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
@@ -287,16 +308,18 @@ class OdometryMonitor:
         self._odo_moving = bool(dt > 0.0 and np.any(odo_step) and self._moving(np.asarray(odo_step) / dt))
         return self._suspect is not None or self.active
 
-    def resolve(self, k: int, stamp: float, use_cv: bool, cv_tracked: bool) -> None:
+    def resolve(self, k: int, stamp: float, use_cv: bool, cv_tracked: bool, confirmed: bool = True) -> None:
         """After scan ``k`` was tracked from both predictions (only when :meth:`screen` returned
         True): ``use_cv`` whether the result from the constant-velocity prediction was kept (the
         tracking supports it better than the odometry's), ``cv_tracked`` whether that tracking
-        succeeded at all. A kept constant-velocity result confirms the suspicion (a fault window
-        opens or is extended); otherwise the suspicion is dropped, and an open window closes when
-        the tracking from the constant velocity failed (the odometry is the better guess then)."""
+        succeeded at all, ``confirmed`` whether the kept result lies nearer the constant-velocity
+        prediction than the odometry's (:func:`nearer_cv`). A kept and confirmed
+        constant-velocity result confirms the suspicion (a fault window opens or is extended);
+        otherwise the suspicion is dropped, and an open window closes when the tracking from the
+        constant velocity failed (the odometry is the better guess then)."""
         s = self._suspect
         self._suspect = None
-        if use_cv:
+        if use_cv and (confirmed or s is None):
             if s is not None:
                 self._detect(k, stamp, *s)
                 self._explained = True

@@ -53,7 +53,7 @@ from slam2d.errors import EstimatorError
 from slam2d.estimator import Estimate, SlamResult
 from slam2d.graph.local_maps import CellHash, LocalMap, LocalMapStore, fuse_cells
 from slam2d.graph.loop_closure import Verdict, correlative_search, loop_candidates, register_maps, verify
-from slam2d.graph.odometry_faults import OdometryMonitor, prefer_cv
+from slam2d.graph.odometry_faults import OdometryMonitor, nearer_cv, prefer_cv
 from slam2d.graph.pose_graph import Edge, PoseGraph
 from slam2d.maps.occupancy import OccupancyGrid
 from slam2d.matching.icp import IcpResult, estimate_normals, icp_point_to_line
@@ -732,12 +732,16 @@ class GraphSlam:
                 faulty = prefer_cv(
                     self.gc, (world, kept[1], fit_odo), (world_cv, cv_ok, fit_cv), mon.suspected
                 )
+                confirmed = False
                 if faulty:
+                    confirmed = nearer_cv(
+                        world_cv, (predicted, kept[4]), (geometry.compose(previous, cv), self._pred_cov)
+                    )
                     world = world_cv
                 else:
                     world, self._track_ok, self._track_cov, self._last_corr, self._pred_cov = kept
                     self._set_track_counts(counts_odo)
-                mon.resolve(k_scan, frame.stamp, faulty, cv_ok)
+                mon.resolve(k_scan, frame.stamp, faulty, cv_ok, confirmed)
             if mon is not None:
                 mon.observe(
                     k_scan,
