@@ -418,7 +418,7 @@ class GraphConfig(_Model):
     )
     polish_max_deg: float = Field(10.0, gt=0.0, description="... and turn it at most this much (deg)")
     odometry_check: bool = Field(
-        False,
+        True,
         description="check the odometry against the scan matching (graph/odometry_faults.py): a suspected "
         "jump or frozen odometry is tracked from the tracked velocity's prediction as well and kept where "
         "the scan supports it better; then, or on a disagreement, both predictions are tried for a window "

@@ -152,11 +152,12 @@ def prefer_cv(
     """Which of two trackings of one scan to keep: ``odo`` from the odometry's prediction, ``cv``
     from the constant-velocity one, each ``(world pose, tracking succeeded, fit)`` (the fraction
     of the scan's points near the target). The constant velocity's is kept when its tracking
-    succeeded and the odometry's failed, or ended elsewhere (beyond ``graph.fault_agree_xy`` /
-    ``fault_agree_deg``) and fits the scan better by more than ``graph.fault_fit_margin``; for a
-    ``suspected`` step (the jump or frozen test fired) a tie is enough (the scan cannot tell,
-    e.g. along a corridor's axis, and the suspicion stands). Where both found the same pose the
-    scan holds either prediction: the odometry's result is kept."""
+    succeeded and the odometry's failed, or, for a ``suspected`` step (the jump or frozen test
+    fired), when the two ended apart (beyond ``graph.fault_agree_xy`` / ``fault_agree_deg``) and
+    the odometry's does not fit the scan better by more than ``graph.fault_fit_margin`` (a tie,
+    e.g. along a corridor's axis, leaves the suspicion standing). Otherwise the odometry's is
+    kept: where both found the same pose the scan holds either prediction, and inside a fault
+    window a scan nobody suspects keeps the odometry's result unless its tracking failed."""
     (pa, oka, fa), (pb, okb, fb) = odo, cv
     if not okb:
         return False
@@ -165,9 +166,7 @@ def prefer_cv(
     d = _between(pa, pb)
     if float(np.hypot(d[0], d[1])) <= g.fault_agree_xy and abs(float(d[2])) <= np.deg2rad(g.fault_agree_deg):
         return False
-    if suspected:
-        return fb + g.fault_fit_margin >= fa
-    return fb > fa + g.fault_fit_margin
+    return suspected and fb + g.fault_fit_margin >= fa
 
 
 def nearer_cv(
