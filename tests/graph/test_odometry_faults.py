@@ -116,6 +116,24 @@ def test_almost_no_odometry_during_a_turn_is_a_disagreement() -> None:
     assert skip.windows == []
 
 
+def test_which_tracking_is_kept() -> None:
+    g = GraphConfig()
+    here, there = np.array([1.0, 2.0, 0.3]), np.array([1.05, 2.0, 0.3])  # 5 cm apart
+    # the constant velocity's only where its tracking succeeded ...
+    assert not prefer_cv(g, (here, True, 0.9), (there, False, 0.0))
+    assert prefer_cv(g, (here, False, 0.0), (there, True, 0.9))
+    # ... the same pose: the odometry's; apart on a tie: the suspicion stands, unless none was raised
+    assert not prefer_cv(g, (here, True, 0.9), (here + np.array([0.005, 0.0, 0.0]), True, 0.95))
+    assert prefer_cv(g, (here, True, 0.9), (there, True, 0.9))
+    assert not prefer_cv(g, (here, True, 0.9), (there, True, 0.95), suspected=False)
+    assert not prefer_cv(g, (here, True, 0.95), (there, True, 0.9))  # the odometry's fits better
+    # confirmed only where the constant velocity explains the result better; a vague one (a long
+    # gap between stamps) does not explain a result at the odometry's prediction
+    tight, vague = np.diag([1e-4, 1e-4, 1e-4]), np.diag([4.0, 4.0, 4.0])
+    assert nearer_cv(there, (here, tight), (there, tight))
+    assert not nearer_cv(here, (here, tight), (here + np.array([0.5, 0.5, 1.0]), vague))
+
+
 # --------------------------------------------------------------------------------------------
 # graph SLAM on the simulator
 

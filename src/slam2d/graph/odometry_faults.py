@@ -25,10 +25,12 @@ constant-velocity prediction as well as from the odometry's and keeps the better
 result (:func:`prefer_cv`): the constant velocity's where the odometry's tracking failed, or
 ended elsewhere without fitting the scan better; the odometry's where both found the same pose
 (the scan holds either prediction, so the odometry was no fault to act on) or where the
-constant velocity's tracking failed. Only a kept constant-velocity result confirms the
+constant velocity's tracking failed. Only a kept constant-velocity result that the
+constant velocity also explains better than the odometry (:func:`nearer_cv`) confirms the
 suspicion and opens a fault window (or extends the open one); the disagreement test opens one
-directly. Inside a window every scan is tracked from both predictions in the same way; the
-window closes when the odometry has agreed for ``graph.fault_window`` scans, after
+directly. Inside a window every scan is tracked from both predictions, and one without a new
+suspicion keeps the odometry's result unless its tracking failed; the window closes when the
+odometry has agreed for ``graph.fault_window`` scans, after
 ``graph.fault_max_window`` scans in any case, or at once when the tracking from the constant
 velocity fails (the odometry is the better guess then, and a velocity the tracking no longer
 supports would feed the jump test). While it is open the odometry edges get the tracked
