@@ -425,10 +425,11 @@ class GraphConfig(_Model):
     )
     polish_max_deg: float = Field(10.0, gt=0.0, description="... and turn it at most this much (deg)")
     odometry_check: bool = Field(
-        False,
-        description="check the odometry against the scan matching (graph/odometry_faults.py): on a jump, "
-        "frozen odometry or a disagreement, predict with the tracked velocity for a window of scans (off "
-        "by default: on Intel it still raises false alarms that chain, docs/graph_slam.md)",
+        True,
+        description="check the odometry against the scan matching (graph/odometry_faults.py): a suspected "
+        "jump or frozen odometry is tracked from the tracked velocity's prediction as well and kept where "
+        "the scan supports it better; then, or on a disagreement, both predictions are tried for a window "
+        "of scans (measured in docs/graph_slam.md)",
     )
     fault_gate: float = Field(
         25.0, gt=0.0, description="squared Mahalanobis distance (3 dof) beyond which the odometry disagrees"
@@ -466,6 +467,19 @@ class GraphConfig(_Model):
         "(m/s) is frozen",
     )
     fault_stale_turn_deg: float = Field(5.0, gt=0.0, description="... or its turn rate above this (deg/s)")
+    fault_agree_xy: float = Field(
+        0.01,
+        gt=0.0,
+        description="a suspected scan is tracked from the odometry's and the constant-velocity prediction: "
+        "results this close (m) are the same pose (the odometry's is kept)",
+    )
+    fault_agree_deg: float = Field(0.25, gt=0.0, description="... and this close in yaw (deg)")
+    fault_fit_margin: float = Field(
+        0.02,
+        ge=0.0,
+        description="... else the odometry's result is kept only if it fits this fraction more of the "
+        "scan's points (within track_cell of the target)",
+    )
 
 
 class SimConfig(_Model):
