@@ -80,6 +80,16 @@ class _ActiveMap:
     track_cov: FloatArray | None = None  # covariance of from_prev (frame of the previous node)
 
 
+def _rotate_cov(cov: FloatArray, theta: float) -> FloatArray:
+    """A pose covariance ``(3, 3)`` turned by ``theta`` (rad): ``R C R^T`` with ``R`` the planar
+    rotation by ``theta``; a covariance in a frame at heading ``theta`` into the world frame, or
+    with ``-theta`` from the world into that frame."""
+    c, s = np.cos(theta), np.sin(theta)
+    rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    out: FloatArray = rot @ cov @ rot.T
+    return out
+
+
 @dataclass(frozen=True)
 class _Closure:
     """A verified loop closure ``T_j_i`` = ``z`` (covariance ``cov``, frame ``j``) between an old
@@ -391,9 +401,7 @@ class GraphSlam:
         for j, res in accepted:
             pj = self.store.poses[j]
             w = geometry.compose(pj, res.pose)
-            c, s = np.cos(pj[2]), np.sin(pj[2])
-            rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-            info = np.linalg.inv(rot @ self._edge_cov(res) @ rot.T)
+            info = np.linalg.inv(_rotate_cov(self._edge_cov(res), float(pj[2])))
             d = w - pose
             d[2] = geometry.wrap_angle(d[2])
             info_sum += info
@@ -664,9 +672,7 @@ class GraphSlam:
             # tracking edge's, else the odometry edge's, in the previous map's frame
             prev = self.store.poses[k - 1]
             if accepted:
-                c, s = np.cos(prev[2]), np.sin(prev[2])
-                rot = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
-                step_cov = rot @ reg_cov @ rot.T
+                step_cov = _rotate_cov(reg_cov, -float(prev[2]))
             elif a.track_cov is not None and g.track_edges:
                 step_cov = a.track_cov
             else:
@@ -694,9 +700,8 @@ class GraphSlam:
         track_cov = None
         if tracked and n:
             # the ICP covariance (world frame) turned into the previous node's frame, floored
-            c, s = np.cos(self.store.poses[-1][2]), np.sin(self.store.poses[-1][2])
-            rot = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
-            cov = self.gc.edge_cov_scale * rot @ self._track_cov @ rot.T + self._edge_floor
+            turned = _rotate_cov(self._track_cov, -float(self.store.poses[-1][2]))
+            cov = self.gc.edge_cov_scale * turned + self._edge_floor
             track_cov = 0.5 * (cov + cov.T)
         self._active = _ActiveMap(
             n,
@@ -755,9 +760,7 @@ class GraphSlam:
                 self._set_track_counts(counts)
                 self._last_corr = last_corr
                 cv, cv_cov = mon.cv_step(dt)
-                c, s = np.cos(previous[2]), np.sin(previous[2])
-                rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-                self._pred_cov = rot @ cv_cov @ rot.T + floor + carried
+                self._pred_cov = _rotate_cov(cv_cov, float(previous[2])) + floor + carried
                 world_cv = self._track(src, geometry.compose(previous, cv), self._pred_cov)
                 cv_ok = self._track_ok
                 fit_odo = self._fit(src, world) if kept[1] else 0.0
