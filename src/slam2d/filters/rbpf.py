@@ -4,7 +4,7 @@ Each particle carries a trajectory and its own occupancy map (copy-on-write tile
 :mod:`slam2d.maps.tiled`). Per frame:
 
 1. every particle is moved by the odometry increment through the sample motion model
-   (``rbpf.motion_model``: Thrun's alpha1-alpha4 or GMapping's srr/srt/str/stt);
+   (``motion.model``: Thrun's alpha1-alpha4 or GMapping's srr/srt/str/stt);
 2. a scan is *processed* only after the robot moved ``linear_update`` metres or turned
    ``angular_update`` radians since the last processed one (selective updates). Then, per
    particle, the scan is matched against the particle's own map by hill climbing, the
@@ -90,19 +90,18 @@ class RaoBlackwellizedPF:
     # -- pieces ---------------------------------------------------------------------------
     def _move(self, odom: FloatArray) -> None:
         assert self._prev_odom is not None
-        rc = self.rc
-        if rc.motion_model == "gmapping":
+        m = self.cfg.motion
+        if m.model == "gmapping":
             from slam2d.motion.odometry import sample_motion_model_gmapping
 
             self.poses = sample_motion_model_gmapping(
-                self.rng, self.poses, self._prev_odom, odom, rc.srr, rc.srt, rc.str_, rc.stt
+                self.rng, self.poses, self._prev_odom, odom, m.srr, m.srt, m.str_, m.stt
             )
             d = geometry.between(self._prev_odom, odom)
             tr = float(np.hypot(d[0], d[1]))
-            s_t = rc.srr * tr + rc.str_ * abs(float(d[2]))
-            s_r = rc.stt * abs(float(d[2])) + rc.srt * tr
+            s_t = m.srr * tr + m.str_ * abs(float(d[2]))
+            s_r = m.stt * abs(float(d[2])) + m.srt * tr
         else:
-            m = self.cfg.motion
             self.poses = sample_motion_model_odometry(
                 self.rng, self.poses, self._prev_odom, odom, m.alphas, (m.min_std_xy, m.min_std_theta)
             )
@@ -329,13 +328,13 @@ class RaoBlackwellizedPF:
         """:meth:`_relocalize` on any score field ``score`` ``(H, W)`` on ``spec``."""
         from slam2d.matching.correlation import match_poses
 
-        p = self.cfg.pf
+        temperature = self.rc.relocalize_temperature
         yaw = np.deg2rad(np.arange(-4, 5) * 0.25)
         out = poses.copy()
         for i, pts in enumerate(self._frame_pts):
             if pts.shape[0] >= 10:
                 cand, _ = match_poses(
-                    score, spec, pts, poses[i : i + 1], yaw, 2, 0.03, np.deg2rad(1.0), p.temperature
+                    score, spec, pts, poses[i : i + 1], yaw, 2, 0.03, np.deg2rad(1.0), temperature
                 )
                 out[i] = cand[0]
         return out

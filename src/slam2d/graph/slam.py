@@ -911,7 +911,7 @@ class GraphSlam:
                     2,
                     0.03,
                     np.deg2rad(1.0),
-                    self.cfg.pf.temperature,
+                    self.gc.relocalize_temperature,
                 )
                 out[i] = cand[0]
         return out

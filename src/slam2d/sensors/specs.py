@@ -36,6 +36,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+from slam2d.config.sim import SENSOR_NAMES
 from slam2d.errors import ConfigError
 
 FloatArray = NDArray[np.float64]
@@ -387,8 +388,8 @@ RATE_CELL = 0.1
 """Cell size (m) the misclassification rates refer to (the seed's rates are per cell): the
 analysis uses them as they are on cells of this size; the simulator rescales them to its grid."""
 
-SENSOR_NAMES: tuple[str, ...] = tuple(_BY_NAME)
-"""Catalogue keys, in catalogue order."""
+if tuple(_BY_NAME) != SENSOR_NAMES:  # the config validates sim.sensor against its copy of the keys
+    raise RuntimeError(f"slam2d.config.sim.SENSOR_NAMES {SENSOR_NAMES} != the catalogue {tuple(_BY_NAME)}")
 
 SEED_REAL_SENSORS: tuple[str, ...] = ("sick_lms200", "polaroid_6500", "sharp_gp2d12")
 """The three real sensors the seed compares (laser, sonar, IR)."""

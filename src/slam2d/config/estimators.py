@@ -1,86 +1,22 @@
-"""Configuration: one pydantic model per component, :class:`SlamConfig` at the root.
-
-Every value has a default that works on any log; ``slam2d config`` prints them all as YAML,
-``--config FILE`` loads a (partial) YAML file over the defaults and ``--set key=value`` overrides
-single dotted fields, e.g. ``--set pf.n_particles=100``.
-"""
+"""One section per estimator: ``pf``, ``rbpf``, ``graph``, ``multiscan``."""
 
 from __future__ import annotations
 
-import math
-from pathlib import Path
-from typing import Any, Literal
+from typing import Literal
 
-import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import Field, model_validator
 
-from slam2d.errors import ConfigError
+from slam2d.config.base import Section
 
 
-class _Model(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True, validate_default=True)
-
-
-class GridConfig(_Model):
-    """Log-odds occupancy grid. Units: metres, log-odds."""
-
-    resolution: float = Field(0.05, gt=0.0, le=10.0, description="cell size in metres")
-    l_occ: float = Field(0.85, gt=0.0, description="log-odds added to a cell a beam ends in")
-    l_free: float = Field(-0.4, lt=0.0, description="log-odds added to cells a beam passes through")
-    l_min: float = Field(-5.0, lt=0.0, description="lower clamp of the log-odds")
-    l_max: float = Field(5.0, gt=0.0, description="upper clamp of the log-odds")
-    chunk_cells: int = Field(64, ge=8, le=4096, description="the grid grows in blocks of this many cells")
-    score_radius_cells: int = Field(
-        2, ge=0, le=8, description="reach of the smoothed evidence used for scan scoring, in cells"
-    )
-    score_sigma_cells: float = Field(
-        1.0, gt=0.0, description="width of the smoothing of the scan-scoring evidence, in cells"
-    )
-
-
-class LaserConfig(_Model):
-    """Beam preprocessing applied to every scan before estimation."""
-
-    min_range: float = Field(0.05, ge=0.0, description="beams shorter than this (m) are ignored")
-    max_range: float | None = Field(
-        None, gt=0.0, description="cap on usable range in metres (None: the sensor's own maximum)"
-    )
-    free_max_range: bool = Field(
-        False, description="clear free space along max-range (no-return) beams, without an occupied end"
-    )
-    free_range_cap: float = Field(
-        15.0, gt=0.0, description="how far (m) free space is cleared along a no-return beam"
-    )
-
-
-class MotionConfig(_Model):
-    """Odometry sample motion model (Thrun et al., Probabilistic Robotics, Table 5.6).
-
-    alpha1: rotation noise from rotation, alpha2: rotation noise from translation (rad/m),
-    alpha3: translation noise from translation, alpha4: translation noise from rotation (m/rad).
-    """
-
-    alpha1: float = Field(0.2, ge=0.0)
-    alpha2: float = Field(0.005, ge=0.0)
-    alpha3: float = Field(0.01, ge=0.0)
-    alpha4: float = Field(0.005, ge=0.0)
-    min_std_xy: float = Field(0.002, ge=0.0, description="floor on the translational noise (m) per step")
-    min_std_theta: float = Field(0.001, ge=0.0, description="floor on the rotational noise (rad) per step")
-
-    @property
-    def alphas(self) -> tuple[float, float, float, float]:
-        return (self.alpha1, self.alpha2, self.alpha3, self.alpha4)
-
-
-class PFConfig(_Model):
-    """Particle-filter SLAM with map-correlation weights (seeds 001/002)."""
+class PFConfig(Section):
+    """Particle-filter SLAM: each particle carries its own occupancy map, weighted by the scan's
+    correlation with that map, its pose refined by a correlative search (a FastSLAM-style grid filter)."""
 
     n_particles: int = Field(30, ge=1, le=100000)
     resampler: Literal["stratified", "systematic", "multinomial"] = "stratified"
     neff_threshold: float = Field(0.5, gt=0.0, le=1.0, description="resample when N_eff < neff_threshold * N")
-    predict_update_ratio: int = Field(
-        1, ge=1, description="prediction steps per measurement update (seed 002's 'ratio')"
-    )
+    predict_update_ratio: int = Field(1, ge=1, description="prediction steps per measurement update")
     search_xy_cells: int = Field(3, ge=0, le=50, description="half-width of the x/y search window, cells")
     search_yaw_deg: float = Field(3.0, ge=0.0, le=45.0, description="half-width of the yaw search, degrees")
     search_yaw_step_deg: float = Field(0.5, gt=0.0, le=10.0, description="yaw search step, degrees")
@@ -101,8 +37,7 @@ class PFConfig(_Model):
     )
     refine_prior_yaw: bool = Field(
         False,
-        description="with refine_prior: the polish keeps the yaw prior too (False: x/y prior only; the "
-        "yaw prior held Intel's rotations: 0.165 -> 0.36 m)",
+        description="with refine_prior: the polish keeps the yaw prior too (False: x/y prior only)",
     )
     refine_prior_ratio: float = Field(
         0.1,
@@ -142,19 +77,11 @@ class PFConfig(_Model):
         return self
 
 
-class RBPFConfig(_Model):
-    """GMapping-class Rao-Blackwellized particle filter (seed 003, Grisetti et al. 2007)."""
+class RBPFConfig(Section):
+    """GMapping-class Rao-Blackwellized particle filter (Grisetti, Stachniss, Burgard 2007): per-particle
+    maps, a scan-matched improved proposal, selective resampling. Motion noise: ``motion.*``."""
 
     n_particles: int = Field(30, ge=1, le=10000)
-    motion_model: Literal["thrun", "gmapping"] = Field(
-        "thrun", description="odometry sample motion model: alpha1-alpha4 (motion.*) or srr/srt/str/stt"
-    )
-    srr: float = Field(0.1, ge=0.0, description="GMapping model: translation noise from translation")
-    srt: float = Field(0.2, ge=0.0, description="GMapping model: rotation noise from translation")
-    str_: float = Field(
-        0.1, ge=0.0, description="GMapping model (its 'str'): translation noise from rotation"
-    )
-    stt: float = Field(0.2, ge=0.0, description="GMapping model: rotation noise from rotation")
     linear_update: float = Field(0.5, ge=0.0, description="process a scan after moving this far (m)")
     angular_update: float = Field(0.25, ge=0.0, description="... or after turning this much (rad)")
     neff_threshold: float = Field(0.5, gt=0.0, le=1.0, description="resample when N_eff < this * N")
@@ -188,6 +115,9 @@ class RBPFConfig(_Model):
     relocalize: bool = Field(
         True, description="polish every scan's output pose against the final (best particle's) map"
     )
+    relocalize_temperature: float = Field(
+        10.0, gt=0.0, description="softmax temperature of that polish's correlative match, in units of beams"
+    )
     tsdf_project_normals: bool = Field(
         False,
         description="with maps.map_type=tsdf: project the particles' TSDF distances onto the scan normals"
@@ -201,8 +131,9 @@ class RBPFConfig(_Model):
     )
 
 
-class GraphConfig(_Model):
-    """Graph SLAM from local maps registered by Kd-ICP (seed 004). Distances in metres."""
+class GraphConfig(Section):
+    """Graph SLAM from local maps registered by Kd-ICP (Pomerleau 2009) in a pose graph. Distances in
+    metres."""
 
     node_distance: float = Field(0.25, gt=0.0, description="start a new local map after moving this far (m)")
     node_angle_deg: float = Field(10.0, gt=0.0, description="... or after turning this much (deg)")
@@ -377,7 +308,7 @@ class GraphConfig(_Model):
         gt=0.0,
         le=1.0,
         description="reject a closure when an alignment 0.5 m / 5 deg away scores this fraction of the best "
-        "(1: off; 0.9 rejects most closures in long corridors: MIT then ends at 0.10 m, not 0.034 m)",
+        "(1: off; 0.9 rejects most closures in long corridors)",
     )
     loop_distance: float = Field(
         0.5, gt=0.0, description="ICP pair distance of the first refinement pass (m)"
@@ -412,6 +343,9 @@ class GraphConfig(_Model):
     relocalize: bool = Field(
         False,
         description="polish every scan's pose against the final map (a correlative match; ICP is finer)",
+    )
+    relocalize_temperature: float = Field(
+        10.0, gt=0.0, description="softmax temperature of that correlative match, in units of beams"
     )
     polish: bool = Field(
         True,
@@ -457,7 +391,7 @@ class GraphConfig(_Model):
         0.15,
         gt=0.0,
         description="floor of the x/y std when the tracking is compared with the odometry (m): real "
-        "odometry glitches beyond its model (MIT CSAIL: 0.56 m in one scan) are not faults to act on",
+        "odometry glitches beyond its model are not faults to act on",
     )
     fault_min_std_deg: float = Field(3.5, gt=0.0, description="... and of its yaw std (deg)")
     fault_stale_speed: float = Field(
@@ -482,255 +416,9 @@ class GraphConfig(_Model):
     )
 
 
-class SimConfig(_Model):
-    """Simulated world, robot and sensor for ``slam2d simulate`` and ``slam2d demo``."""
-
-    world: Literal["office", "random", "corridor"] = "office"
-    seed: int = 0
-    world_resolution: float = Field(0.05, gt=0.0, le=1.0, description="truth-grid cell size, metres")
-    density: float = Field(0.1, ge=0.0, le=0.9, description="occupied fraction for the random world")
-    steps: int = Field(2400, ge=2, description="number of scans to simulate")
-    rate_hz: float = Field(10.0, gt=0.0, description="scan (and odometry) rate")
-    speed: float = Field(0.5, gt=0.0, le=5.0, description="cruise speed, m/s")
-    turn_rate: float = Field(0.8, gt=0.0, le=10.0, description="maximum yaw rate, rad/s")
-    odom_alpha1: float = Field(0.05, ge=0.0)
-    odom_alpha2: float = Field(0.02, ge=0.0)
-    odom_alpha3: float = Field(0.05, ge=0.0)
-    odom_alpha4: float = Field(0.01, ge=0.0)
-    odom_trans_bias: float = Field(
-        0.0, ge=-0.5, le=0.5, description="systematic odometry scale error (0.01: reports 1% too far)"
-    )
-    odom_rot_bias: float = Field(0.0, ge=-1.0, le=1.0, description="systematic yaw drift, rad per metre")
-    laser_offset_x: float = Field(0.0, ge=-2.0, le=2.0, description="laser mount ahead of the base, metres")
-    laser_offset_y: float = Field(0.0, ge=-2.0, le=2.0, description="laser mount left of the base, metres")
-    laser_yaw_deg: float = Field(
-        0.0, ge=-180.0, le=180.0, description="laser mount yaw on the base (its 0-degree beam), degrees"
-    )
-    laser_upside_down: bool = Field(
-        False,
-        description="laser mounted flipped (roll 180 degrees): it reports its beams in mirrored order "
-        "(angles increasing clockwise); only a ROS bag can express it (slam2d simulate --format rosbag)",
-    )
-    odom_fault: Literal["none", "freeze_turn", "jump", "wheel_scale"] = Field(
-        "none",
-        description="an injected odometry fault (sim/simulate.inject_odometry_fault): freeze_turn: the "
-        "odometry holds its value for odom_fault_duration scans over a turn of odom_fault_turn_deg; jump: "
-        "the odometry pose jumps by odom_fault_jump m at scan odom_fault_start; wheel_scale: one wheel's "
-        "travel is scaled by odom_fault_wheel_scale (differential drive, odom_wheel_base) from that scan",
-    )
-    odom_fault_start: int = Field(
-        300, ge=1, description="scan index the fault starts at (freeze_turn: the first turn at or after it)"
-    )
-    odom_fault_duration: int = Field(
-        30, ge=0, description="freeze_turn / wheel_scale: scans the fault lasts (wheel_scale 0: to the end)"
-    )
-    odom_fault_turn_deg: float = Field(
-        20.0, gt=0.0, le=180.0, description="freeze_turn: the frozen stretch holds a turn of this much (deg)"
-    )
-    odom_fault_jump: float = Field(1.0, ge=0.0, le=100.0, description="jump: its size (m)")
-    odom_fault_jump_deg: float = Field(
-        0.0, description="jump: its direction in the odometry frame (deg from the odometry frame's +x)"
-    )
-    odom_fault_wheel_scale: float = Field(
-        1.1, gt=0.0, le=2.0, description="wheel_scale: the faulty wheel reports this times its travel"
-    )
-    odom_fault_wheel: Literal["left", "right"] = Field("right", description="wheel_scale: the faulty wheel")
-    odom_wheel_base: float = Field(
-        0.5, gt=0.0, le=5.0, description="wheel_scale: distance between the wheels (m)"
-    )
-    beams: int = Field(181, ge=1)
-    fov_deg: float = Field(180.0, gt=0.0, le=360.0)
-    max_range: float = Field(12.0, gt=0.0)
-    range_noise: float = Field(0.01, ge=0.0, description="range noise standard deviation, metres")
-    trajectory: Literal["explore", "wall_follow"] = Field(
-        "explore",
-        description="explore: plan paths to unseen places, keeping ~1 m from walls; wall_follow: follow"
-        " walls at wall_distance (a short-range sensor's trajectory, e.g. sim.sensor=ir_ring5)",
-    )
-    wall_distance: float = Field(
-        0.4, ge=0.35, le=2.0, description="wall_follow: distance (m) kept from the followed wall"
-    )
-    wall_side: Literal["right", "left", "either"] = Field(
-        "either", description="wall_follow: the followed wall's side ('either': drawn from sim.seed)"
-    )
-    sensor: str = Field(
-        "lidar",
-        description="'lidar' (the beams/fov_deg/max_range/range_noise above) or a sensor of "
-        "slam2d.sensors.specs (e.g. ir_ring5): its beams, range, noise and misclassifications",
-    )
-
-    @field_validator("sensor")
-    @classmethod
-    def _check_sensor(cls, name: str) -> str:
-        from slam2d.sensors.specs import SENSOR_NAMES
-
-        if name != "lidar" and name not in SENSOR_NAMES:
-            raise ValueError(f"unknown sensor '{name}' (valid: lidar, {', '.join(SENSOR_NAMES)})")
-        return name
-
-    @property
-    def odom_alphas(self) -> tuple[float, float, float, float]:
-        return (self.odom_alpha1, self.odom_alpha2, self.odom_alpha3, self.odom_alpha4)
-
-
-class MapsConfig(_Model):
-    """Map representations beside the log-odds grid (seed 003 §3.3, §4.3): TSDF, MAP grid, hit counts.
-
-    ``map_type: tsdf``: the rbpf's particles carry TSDF maps, which it integrates, scores and
-    matches scans against (map.* and map_tsdf.* are the best particle's TSDF); the other
-    estimators also build a TSDF from their final trajectory (written as map_tsdf.*) while their
-    scan matching and map.* stay on the occupancy grid.
-    The ``map_*`` fields are the forward sensor model of the MAP grid (ranges in metres).
-    """
-
-    map_type: Literal["occupancy", "tsdf"] = Field(
-        "occupancy",
-        description="occupancy: the log-odds map only; tsdf: the rbpf matches against per-particle TSDFs,"
-        " the other estimators also build a TSDF from the trajectory",
-    )
-    tsdf_truncation: float = Field(0.1, gt=0.0, description="TSDF truncation distance t (m)")
-    tsdf_max_weight: float = Field(
-        1000.0, gt=0.0, description="cap on a TSDF cell's accumulated weight (observations)"
-    )
-    tsdf_min_weight: float = Field(
-        1.0, gt=0.0, description="TSDF cells with less weight are unknown (no surface, no free space)"
-    )
-    map_sigma: float = Field(0.05, gt=0.0, description="MAP grid: std of a return around the expected range")
-    map_w_hit: float = Field(0.8, gt=0.0, le=1.0, description="MAP grid: weight of the Gaussian hit term")
-    map_w_short: float = Field(
-        0.05, ge=0.0, le=1.0, description="MAP grid: weight of short (unexpected) returns"
-    )
-    map_lambda_short: float = Field(0.2, gt=0.0, description="MAP grid: decay (1/m) of short returns")
-    map_w_rand: float = Field(0.1, gt=0.0, le=1.0, description="MAP grid: weight of uniform random returns")
-    map_w_max: float = Field(
-        0.05,
-        gt=0.0,
-        lt=1.0,
-        description="MAP grid: probability of no return although an obstacle is in range",
-    )
-    map_prior: float = Field(0.3, gt=0.0, lt=1.0, description="MAP grid: prior occupancy p(m_i) (l0 = logit)")
-    map_min_support: int = Field(
-        2, ge=1, description="MAP grid: cells fewer beams depend on are reported unknown"
-    )
-    map_max_sweeps: int = Field(200, ge=1, le=1000, description="MAP grid: hill-climbing sweeps at most")
-    map_max_incidences: int = Field(
-        60_000_000,
-        ge=1000,
-        le=2_000_000_000,
-        description="MAP grid: refuse more beam-cell incidences than this (memory)",
-    )
-    counts_threshold: float = Field(
-        0.3, gt=0.0, lt=1.0, description="hit/miss map: a cell hit in this fraction of its visits is occupied"
-    )
-    keyframe_distance: float = Field(
-        0.1, ge=0.0, description="remap uses a scan after the robot moved this far (m) since the last used"
-    )
-    keyframe_angle_deg: float = Field(5.0, ge=0.0, description="... or turned this much (deg)")
-
-
-class CameraConfig(_Model):
-    """Pinhole camera of the texture maps (seeds 001/002): the RGB-D camera, or the left camera of a
-    stereo pair. Intrinsics in pixels; the mounting pose of the camera body frame (x forward,
-    y left, z up) in the robot base frame (z up from the floor) in metres and degrees
-    (roll about x, pitch about y: positive looks down, yaw about z). Logs that carry their own
-    intrinsics (ROS CameraInfo, tabular ``camera_K``) override fx, fy, cx, cy, width, height.
-    """
-
-    width: int = Field(640, ge=2, le=10000, description="image width, pixels")
-    height: int = Field(480, ge=2, le=10000, description="image height, pixels")
-    fx: float = Field(525.0, gt=0.0, description="focal length f*s_u, pixels")
-    fy: float = Field(525.0, gt=0.0, description="focal length f*s_v, pixels")
-    cx: float | None = Field(None, description="principal point u, pixels (None: the image centre)")
-    cy: float | None = Field(None, description="principal point v, pixels (None: the image centre)")
-    baseline: float = Field(0.12, gt=0.0, le=5.0, description="stereo baseline b (m): d = f s_u b / z")
-    x: float = Field(0.15, ge=-5.0, le=5.0, description="camera position in the robot frame, m")
-    y: float = Field(0.0, ge=-5.0, le=5.0)
-    z: float = Field(0.6, gt=0.0, le=5.0, description="height of the camera above the floor, m")
-    roll_deg: float = Field(0.0, ge=-180.0, le=180.0)
-    pitch_deg: float = Field(25.0, ge=-90.0, le=90.0, description="tilt, positive looks down")
-    yaw_deg: float = Field(0.0, ge=-180.0, le=180.0)
-
-
-class TextureConfig(_Model):
-    """Texture (floor colour) map from RGB-D or stereo frames (seeds 001/002)."""
-
-    resolution: float = Field(0.05, gt=0.0, le=10.0, description="texture cell size, metres")
-    floor_height: float = Field(
-        0.1, gt=0.0, le=2.0, description="points with |z| below this (m, world frame) count as floor"
-    )
-    min_depth: float = Field(0.3, ge=0.0, description="pixels closer than this (m, optical z) are ignored")
-    max_depth: float = Field(4.0, gt=0.0, description="pixels farther than this (m) are ignored")
-    depth_noise_k: float = Field(
-        1.6e-3, ge=0.0, description="RGB-D depth noise: std k * z**2 (m), Kinect-class sensors 1.6e-3 / m"
-    )
-    disparity_std: float = Field(0.25, ge=0.0, description="stereo disparity noise std, pixels")
-    matched_disparity_std: float = Field(
-        0.5,
-        ge=0.0,
-        description="std (px) of the disparities slam2d's block matcher computes from stereo pairs",
-    )
-    max_position_std_cells: float = Field(
-        1.0,
-        gt=0.0,
-        description="pixels whose depth noise moves their floor point by more than this many cells "
-        "(1 std) are ignored: far stereo pixels",
-    )
-    source: Literal["auto", "depth", "disparity"] = Field(
-        "auto", description="depth image (RGB-D) or disparity (stereo); auto: whichever a frame has"
-    )
-    max_sync_s: float = Field(
-        0.1, gt=0.0, description="camera frames farther than this (s) from any scan are skipped"
-    )
-
-    @model_validator(mode="after")
-    def _check(self) -> TextureConfig:
-        if self.max_depth <= self.min_depth:
-            raise ValueError("max_depth must exceed min_depth")
-        return self
-
-
-class FusionSimConfig(_Model):
-    """Multi-sensor simulation (``slam2d simulate --format tabular``): encoders, gyro, lidar and camera
-    at their own rates, from the truth trajectory of ``sim``. Defaults are realistic for a small
-    indoor robot with a MEMS gyro and a Kinect-class RGB-D camera."""
-
-    encoder_hz: float = Field(50.0, gt=0.0, description="wheel encoder rate")
-    gyro_hz: float = Field(200.0, gt=0.0, description="gyro rate")
-    camera_hz: float = Field(0.5, ge=0.0, description="camera frame rate (0: no camera)")
-    camera: Literal["rgbd", "stereo", "stereo_pair"] = Field(
-        "rgbd",
-        description="what the camera records: RGB-D, stereo disparity, or left + right images",
-    )
-    stamp_jitter: float = Field(0.001, ge=0.0, description="std (s) of the time-stamp jitter")
-    still_s: float = Field(2.0, ge=0.0, description="the robot stands still this long (s) at the start")
-    ticks_per_rev: int = Field(4096, ge=1, description="encoder ticks per wheel revolution")
-    wheel_radius: float = Field(0.1, gt=0.0, description="true wheel radius, m")
-    wheel_base: float = Field(0.4, gt=0.0, description="distance between the wheels, m")
-    radius_error: float = Field(
-        0.002, ge=-0.1, le=0.1, description="relative error of the wheel radii written in the log"
-    )
-    radius_asymmetry: float = Field(
-        0.003,
-        ge=-0.1,
-        le=0.1,
-        description="the true right wheel is this much (relative) larger than the left",
-    )
-    wheel_slip: float = Field(
-        0.01, ge=0.0, description="relative std of each wheel's distance per encoder step"
-    )
-    gyro_noise: float = Field(
-        0.0015, ge=0.0, description="white gyro noise std per sample, rad/s (0.009 deg/s/sqrt(Hz) at 200 Hz)"
-    )
-    gyro_bias: float = Field(0.01, description="gyro turn-on bias, rad/s")
-    gyro_bias_walk: float = Field(2e-5, ge=0.0, description="gyro bias random walk, rad/s per sqrt(s)")
-    depth_noise_k: float = Field(1.6e-3, ge=0.0, description="RGB-D depth noise std k * z**2, 1/m")
-    disparity_noise: float = Field(0.25, ge=0.0, description="stereo disparity noise std, px")
-    colour_noise: float = Field(3.0, ge=0.0, description="colour noise std, levels")
-
-
-class MultiscanConfig(_Model):
-    """Multiscan landmark SLAM for sparse range sensors (seed 000): a FastSLAM particle filter with
-    per-particle line landmarks extracted from multiscans of ``multiscan`` consecutive scans.
+class MultiscanConfig(Section):
+    """Multiscan landmark SLAM for sparse range sensors (Beevers and Huang 2006): a FastSLAM particle
+    filter with per-particle line landmarks extracted from multiscans of ``multiscan`` consecutive scans.
     Motion noise: ``motion.*``. Distances in metres, angles as named."""
 
     n_particles: int = Field(100, ge=1, le=100000)
@@ -805,119 +493,3 @@ class MultiscanConfig(_Model):
         3.0, gt=0.0, le=45.0, description="only landmarks with an angle std below this are tested (deg)"
     )
     seed: int | None = Field(None, description="seed of the filter's draws (None: the run's seed)")
-
-
-class PerturbConfig(_Model):
-    """Perturbations of the input for robustness checks (all off by default): a whole-log result
-    must not depend on where the log starts or on the last bits of the ranges."""
-
-    skip_scans: int = Field(0, ge=0, description="start the run this many scans into the log")
-    range_jitter: float = Field(
-        0.0,
-        ge=0.0,
-        le=1.0,
-        description="std (m) of seeded Gaussian noise added to every valid range (0: none)",
-    )
-    seed: int | None = Field(None, description="seed of the jitter (None: the run's seed)")
-
-
-class SlamConfig(_Model):
-    """Root configuration of a run."""
-
-    estimator: Literal["pf", "rbpf", "graph", "multiscan"] = "graph"
-    seed: int = Field(0, description="seed of every random draw of the run")
-    grid: GridConfig = GridConfig()
-    laser: LaserConfig = LaserConfig()
-    motion: MotionConfig = MotionConfig()
-    pf: PFConfig = PFConfig()
-    rbpf: RBPFConfig = RBPFConfig()
-    graph: GraphConfig = GraphConfig()
-    multiscan: MultiscanConfig = MultiscanConfig()
-    sim: SimConfig = SimConfig()
-    maps: MapsConfig = MapsConfig()
-    camera: CameraConfig = CameraConfig()
-    texture: TextureConfig = TextureConfig()
-    fusion_sim: FusionSimConfig = FusionSimConfig()
-    perturb: PerturbConfig = PerturbConfig()
-
-
-def _first_error(exc: ValidationError) -> ConfigError:
-    err = exc.errors()[0]
-    loc = ".".join(str(p) for p in err["loc"]) or "<root>"
-    return ConfigError(loc, err["msg"])
-
-
-def _set_dotted(data: dict[str, Any], key: str, value: Any) -> None:
-    parts = key.split(".")
-    node = data
-    for p in parts[:-1]:
-        child = node.get(p)
-        if child is None:
-            child = {}
-            node[p] = child
-        if not isinstance(child, dict):
-            raise ConfigError(key, f"'{p}' is a value, not a section")
-        node = child
-    node[parts[-1]] = value
-
-
-def build_config(
-    base: dict[str, Any] | None = None, overrides: list[str] | tuple[str, ...] = ()
-) -> SlamConfig:
-    """Build a validated config from a nested dict and ``key=value`` overrides (values parsed as YAML)."""
-    data: dict[str, Any] = {} if base is None else dict(base)
-    data = yaml.safe_load(yaml.safe_dump(data)) or {}
-    for item in overrides:
-        if "=" not in item:
-            raise ConfigError(item, "overrides are written key=value, e.g. pf.n_particles=100")
-        key, raw = item.split("=", 1)
-        key = key.strip()
-        if not key:
-            raise ConfigError(item, "empty key")
-        try:
-            value = yaml.safe_load(raw)
-        except yaml.YAMLError:
-            value = raw
-        _set_dotted(data, key, value)
-    _check_finite(data, "")
-    try:
-        cfg = SlamConfig.model_validate(data)
-    except ValidationError as exc:
-        raise _first_error(exc) from None
-    return cfg
-
-
-def _check_finite(node: Any, prefix: str) -> None:
-    if isinstance(node, dict):
-        for k, v in node.items():
-            _check_finite(v, f"{prefix}.{k}" if prefix else k)
-    elif isinstance(node, float) and not math.isfinite(node):
-        raise ConfigError(prefix, "must be a finite number")
-
-
-def load_config(path: str | Path | None, overrides: list[str] | tuple[str, ...] = ()) -> SlamConfig:
-    """Load a YAML config file (may be partial) and apply overrides."""
-    base: dict[str, Any] = {}
-    if path is not None:
-        p = Path(path)
-        try:
-            text = p.read_text()
-        except OSError as exc:
-            raise ConfigError(str(p), f"cannot read config file: {exc.strerror}") from None
-        try:
-            loaded = yaml.safe_load(text)
-        except yaml.YAMLError as exc:
-            mark = getattr(exc, "problem_mark", None)
-            where = f" at line {mark.line + 1}" if mark is not None else ""
-            raise ConfigError(str(p), f"not valid YAML{where}") from None
-        if loaded is None:
-            loaded = {}
-        if not isinstance(loaded, dict):
-            raise ConfigError(str(p), "the top level must be a mapping of sections")
-        base = loaded
-    return build_config(base, overrides)
-
-
-def dump_config(cfg: SlamConfig) -> str:
-    """The full resolved configuration as YAML."""
-    return yaml.safe_dump(cfg.model_dump(mode="json"), sort_keys=False)
