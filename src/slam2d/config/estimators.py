@@ -10,8 +10,9 @@ from slam2d.config.base import Section
 
 
 class PFConfig(Section):
-    """Particle-filter SLAM: each particle carries its own occupancy map, weighted by the scan's
-    correlation with that map, its pose refined by a correlative search (a FastSLAM-style grid filter)."""
+    """Particle-filter SLAM with map-correlation weights: the particles share one log-odds grid (the
+    best particle's); each is moved to its best pose of a correlative window search and weighted
+    by the softmax of that pose's correlation with the map."""
 
     n_particles: int = Field(30, ge=1, le=100000)
     resampler: Literal["stratified", "systematic", "multinomial"] = "stratified"

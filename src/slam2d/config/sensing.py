@@ -27,11 +27,11 @@ class LaserConfig(Section):
 class MotionConfig(Section):
     """Odometry noise: the sample motion models of every estimator.
 
-    Thrun's model (Thrun, Burgard, Fox, Probabilistic Robotics 2005, Table 5.6), used by every
-    estimator: alpha1: rotation noise from rotation, alpha2: rotation noise from translation
-    (rad/m), alpha3: translation noise from translation, alpha4: translation noise from rotation
-    (m/rad). GMapping's model (Grisetti, Stachniss, Burgard 2007; srr/srt/str_/stt, standard
-    deviation gains), which the rbpf uses instead with ``model: gmapping``.
+    Thrun's model (Thrun, Burgard, Fox, Probabilistic Robotics 2005, Table 5.6), used by pf, graph,
+    multiscan and by default the rbpf: alpha1: rotation noise from rotation, alpha2: rotation noise
+    from translation (rad/m), alpha3: translation noise from translation, alpha4: translation noise
+    from rotation (m/rad). GMapping's model (Grisetti, Stachniss, Burgard 2007; srr/srt/str_/stt,
+    standard deviation gains), which the rbpf uses instead with ``model: gmapping``.
     """
 
     alpha1: float = Field(0.2, ge=0.0)
