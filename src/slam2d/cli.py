@@ -552,7 +552,7 @@ def remap(
     out.print(f"outputs in {summary['out_dir']}")
 
 
-# --- slam2d bound (seed 000: sensors and the map-error bound) -------------------------------
+# --- slam2d bound (limited sensing: sensors and the map-error bound) ------------------------
 
 
 @app.command()
@@ -564,9 +564,9 @@ def bound(
     time: Annotated[float, typer.Option("--time", help="mapping time T in seconds")],
     cell: Annotated[float, typer.Option(help="cell size delta in metres")] = 0.1,
 ) -> None:
-    """Print the seed's bound on the expected error of the ML occupancy map: E_E, E_F, the lower
-    bound on E[o_ab], p_inc of empty and occupied cells, the convergence condition, the Chernoff
-    bound on E[nu] and the laser-normalized running time."""
+    """Print the limited-sensing bound (Beevers) on the expected error of the ML occupancy map: E_E,
+    E_F, the lower bound on E[o_ab], p_inc of empty and occupied cells, the convergence condition,
+    the Chernoff bound on E[nu] and the laser-normalized running time."""
     from rich.markup import escape
 
     from slam2d.analysis.bounds import laser_normalized_time, map_error_bound
