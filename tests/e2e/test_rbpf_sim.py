@@ -37,7 +37,7 @@ def test_rbpf_same_seed_same_trajectory() -> None:
 
 
 def test_rbpf_gmapping_motion_model_tracks() -> None:
-    cfg = build_config(None, ["estimator=rbpf", "sim.steps=800", "rbpf.motion_model=gmapping"])
+    cfg = build_config(None, ["estimator=rbpf", "sim.steps=800", "motion.model=gmapping"])
     sim = simulate(cfg.sim)
     res = run_estimator(make_estimator(cfg), sim.frames).result
     odo = np.array([f.odom for f in sim.frames])
