@@ -36,7 +36,6 @@ it. Poses are robot base poses in the map frame, which is the odometry frame at 
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 from numba import njit
@@ -207,7 +206,6 @@ class MultiscanSlam:
         self.n_new = 0
         self.n_resamples = 0
         self.accept: list[float] = []
-        self._t0 = time.perf_counter()
 
     # -- bookkeeping ------------------------------------------------------------------------
     def _append_poses(self) -> None:

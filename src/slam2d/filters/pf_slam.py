@@ -18,8 +18,6 @@ frame at the first scan.
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 from numpy.typing import NDArray
 
@@ -57,7 +55,6 @@ class ParticleFilterSlam:
         self.n_recovered = 0
         self.n_rejected = 0
         self._ref_score = 0.0
-        self._t_start = time.perf_counter()
         p = cfg.pf
         if p.search_yaw_deg > 0:
             k = int(np.floor(p.search_yaw_deg / p.search_yaw_step_deg + 1e-9))

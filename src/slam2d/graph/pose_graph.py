@@ -103,13 +103,6 @@ class PoseGraph:
             self._pending.append(-1)
         return k
 
-    def set_estimate(self, k: int, pose: ArrayLike) -> None:
-        """Change the initial guess of a node not yet handed to the optimiser."""
-        p = np.asarray(pose, dtype=np.float64)
-        self._poses[k] = p
-        if self._new_values.exists(k):
-            self._new_values.update(k, _pose2(p))
-
     def _noise(self, cov: FloatArray, robust: bool) -> gtsam.noiseModel.Base:
         try:
             base = gtsam.noiseModel.Gaussian.Covariance(np.asarray(cov, dtype=np.float64))
