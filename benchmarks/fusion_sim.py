@@ -23,8 +23,9 @@ import numpy as np
 
 from slam2d import geometry
 from slam2d.config import build_config
+from slam2d.io.map_files import write_texture_png
 from slam2d.io.tabular import read_tabular, tabular_odometry, write_tabular
-from slam2d.maps.texture import TextureMap, texture_for_log, write_texture_png
+from slam2d.maps.texture import TextureMap, texture_for_log
 from slam2d.motion.differential import differential_odometry
 from slam2d.pipeline import make_estimator, run_estimator
 from slam2d.sim.camera import decode_floor_position

@@ -267,7 +267,8 @@ def run(
 
 def _write_texture(out_dir: Path, data: Any, trajectory: Any, cfg: SlamConfig) -> dict[str, Any]:
     """texture.png of the log's camera frames along the estimated trajectory; returns its statistics."""
-    from slam2d.maps.texture import texture_for_log, write_texture_png
+    from slam2d.io.map_files import write_texture_png
+    from slam2d.maps.texture import texture_for_log
 
     out_dir.mkdir(parents=True, exist_ok=True)
     tex, stats = texture_for_log(data, trajectory, cfg.camera, cfg.texture)
@@ -392,9 +393,9 @@ def demo(
     """Simulate a world (office by default), run SLAM on its CARMEN log, score it against the truth."""
     from slam2d.analysis.metrics import ate, map_error
     from slam2d.io.carmen import read_carmen
-    from slam2d.io.maps import to_three_state
     from slam2d.io.run_output import write_run
     from slam2d.io.trajectory import read_tum
+    from slam2d.maps.grid import to_three_state
     from slam2d.sim.simulate import simulate as run_sim
     from slam2d.sim.simulate import write_simulation
 

@@ -1,4 +1,7 @@
-"""The common face of every estimator: ``update(frame) -> Estimate`` and ``result() -> SlamResult``."""
+"""The common face of every estimator: ``update(frame) -> Estimate``, ``snapshot()`` and ``result()``.
+
+The registry of estimators by name is :mod:`slam2d.estimators`.
+"""
 
 from __future__ import annotations
 
@@ -15,7 +18,18 @@ from slam2d.types import Frame, Trajectory
 
 @dataclass(frozen=True)
 class Estimate:
-    """The estimator's belief after one frame: robot pose ``(3,)`` in the map frame at ``stamp`` s."""
+    """The estimator's belief after one frame.
+
+    Attributes:
+        stamp: the frame's time in seconds.
+        pose: ``(3,)`` robot base pose ``(x, y, theta)`` in the map frame (m, rad): the current
+            best estimate (a filter's best particle, the graph's tracked pose).
+        n_eff: effective number of particles after the frame (NaN for estimators without particles).
+        matched: True when this frame's scan corrected the pose (a scan match or a filter update
+            used it); False when the pose is the motion prediction alone (a frame between a
+            filter's selective updates, a scan buffered into a multiscan, a failed match).
+        score: the scan match's score where the estimator has one (NaN otherwise).
+    """
 
     stamp: float
     pose: NDArray[np.float64]
@@ -36,6 +50,17 @@ class SlamResult:
 
 
 class Estimator(Protocol):
-    def update(self, frame: Frame) -> Estimate: ...
+    """What every estimator offers (see docs/adding_an_estimator.md)."""
 
-    def result(self) -> SlamResult: ...
+    def update(self, frame: Frame) -> Estimate:
+        """Consume the next frame (frames arrive in time order) and return the belief after it."""
+        ...
+
+    def snapshot(self) -> SlamResult:
+        """The result so far, for checkpoints during a run: may be cheaper than :meth:`result`
+        (no final optimisation) and must not change the run."""
+        ...
+
+    def result(self) -> SlamResult:
+        """The final result: trajectory (one pose per processed scan), map and statistics."""
+        ...

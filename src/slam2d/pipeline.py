@@ -15,9 +15,11 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any
 
-from slam2d.config import SlamConfig
 from slam2d.estimator import Estimate, Estimator, SlamResult
+from slam2d.estimators import make_estimator
 from slam2d.types import Frame
+
+__all__ = ["RunOutcome", "make_estimator", "run_estimator"]
 
 ProgressFn = Callable[[int, Estimate], None]
 CheckpointFn = Callable[[SlamResult, int], None]
@@ -35,40 +37,6 @@ class RunOutcome:
     @property
     def scans_per_s(self) -> float:
         return self.processed / self.wall_s if self.wall_s > 0 else float("nan")
-
-
-def make_estimator(cfg: SlamConfig) -> Estimator:
-    """The estimator named by ``cfg.estimator`` (with ``maps.map_type: tsdf``: the RBPF matches
-    against per-particle TSDFs; the others are wrapped so that their result also carries the
-    TSDF of their trajectory)."""
-    est = _make_estimator(cfg)
-    if cfg.maps.map_type == "tsdf" and cfg.estimator == "rbpf":
-        return est  # the RBPF's particles carry TSDFs; its result is the best particle's
-    if cfg.maps.map_type == "tsdf":
-        from slam2d.maps.rebuild import TsdfMapping
-
-        return TsdfMapping(est, cfg)
-    return est
-
-
-def _make_estimator(cfg: SlamConfig) -> Estimator:
-    if cfg.estimator == "pf":
-        from slam2d.filters.pf_slam import ParticleFilterSlam
-
-        return ParticleFilterSlam(cfg)
-    if cfg.estimator == "rbpf":
-        from slam2d.filters.rbpf import RaoBlackwellizedPF
-
-        return RaoBlackwellizedPF(cfg)
-    if cfg.estimator == "graph":
-        from slam2d.graph.slam import GraphSlam
-
-        return GraphSlam(cfg)
-    if cfg.estimator == "multiscan":
-        from slam2d.filters.fastslam import MultiscanSlam
-
-        return MultiscanSlam(cfg)
-    raise ValueError(f"unknown estimator {cfg.estimator!r}")  # pragma: no cover - config validates
 
 
 @contextmanager
@@ -102,8 +70,8 @@ def run_estimator(
 
     ``on_progress(i, estimate)`` is called after every frame; ``on_checkpoint(result, i)`` every
     ``checkpoint_s`` seconds of wall time (if > 0) so that a long run that dies still leaves
-    outputs; the result comes from the estimator's ``snapshot()`` where it has one (a cheaper
-    result that must not change the run), else ``result()``. Ctrl-C (or a KeyboardInterrupt
+    outputs; the result comes from the estimator's ``snapshot()`` (a cheaper result that must not
+    change the run). Ctrl-C (or a KeyboardInterrupt
     raised by a callback) ends the loop cleanly after the current frame and the outcome is
     marked interrupted.
     """
@@ -126,8 +94,7 @@ def run_estimator(
                 if on_checkpoint is not None and checkpoint_s > 0:
                     now = time.perf_counter()
                     if now - last_ckpt >= checkpoint_s:
-                        snapshot = getattr(estimator, "snapshot", estimator.result)
-                        on_checkpoint(snapshot(), n)
+                        on_checkpoint(estimator.snapshot(), n)
                         last_ckpt = now
     except KeyboardInterrupt:
         interrupted = True

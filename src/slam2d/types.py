@@ -7,15 +7,11 @@ Frames: the odometry frame ``odom`` (where wheel odometry integrates), the robot
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
 
 from slam2d import geometry
-
-if TYPE_CHECKING:
-    from slam2d.sensors.camera import CameraIntrinsics
 
 FloatArray = NDArray[np.float64]
 
@@ -117,6 +113,20 @@ class Trajectory:
             first = float(np.asarray(stamps)[bad][0])
             raise KeyError(f"no pose within {tol} s of stamp {first:.6f}")
         return self.poses[pick]
+
+
+@dataclass(frozen=True)
+class CameraIntrinsics:
+    """Intrinsics a log carries (ROS CameraInfo, tabular ``camera_intrinsics``): pixels; baseline in m
+    or None when the log does not give it."""
+
+    width: int
+    height: int
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+    baseline: float | None = None
 
 
 @dataclass(frozen=True, eq=False)

@@ -10,7 +10,7 @@ from slam2d.analysis.metrics import ate, map_error
 from slam2d.config import build_config
 from slam2d.filters.pf_slam import ParticleFilterSlam
 from slam2d.io.carmen import read_carmen
-from slam2d.io.maps import to_three_state
+from slam2d.maps.grid import to_three_state
 from slam2d.pipeline import run_estimator
 from slam2d.sim.simulate import simulate, write_simulation
 

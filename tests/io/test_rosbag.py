@@ -11,7 +11,7 @@ import pytest
 from slam2d.errors import InputError
 from slam2d.io.relations import read_relations
 from slam2d.io.rosbag import read_rosbag
-from slam2d.io.sync import nearest_indices
+from slam2d.sensors.sync import nearest_indices
 
 from .conftest import write_bag
 

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from slam2d.config import CameraConfig, SimConfig, TextureConfig
-from slam2d.maps.texture import TextureMap, frame_depth, texture_from_frames, write_texture_png
+from slam2d.io.map_files import write_texture_png
+from slam2d.maps.texture import TextureMap, frame_depth, texture_from_frames
 from slam2d.sensors.camera import CameraModel
 from slam2d.sim.camera import WALL_BLUE, decode_floor_position, render_frame
 from slam2d.sim.simulate import SimResult, simulate

@@ -493,6 +493,10 @@ class MultiscanSlam:
         best = int(np.argmax(self.logw))
         return self._traj[best, : self._n].copy()
 
+    def snapshot(self) -> SlamResult:
+        """The result so far (for checkpoints): the same as :meth:`result`."""
+        return self.result()
+
     def result(self) -> SlamResult:
         poses = self.best_path()
         stamps = np.asarray(self._stamps, dtype=np.float64)

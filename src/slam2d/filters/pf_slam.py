@@ -188,6 +188,10 @@ class ParticleFilterSlam:
         self._count += 1
         return Estimate(stamp=frame.stamp, pose=pose, n_eff=ne, matched=matched, score=score)
 
+    def snapshot(self) -> SlamResult:
+        """The result so far (for checkpoints): the same as :meth:`result`."""
+        return self.result()
+
     def result(self) -> SlamResult:
         stamps = np.array(self._stamps, dtype=np.float64)
         poses = np.array(self._traj, dtype=np.float64).reshape(-1, 3)

@@ -340,6 +340,10 @@ class RaoBlackwellizedPF:
                 out[i] = cand[0]
         return out
 
+    def snapshot(self) -> SlamResult:
+        """The result so far (for checkpoints): the same as :meth:`result`."""
+        return self.result()
+
     def result(self) -> SlamResult:
         """Trajectory of the best particle's ancestry, and that particle's map."""
         if self.maps is None:

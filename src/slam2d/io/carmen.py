@@ -14,7 +14,7 @@ naming the line.
 
 Timestamps: a ``FLASER``/``RLASER`` line may lack the ``ipc_timestamp hostname logger_timestamp``
 triple. When no laser line has a timestamp, or all have the same one (zero, say), the laser lines
-are taken in message order with synthesised stamps (:func:`slam2d.io.sync.stamps_in_message_order`,
+are taken in message order with synthesised stamps (:func:`slam2d.sensors.sync.stamps_in_message_order`,
 noted); their odometry must then be the pose embedded in the laser lines (``ODOM`` lines are
 ignored, noted), and a log whose odometry is only in ``ODOM`` lines is refused, since without time
 the two streams cannot be matched.
@@ -33,8 +33,8 @@ import numpy as np
 
 from slam2d import geometry
 from slam2d.errors import InputError
-from slam2d.io import sync
 from slam2d.io.atomic import atomic_write_bytes
+from slam2d.sensors import sync
 from slam2d.types import FloatArray, Frame, LaserScan, Log, OdometryTrack
 
 RANGE_MIN = 0.01

@@ -18,7 +18,7 @@ from PIL import Image, ImageDraw
 
 from slam2d.errors import InputError
 from slam2d.io.atomic import atomic_path, atomic_write_bytes, atomic_write_text
-from slam2d.maps.grid import GridSpec
+from slam2d.maps.grid import GridSpec, to_three_state
 
 __all__ = [
     "PGM_FREE",
@@ -39,24 +39,6 @@ PGM_UNKNOWN = 205
 def _check_shape(a: NDArray[np.generic], spec: GridSpec) -> None:
     if a.shape != spec.shape:
         raise ValueError(f"map shape {a.shape} does not match its GridSpec shape {spec.shape}")
-
-
-def to_three_state(
-    prob: ArrayLike, occupied_thresh: float = 0.65, free_thresh: float = 0.196
-) -> NDArray[np.int8]:
-    """Classify probabilities: ``> occupied_thresh`` -> 1, ``< free_thresh`` -> 0, else/NaN -> -1.
-
-    Integer input is taken to be three-state already and is returned as int8 (clipped to -1..1).
-    """
-    a = np.asarray(prob)
-    if np.issubdtype(a.dtype, np.integer) or a.dtype == np.bool_:
-        return np.clip(a.astype(np.int64), -1, 1).astype(np.int8)
-    p = a.astype(np.float64)
-    out = np.full(p.shape, -1, dtype=np.int8)
-    with np.errstate(invalid="ignore"):
-        out[p > occupied_thresh] = 1
-        out[p < free_thresh] = 0
-    return out
 
 
 def write_png(

@@ -30,8 +30,8 @@ from typing import Any
 import numpy as np
 
 from slam2d.errors import InputError
-from slam2d.io import sync
 from slam2d.io.rosbag_sensors import SENSOR_TYPES, fuse_imu, read_bag_sensors
+from slam2d.sensors import sync
 from slam2d.types import FloatArray, Frame, LaserScan, Log
 
 SCAN_TYPE = "sensor_msgs/msg/LaserScan"

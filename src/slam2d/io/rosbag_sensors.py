@@ -21,10 +21,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from slam2d.io import sync
 from slam2d.motion.differential import gyro_heading, replace_heading, standstill_bias, still_spans
-from slam2d.sensors.camera import CameraIntrinsics
-from slam2d.types import CameraFrame, FloatArray, OdometryTrack
+from slam2d.sensors import sync
+from slam2d.types import CameraFrame, CameraIntrinsics, FloatArray, OdometryTrack
 
 IMU_TYPE = "sensor_msgs/msg/Imu"
 IMAGE_TYPE = "sensor_msgs/msg/Image"

@@ -19,9 +19,9 @@ from pathlib import Path
 import numpy as np
 
 from slam2d.errors import InputError
-from slam2d.io import sync
 from slam2d.io.carmen import parse_numbers, read_text
 from slam2d.motion.differential import WheelGeometry, dead_reckon
+from slam2d.sensors import sync
 from slam2d.types import FloatArray, Frame, LaserScan, Log, OdometryTrack
 
 N_HEADER = 24

@@ -34,7 +34,7 @@ npz key / CSV               shape        meaning
 
 Odometry is :func:`slam2d.motion.differential.differential_odometry` of the encoders with the
 gyro heading (bias from wheel standstills) or the FOG heading where present; it is interpolated
-at the scan times by SE(2) geodesic interpolation (:func:`slam2d.io.sync.poses_at`). Bad input
+at the scan times by SE(2) geodesic interpolation (:func:`slam2d.sensors.sync.poses_at`). Bad input
 (a missing key or column, a non-finite time, encoder count or gyro sample, time going backwards,
 shapes that disagree) raises :class:`InputError` naming the file and the row or field.
 """
@@ -52,7 +52,6 @@ import yaml
 from numpy.typing import NDArray
 
 from slam2d.errors import InputError
-from slam2d.io import sync
 from slam2d.io.atomic import atomic_path
 from slam2d.motion.differential import (
     WheelGeometry,
@@ -62,8 +61,8 @@ from slam2d.motion.differential import (
     standstill_bias,
     standstill_spans,
 )
-from slam2d.sensors.camera import CameraIntrinsics
-from slam2d.types import CameraFrame, FloatArray, Frame, LaserScan, Log, OdometryTrack
+from slam2d.sensors import sync
+from slam2d.types import CameraFrame, CameraIntrinsics, FloatArray, Frame, LaserScan, Log, OdometryTrack
 
 __all__ = [
     "FORMAT",

@@ -133,3 +133,21 @@ def grow_to_cover(
         g[dy : dy + spec.height, dx : dx + spec.width] = a
         out.append(g)
     return new, out
+
+
+def to_three_state(
+    prob: ArrayLike, occupied_thresh: float = 0.65, free_thresh: float = 0.196
+) -> NDArray[np.int8]:
+    """Classify probabilities: ``> occupied_thresh`` -> 1, ``< free_thresh`` -> 0, else/NaN -> -1.
+
+    Integer input is taken to be three-state already and is returned as int8 (clipped to -1..1).
+    """
+    a = np.asarray(prob)
+    if np.issubdtype(a.dtype, np.integer) or a.dtype == np.bool_:
+        return np.clip(a.astype(np.int64), -1, 1).astype(np.int8)
+    p = a.astype(np.float64)
+    out = np.full(p.shape, -1, dtype=np.int8)
+    with np.errstate(invalid="ignore"):
+        out[p > occupied_thresh] = 1
+        out[p < free_thresh] = 0
+    return out

@@ -4,29 +4,25 @@ Methods (``METHODS``): ``logodds`` (the estimators' inverse-model grid, :mod:`.o
 (the MAP grid of seed 003 Fig. 5, :mod:`.map_estimate`), ``tsdf`` (:mod:`.tsdf`) and ``counts``
 (hit/miss counting, :mod:`.counts`). Each yields a :class:`BuiltMap`: a three-state grid (for the
 ROS map and for scoring) and a float image (for the PNG).
-
-:class:`TsdfMapping` wraps an estimator (``maps.map_type: tsdf``): the run is unchanged, and
-``result()`` also carries the TSDF built from the final trajectory and the frames' scans.
 """
 
 from __future__ import annotations
 
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from slam2d.config import SlamConfig
-from slam2d.estimator import Estimate, Estimator, SlamResult
 from slam2d.maps.counts import CountingGrid
 from slam2d.maps.grid import GridSpec
 from slam2d.maps.map_estimate import map_occupancy_grid
 from slam2d.maps.occupancy import OccupancyGrid
 from slam2d.maps.tsdf import TsdfGrid
-from slam2d.maps.world_scans import WorldScan, world_scans
+from slam2d.maps.world_scans import WorldScan
 from slam2d.types import Frame
 
 FloatArray = NDArray[np.float64]
@@ -80,7 +76,7 @@ def build_map(method: str, scans: Sequence[WorldScan], cfg: SlamConfig) -> Built
         for s in scans:
             g.integrate(s.origin, s.ends, s.hits)
         prob = g.probability_with_unknown()
-        from slam2d.io.maps import to_three_state
+        from slam2d.maps.grid import to_three_state
 
         return BuiltMap(method, g.spec, to_three_state(prob), prob, seconds=time.perf_counter() - t0)
     if method == "counts":
@@ -111,36 +107,6 @@ def build_map(method: str, scans: Sequence[WorldScan], cfg: SlamConfig) -> Built
         seconds=time.perf_counter() - t0,
         stats=stats,
     )
-
-
-class TsdfMapping:
-    """An estimator wrapper that adds the TSDF of the final trajectory to the result.
-
-    Estimation (scan matching, the occupancy map, the trajectory) is exactly the wrapped
-    estimator's; the frames are kept and, in :meth:`result`, every frame with a pose on the
-    trajectory is integrated into a TSDF (``result.tsdf``). Checkpoint snapshots carry no TSDF.
-    """
-
-    def __init__(self, inner: Estimator, cfg: SlamConfig) -> None:
-        self.inner = inner
-        self.cfg = cfg
-        self._frames: list[Frame] = []
-
-    def update(self, frame: Frame) -> Estimate:
-        est = self.inner.update(frame)
-        self._frames.append(frame)
-        return est
-
-    def snapshot(self) -> SlamResult:
-        snap = getattr(self.inner, "snapshot", self.inner.result)
-        res: SlamResult = snap()
-        return res
-
-    def result(self) -> SlamResult:
-        res = self.inner.result()
-        frames, poses = frames_on_trajectory(self._frames, res.trajectory.stamps, res.trajectory.poses)
-        scans = world_scans(frames, poses, self.cfg.laser)
-        return replace(res, tsdf=build_tsdf(scans, self.cfg) if scans else None)
 
 
 def frames_on_trajectory(

@@ -13,10 +13,8 @@ cell size ``resolution`` through the world origin, and grows in blocks as frames
 
 from __future__ import annotations
 
-import os
 from collections.abc import Sequence
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -24,9 +22,8 @@ from numpy.typing import ArrayLike, NDArray
 
 from slam2d.config import CameraConfig, TextureConfig
 from slam2d.errors import InputError
-from slam2d.io import sync
-from slam2d.io.atomic import atomic_path
 from slam2d.maps.grid import GridSpec
+from slam2d.sensors import sync
 from slam2d.sensors.camera import CameraModel, pose_to_matrix3d
 from slam2d.types import CameraFrame, Log, OdometryTrack, Trajectory
 
@@ -39,7 +36,6 @@ __all__ = [
     "frame_depth",
     "texture_for_log",
     "texture_from_frames",
-    "write_texture_png",
 ]
 
 CHUNK = 64
@@ -218,35 +214,14 @@ def texture_from_frames(
     return tex
 
 
-def write_texture_png(path: str | os.PathLike[str], tex: TextureMap) -> None:
-    """Atomically write the texture map as an RGB PNG (+y up, unseen cells white, one pixel per cell)
-    and, next to it, a YAML file (same name, ``.yaml``) with ``resolution`` (m) and ``origin``
-    ``[x, y, 0]`` (m, the lower-left corner of the lower-left pixel), as a ROS map_server map has."""
-    import yaml
-    from PIL import Image
-
-    from slam2d.io.atomic import atomic_write_text
-
-    img = tex.image() if tex.spec.width > 0 else np.full((1, 1, 3), 255, dtype=np.uint8)
-    with atomic_path(path) as tmp:
-        Image.fromarray(img, mode="RGB").save(tmp, format="PNG")
-    p = Path(path)
-    meta = {
-        "image": p.name,
-        "resolution": float(tex.spec.resolution),
-        "origin": [float(tex.spec.origin_x), float(tex.spec.origin_y), 0.0],
-    }
-    atomic_write_text(p.with_suffix(".yaml"), yaml.safe_dump(meta, sort_keys=False))
-
-
 def texture_for_log(
     log: Log, trajectory: Trajectory, camera: CameraConfig, cfg: TextureConfig
 ) -> tuple[TextureMap, dict[str, Any]]:
     """Texture map of a log's camera frames seen from an estimated trajectory.
 
     Each camera frame's robot pose is the trajectory interpolated at its stamp (SE(2) geodesic,
-    :func:`slam2d.io.sync.interpolate_poses`); frames farther than ``cfg.max_sync_s`` from the
-    nearest trajectory stamp (:func:`slam2d.io.sync.nearest_indices`) are skipped. Intrinsics
+    :func:`slam2d.sensors.sync.interpolate_poses`); frames farther than ``cfg.max_sync_s`` from the
+    nearest trajectory stamp (:func:`slam2d.sensors.sync.nearest_indices`) are skipped. Intrinsics
     come from the log where it has them, else from ``camera``. Returns the map and statistics.
     Raises :class:`InputError` if the log has no camera frames.
     """

@@ -26,6 +26,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.spatial.transform import Rotation
 
 from slam2d.config import CameraConfig
+from slam2d.types import CameraIntrinsics
 
 FloatArray = NDArray[np.float64]
 
@@ -55,20 +56,6 @@ def transform3d(T: FloatArray, points: ArrayLike) -> FloatArray:
     """Apply a 4x4 transform to ``(N, 3)`` points."""
     p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
     return p @ T[:3, :3].T + T[:3, 3]
-
-
-@dataclass(frozen=True)
-class CameraIntrinsics:
-    """Intrinsics a log carries (ROS CameraInfo, tabular ``camera_intrinsics``): pixels; baseline in m
-    or None when the log does not give it."""
-
-    width: int
-    height: int
-    fx: float
-    fy: float
-    cx: float
-    cy: float
-    baseline: float | None = None
 
 
 @dataclass(frozen=True, eq=False)

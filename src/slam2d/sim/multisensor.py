@@ -4,7 +4,7 @@ its own rate with realistic noise, written in the tabular layout (:mod:`slam2d.i
 The truth trajectory is :func:`slam2d.sim.simulate.plan_trajectory` at the lidar rate
 (``sim.rate_hz``) after ``fusion_sim.still_s`` seconds of standstill. Between two truth poses the
 robot moves with a constant twist (the planner integrates a unicycle), so the SE(2) geodesic
-interpolation of :func:`slam2d.io.sync.interpolate_poses` gives the exact truth at any time, and
+interpolation of :func:`slam2d.sensors.sync.interpolate_poses` gives the exact truth at any time, and
 the wheel arc lengths grow linearly within a step.
 
 Sensor models (``FusionSimConfig``): encoder ticks are ``floor`` of the wheel's rolled distance
@@ -28,10 +28,10 @@ from numpy.typing import NDArray
 from slam2d import geometry
 from slam2d.config import SlamConfig
 from slam2d.io.atomic import atomic_path
-from slam2d.io.sync import interpolate_poses
 from slam2d.io.tabular import TabularLog, write_tabular
 from slam2d.motion.differential import WheelGeometry
 from slam2d.sensors.camera import CameraModel
+from slam2d.sensors.sync import interpolate_poses
 from slam2d.sim.camera import render_frame
 from slam2d.sim.simulate import T0, _world_image, plan_trajectory, save_world, simulate_scans
 from slam2d.sim.worlds import World, make_world

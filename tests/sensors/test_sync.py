@@ -7,7 +7,7 @@ import pytest
 
 from slam2d import geometry
 from slam2d.errors import InputError
-from slam2d.io.sync import check_monotonic, interpolate_poses, make_track, nearest_indices
+from slam2d.sensors.sync import check_monotonic, interpolate_poses, make_track, nearest_indices
 from slam2d.types import OdometryTrack
 
 
@@ -52,7 +52,7 @@ def test_make_track_dedupes() -> None:
 
 
 def test_spike_mask_drops_stale_samples_and_keeps_real_jumps() -> None:
-    from slam2d.io.sync import spike_mask
+    from slam2d.sensors.sync import spike_mask
 
     yaw = np.deg2rad(np.arange(20) * 5.0)
     poses = np.stack([np.zeros(20), np.zeros(20), yaw], axis=1)
@@ -66,7 +66,7 @@ def test_spike_mask_drops_stale_samples_and_keeps_real_jumps() -> None:
 
 
 def test_held_odometry_is_retimed_to_first_report() -> None:
-    from slam2d.io.sync import drop_held_samples
+    from slam2d.sensors.sync import drop_held_samples
 
     t = np.arange(6.0)
     p = np.array([[0, 0, 0], [0, 0, 0], [0, 0, 0], [1, 0, 0], [1, 0, 0], [2, 0, 0]], dtype=float)

@@ -1,0 +1,110 @@
+"""The one report builder of a run: what was read, what the run did and how well it scored.
+
+``slam2d run``, ``slam2d demo`` and the Python API (:mod:`slam2d.api`) all build report.json
+with these functions, so a report has the same fields whichever way the run was started:
+
+- :func:`source_report`: the log (path, reader options, scans, reader notes);
+- :func:`score` / :func:`score_simulation`: the metrics against reference relations (Kümmerle
+  et al. 2009), a ground-truth trajectory (ATE) or a simulated world, with raw odometry beside;
+- :func:`outcome_report`: completion, processed scans, wall time, scans per second;
+- :func:`checkpoint_report`: the report of a run still in progress.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from slam2d.types import Log, Trajectory
+
+if TYPE_CHECKING:
+    from slam2d.analysis.metrics import Relations
+    from slam2d.pipeline import RunOutcome
+    from slam2d.sim.worlds import World
+
+__all__ = ["checkpoint_report", "outcome_report", "score", "score_simulation", "source_report"]
+
+
+def source_report(
+    log: Log, path: str | os.PathLike[str], reader: dict[str, Any] | None = None, demo: bool = False
+) -> dict[str, Any]:
+    """The log part of report.json: ``log`` (as given), ``log_path`` (absolute), the reader
+    options, the scans in the log, the reader's notes and the skipped message types."""
+    p = Path(path)
+    out: dict[str, Any] = {"log": str(p), "log_path": str(p.resolve())}
+    if reader is not None:
+        out["reader"] = reader
+    out["scans_in_log"] = len(log.frames)
+    if demo:
+        out["demo"] = True
+    else:
+        out["reader_notes"] = list(log.notes)
+        out["unknown_messages"] = dict(log.unknown)
+    return out
+
+
+def checkpoint_report(source: dict[str, Any], processed: int) -> dict[str, Any]:
+    """report.json of a run still in progress after ``processed`` frames."""
+    return {**source, "complete": False, "processed_scans": processed}
+
+
+def outcome_report(outcome: RunOutcome) -> dict[str, Any]:
+    """Completion and timing of a finished (or interrupted) run."""
+    return {
+        "complete": not outcome.interrupted,
+        "interrupted": outcome.interrupted,
+        "processed_scans": outcome.processed,
+        "wall_time_s": outcome.wall_s,
+        "scans_per_s": outcome.scans_per_s,
+    }
+
+
+def score(
+    traj: Trajectory,
+    odom: Trajectory,
+    relations: Relations | None = None,
+    truth: Trajectory | None = None,
+) -> dict[str, Any]:
+    """Metrics of ``traj`` (and of raw odometry ``odom``, the baseline) against reference
+    relations (mean relations error, only relations inside the processed span, so that a run
+    stopped early or started late is scored on what it did) and/or a ground-truth trajectory
+    (SE(2)-aligned ATE)."""
+    from slam2d.analysis.metrics import ate as ate_of
+    from slam2d.analysis.metrics import relations_error
+
+    m: dict[str, Any] = {}
+    if relations is not None and len(traj):
+        lo, hi = traj.stamps[0] - 1e-4, traj.stamps[-1] + 1e-4
+        t1, t2 = relations.t1, relations.t2
+        keep = (np.minimum(t1, t2) >= lo) & (np.maximum(t1, t2) <= hi)
+        rel = type(relations)(t1[keep], t2[keep], relations.delta[keep])  # type: ignore[call-arg]
+        if len(rel.t1):
+            m["relations"] = relations_error(traj, rel).as_dict()
+            m["relations_odometry"] = relations_error(odom, rel).as_dict()
+    if truth is not None:
+        m["ate"] = ate_of(traj, truth, align=True)
+        m["ate_odometry"] = ate_of(odom, truth, align=True)
+    return m
+
+
+def score_simulation(
+    traj: Trajectory, odom: Trajectory, truth: Trajectory, grid: Any, world: World
+) -> dict[str, Any]:
+    """Metrics of a run on a simulated world: unaligned ATE of the estimate and of odometry,
+    their ratio, and the map error of ``grid`` (an occupancy grid) against the world's cells."""
+    from slam2d.analysis.metrics import ate, map_error
+    from slam2d.maps.grid import to_three_state
+
+    est_ate = ate(traj, truth, align=False)
+    odo_ate = ate(odom, truth, align=False)
+    state = to_three_state(grid.probability_with_unknown())
+    merr = map_error(state, grid.spec, world.occupied, world.spec, tolerance_cells=1)
+    return {
+        "ate": est_ate,
+        "ate_odometry": odo_ate,
+        "ate_ratio": est_ate["trans_rmse_m"] / odo_ate["trans_rmse_m"],
+        "map_error": merr.as_dict(),
+    }
