@@ -101,11 +101,12 @@ def _run_frames(cfg: SlamConfig, frames: list[Any], out_dir: Path, report: dict[
     """Run the configured estimator with progress and checkpoints; writes the output folder."""
     from slam2d.io.run_output import write_run
     from slam2d.pipeline import make_estimator, run_estimator
+    from slam2d.reporting import checkpoint_report
 
     estimator = make_estimator(cfg)
 
     def checkpoint(result: Any, n: int) -> None:
-        write_run(out_dir, result, cfg, {**report, "complete": False, "processed_scans": n})
+        write_run(out_dir, result, cfg, checkpoint_report(report, n))
 
     with _Progress(len(frames), label) as prog:
         outcome = run_estimator(
@@ -211,6 +212,7 @@ def run(
     from slam2d.errors import InputError
     from slam2d.io.logs import read_log
     from slam2d.io.run_output import write_run
+    from slam2d.reporting import outcome_report, score, source_report
 
     extra = [f"estimator={estimator}"] if estimator else []
     cfg = _config(config, set_, extra)
@@ -229,28 +231,15 @@ def run(
         console.print(f"[yellow]note:[/yellow] {note}", highlight=False)
     if data.unknown:
         console.print(f"[yellow]note:[/yellow] skipped unknown messages: {data.unknown}", highlight=False)
-    report: dict[str, Any] = {
-        "log": str(log),
-        "log_path": str(log.resolve()),
-        "reader": {"laser": laser, "scan_topic": scan_topic, "odom_topic": odom_topic},
-        "scans_in_log": len(data.frames),
-        "reader_notes": data.notes,
-        "unknown_messages": data.unknown,
-    }
+    reader = {"laser": laser, "scan_topic": scan_topic, "odom_topic": odom_topic}
+    report = source_report(data, log, reader)
     if texture and not data.camera_frames:
         raise InputError(str(log), "no camera frames in the log: --texture needs RGB-D or stereo images")
     outcome = _run_frames(cfg, frames, out_dir, report, f"{cfg.estimator} {log.name}")
     if texture:
         report["texture"] = _write_texture(out_dir, data, outcome.result.trajectory, cfg)
-    metrics = _score(outcome.result.trajectory, data.odometry_trajectory(), rel, tru)
-    report.update(
-        complete=not outcome.interrupted,
-        interrupted=outcome.interrupted,
-        processed_scans=outcome.processed,
-        wall_time_s=outcome.wall_s,
-        scans_per_s=outcome.scans_per_s,
-        metrics=metrics,
-    )
+    metrics = score(outcome.result.trajectory, data.odometry_trajectory(), rel, tru)
+    report.update(outcome_report(outcome), metrics=metrics)
     write_run(out_dir, outcome.result, cfg, report)
     rows = [
         ("scans", f"{outcome.processed} / {len(data.frames)}"),
@@ -287,25 +276,6 @@ def _load_truth(path: Path) -> Any:
     from slam2d.io.trajectory import read_tum
 
     return read_tum(path)
-
-
-def _score(traj: Any, odom: Any, rel: Any, truth: Any) -> dict[str, Any]:
-    """Metrics of a trajectory (and of raw odometry, as the baseline) against relations / truth."""
-    from slam2d.analysis.metrics import ate, relations_error
-
-    m: dict[str, Any] = {}
-    if rel is not None:
-        # relations within the processed span (a run that was stopped, cut short or started late)
-        lo, hi = traj.stamps[0] - 1e-4, traj.stamps[-1] + 1e-4
-        keep = (np.minimum(rel.t1, rel.t2) >= lo) & (np.maximum(rel.t1, rel.t2) <= hi)
-        rel = type(rel)(rel.t1[keep], rel.t2[keep], rel.delta[keep])
-        if len(rel.t1):
-            m["relations"] = relations_error(traj, rel).as_dict()
-            m["relations_odometry"] = relations_error(odom, rel).as_dict()
-    if truth is not None:
-        m["ate"] = ate(traj, truth, align=True)
-        m["ate_odometry"] = ate(odom, truth, align=True)
-    return m
 
 
 def _metric_rows(m: dict[str, Any]) -> list[tuple[str, str]]:
@@ -391,11 +361,10 @@ def demo(
     set_: SetOpt = None,
 ) -> None:
     """Simulate a world (office by default), run SLAM on its CARMEN log, score it against the truth."""
-    from slam2d.analysis.metrics import ate, map_error
     from slam2d.io.carmen import read_carmen
     from slam2d.io.run_output import write_run
     from slam2d.io.trajectory import read_tum
-    from slam2d.maps.grid import to_three_state
+    from slam2d.reporting import outcome_report, score_simulation, source_report
     from slam2d.sim.simulate import simulate as run_sim
     from slam2d.sim.simulate import write_simulation
 
@@ -404,34 +373,13 @@ def demo(
     paths = write_simulation(sim, out_dir / "sim")
     log = read_carmen(paths["log"])
     truth = read_tum(paths["truth"])
-    report: dict[str, Any] = {
-        "log": str(paths["log"]),
-        "log_path": str(paths["log"].resolve()),
-        "scans_in_log": len(log.frames),
-        "demo": True,
-    }
+    report = source_report(log, paths["log"], demo=True)
     outcome = _run_frames(cfg, log.frames, out_dir, report, f"{cfg.estimator} simulated {cfg.sim.world}")
     res = outcome.result
-    odom = log.odometry_trajectory()
-    est_ate = ate(res.trajectory, truth, align=False)
-    odo_ate = ate(odom, truth, align=False)
-    state = to_three_state(res.grid.probability_with_unknown())
-    merr = map_error(state, res.grid.spec, sim.world.occupied, sim.world.spec, tolerance_cells=1)
-    ratio = est_ate["trans_rmse_m"] / odo_ate["trans_rmse_m"]
-    report.update(
-        complete=not outcome.interrupted,
-        interrupted=outcome.interrupted,
-        processed_scans=outcome.processed,
-        wall_time_s=outcome.wall_s,
-        scans_per_s=outcome.scans_per_s,
-        metrics={
-            "ate": est_ate,
-            "ate_odometry": odo_ate,
-            "ate_ratio": ratio,
-            "map_error": merr.as_dict(),
-        },
-    )
+    m = score_simulation(res.trajectory, log.odometry_trajectory(), truth, res.grid, sim.world)
+    report.update(outcome_report(outcome), metrics=m)
     write_run(out_dir, res, cfg, report)
+    est_ate, odo_ate, ratio = m["ate"], m["ate_odometry"], m["ate_ratio"]
     _print_table(
         f"slam2d demo (simulated {cfg.sim.world} world)",
         [
@@ -440,7 +388,7 @@ def demo(
             ("odometry ATE RMSE (m)", f"{odo_ate['trans_rmse_m']:.3f}"),
             (f"{cfg.estimator} ATE RMSE (m)", f"{est_ate['trans_rmse_m']:.3f}"),
             (f"{cfg.estimator} / odometry", f"{ratio:.3f}"),
-            ("map error (known cells)", f"{100 * merr.error_fraction:.2f} %"),
+            ("map error (known cells)", f"{100 * m['map_error']['error_fraction']:.2f} %"),
         ],
     )
     out.print(f"outputs in {out_dir}")

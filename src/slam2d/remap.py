@@ -11,7 +11,6 @@ truth world).
 
 from __future__ import annotations
 
-import json
 import os
 from pathlib import Path
 from typing import Any
@@ -19,21 +18,31 @@ from typing import Any
 import numpy as np
 
 from slam2d import geometry
-from slam2d.config import load_config
 from slam2d.errors import ConfigError, InputError
 
 __all__ = ["remap_run"]
 
 
-def _log_path(run_dir: Path, report: dict[str, Any]) -> Path:
-    for key in ("log_path", "log"):
-        v = report.get(key)
-        if isinstance(v, str) and v:
-            p = Path(v)
-            if not p.is_absolute() and not p.exists() and (run_dir / p).exists():
-                p = run_dir / p
-            return p
-    raise InputError(run_dir / "report.json", "names no log; pass --log PATH")
+def _against_world(world_path: Path, built: Any, used: list[Any], poses: Any) -> dict[str, Any]:
+    """The rebuilt map's error against a simulated world (and, for a TSDF, the agreement of its
+    surface with the world's walls in the cells the scans saw)."""
+    from slam2d.analysis.metrics import map_error
+    from slam2d.sim.simulate import load_world
+
+    w = load_world(world_path)
+    s = built.spec
+    out: dict[str, Any] = {"world": str(world_path)}
+    out["map_error"] = map_error(built.state, s, w.occupied, w.spec, tolerance_cells=1).as_dict()
+    if built.tsdf is not None:
+        from slam2d.analysis.surfaces import surface_agreement
+        from slam2d.sim.lidar import mark_visible
+
+        seen = np.zeros(w.spec.shape, dtype=bool)
+        for f, pose in zip(used, poses, strict=True):
+            lp = geometry.compose(pose, f.scan.T_robot_laser)
+            mark_visible(w.occupied, w.spec, lp[None, :], f.scan.angles, f.scan.range_max, seen)
+        out["surface"] = surface_agreement(built.tsdf.surface_points(), w.occupied, w.spec, seen).as_dict()
+    return out
 
 
 def remap_run(
@@ -46,49 +55,21 @@ def remap_run(
 ) -> dict[str, Any]:
     """Rebuild the map of the run in ``run_dir`` with ``method``; returns the summary (also written
     to ``map_<method>.json``). Raises :class:`InputError` / :class:`ConfigError` on bad input."""
-    from slam2d.analysis.metrics import map_error
-    from slam2d.io.logs import read_log
     from slam2d.io.map_files import write_built_map
     from slam2d.io.report import write_report
-    from slam2d.io.trajectory import read_tum
+    from slam2d.io.run_output import read_run
     from slam2d.maps.rebuild import METHODS, build_map, frames_on_trajectory
     from slam2d.maps.world_scans import keyframes, world_scans
 
     if method not in METHODS:
         raise ConfigError("method", f"'{method}' is not one of {', '.join(METHODS)}")
-    rd = Path(run_dir)
-    if not rd.is_dir():
-        raise InputError(rd, "no such run folder")
+    run = read_run(run_dir, list(overrides))
+    if not (run.path / "report.json").is_file() and log is None:
+        raise InputError(run.path / "report.json", "missing, so the run's log is unknown; pass --log PATH")
+    data = run.read_log_again(log)
+    log_path = Path(log) if log is not None else run.log_path
+    rd, cfg, report, traj = run.path, run.config, run.report, run.trajectory
     traj_path = rd / "trajectory.tum"
-    if not traj_path.is_file():
-        raise InputError(traj_path, "missing: not the output folder of a slam2d run")
-    cfg_path = rd / "config.yaml"
-    if not cfg_path.is_file():
-        raise InputError(cfg_path, "missing: not the output folder of a slam2d run")
-    cfg = load_config(cfg_path, list(overrides))
-    report: dict[str, Any] = {}
-    rep_path = rd / "report.json"
-    if rep_path.is_file():
-        try:
-            loaded = json.loads(rep_path.read_text(encoding="utf-8"))
-        except (OSError, ValueError) as exc:
-            raise InputError(rep_path, f"not readable JSON: {exc}") from None
-        if isinstance(loaded, dict):
-            report = loaded
-    elif log is None:
-        raise InputError(rep_path, "missing, so the run's log is unknown; pass --log PATH")
-    log_path = Path(log) if log is not None else _log_path(rd, report)
-    if not log_path.exists():
-        raise InputError(log_path, "the run's log is not there (moved or deleted?); pass --log PATH")
-    reader = report.get("reader") if isinstance(report.get("reader"), dict) else {}
-    assert isinstance(reader, dict)
-    data = read_log(
-        log_path,
-        scan_topic=reader.get("scan_topic"),
-        odom_topic=reader.get("odom_topic"),
-        laser=str(reader.get("laser") or "front"),
-    )
-    traj = read_tum(traj_path)
     frames, poses = frames_on_trajectory(data.frames, traj.stamps, traj.poses)
     if not frames:
         raise InputError(log_path, f"no scan's stamp matches {traj_path.name}: not the log of this run?")
@@ -121,20 +102,6 @@ def remap_run(
     if world_path is None and report.get("demo") and (rd / "sim" / "world.npz").is_file():
         world_path = rd / "sim" / "world.npz"
     if world_path is not None:
-        from slam2d.sim.simulate import load_world
-
-        w = load_world(world_path)
-        summary["world"] = str(world_path)
-        summary["map_error"] = map_error(built.state, s, w.occupied, w.spec, tolerance_cells=1).as_dict()
-        if built.tsdf is not None:
-            from slam2d.analysis.surfaces import surface_agreement
-            from slam2d.sim.lidar import mark_visible
-
-            seen = np.zeros(w.spec.shape, dtype=bool)
-            for f, pose in zip(used, poses[keep], strict=True):
-                lp = geometry.compose(pose, f.scan.T_robot_laser)
-                mark_visible(w.occupied, w.spec, lp[None, :], f.scan.angles, f.scan.range_max, seen)
-            pts = built.tsdf.surface_points()
-            summary["surface"] = surface_agreement(pts, w.occupied, w.spec, seen).as_dict()
+        summary.update(_against_world(world_path, built, used, poses[keep]))
     write_report(od / f"map_{method}.json", summary)
     return summary

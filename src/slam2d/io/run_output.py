@@ -2,20 +2,26 @@
 
 Every file is written atomically (temp file + rename), so a folder read at any moment, also
 after an interrupted or crashed run, holds complete files of the last checkpoint.
+:func:`write_run` writes a folder, :func:`read_run` reads one back (for ``slam2d remap`` and
+anything else that continues from a run).
 """
 
 from __future__ import annotations
 
+import json
 import os
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from slam2d.config import SlamConfig, dump_config
+from slam2d.config import SlamConfig, dump_config, load_config
+from slam2d.errors import InputError
 from slam2d.estimator import SlamResult
 from slam2d.io.atomic import atomic_write_text
 from slam2d.io.maps import write_png, write_ros_map
 from slam2d.io.report import versions, write_report
-from slam2d.io.trajectory import write_tum
+from slam2d.io.trajectory import read_tum, write_tum
+from slam2d.types import Trajectory
 
 OUTPUT_FILES = ("map.png", "map.pgm", "map.yaml", "trajectory.tum", "config.yaml", "report.json")
 
@@ -43,3 +49,73 @@ def write_run(
     full = {**report, "estimator_stats": result.stats, "versions": versions()}
     write_report(d / "report.json", full)
     return d
+
+
+@dataclass(frozen=True, eq=False)
+class RunFolder:
+    """A run folder read back by :func:`read_run`.
+
+    Attributes:
+        path: the folder.
+        trajectory: the robot base poses at the processed scans (map frame).
+        config: the run's full configuration (config.yaml, then any overrides).
+        report: report.json (empty when the folder has none).
+        log_path: the log the run read (report.json's ``log_path``, older runs ``log``), or None.
+        reader: the reader options of that run (``laser``, ``scan_topic``, ``odom_topic``).
+    """
+
+    path: Path
+    trajectory: Trajectory
+    config: SlamConfig
+    report: dict[str, Any] = field(default_factory=dict)
+    log_path: Path | None = None
+    reader: dict[str, Any] = field(default_factory=dict)
+
+    def read_log_again(self, log: str | os.PathLike[str] | None = None) -> Any:
+        """The run's log (``log`` overrides the recorded path) read with the run's reader options."""
+        from slam2d.io.logs import read_log
+
+        p = Path(log) if log is not None else self.log_path
+        if p is None:
+            raise InputError(self.path / "report.json", "names no log; pass --log PATH")
+        if not p.exists():
+            raise InputError(p, "the run's log is not there (moved or deleted?); pass --log PATH")
+        r = self.reader
+        laser = str(r.get("laser") or "front")
+        return read_log(p, scan_topic=r.get("scan_topic"), odom_topic=r.get("odom_topic"), laser=laser)
+
+
+def read_run(run_dir: str | os.PathLike[str], overrides: list[str] | tuple[str, ...] = ()) -> RunFolder:
+    """Read the run folder ``run_dir`` written by :func:`write_run`; ``overrides`` (``key=value``)
+    apply on top of its config.yaml. Raises :class:`InputError` naming the missing or
+    unreadable file."""
+    d = Path(run_dir)
+    if not d.is_dir():
+        raise InputError(d, "no such run folder")
+    for name in ("trajectory.tum", "config.yaml"):
+        if not (d / name).is_file():
+            raise InputError(d / name, "missing: not the output folder of a slam2d run")
+    cfg = load_config(d / "config.yaml", list(overrides))
+    report: dict[str, Any] = {}
+    rep = d / "report.json"
+    if rep.is_file():
+        try:
+            loaded = json.loads(rep.read_text(encoding="utf-8"))
+        except (OSError, ValueError) as exc:
+            raise InputError(rep, f"not readable JSON: {exc}") from None
+        if isinstance(loaded, dict):
+            report = loaded
+    reader = report.get("reader")
+    reader = reader if isinstance(reader, dict) else {}
+    return RunFolder(d, read_tum(d / "trajectory.tum"), cfg, report, _log_path(d, report), reader)
+
+
+def _log_path(run_dir: Path, report: dict[str, Any]) -> Path | None:
+    for key in ("log_path", "log"):
+        v = report.get(key)
+        if isinstance(v, str) and v:
+            p = Path(v)
+            if not p.is_absolute() and not p.exists() and (run_dir / p).exists():
+                p = run_dir / p
+            return p
+    return None
