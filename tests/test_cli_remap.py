@@ -13,7 +13,7 @@ from typer.testing import CliRunner
 from slam2d.analysis.metrics import map_error
 from slam2d.cli import app
 from slam2d.io.maps import read_ros_map
-from slam2d.sim.simulate import load_world
+from slam2d.io.world_files import load_world
 from tests.cli_helpers import one_line_error
 
 runner = CliRunner()

@@ -27,7 +27,7 @@ def _against_world(world_path: Path, built: Any, used: list[Any], poses: Any) ->
     """The rebuilt map's error against a simulated world (and, for a TSDF, the agreement of its
     surface with the world's walls in the cells the scans saw)."""
     from slam2d.analysis.metrics import map_error
-    from slam2d.sim.simulate import load_world
+    from slam2d.io.world_files import load_world
 
     w = load_world(world_path)
     s = built.spec

@@ -22,8 +22,8 @@ from slam2d.types import Log, Trajectory
 
 if TYPE_CHECKING:
     from slam2d.analysis.metrics import Relations
+    from slam2d.maps.world import World
     from slam2d.pipeline import RunOutcome
-    from slam2d.sim.worlds import World
 
 __all__ = ["checkpoint_report", "outcome_report", "score", "score_simulation", "source_report"]
 

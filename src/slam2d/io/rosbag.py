@@ -443,3 +443,14 @@ def write_rosbag(path: str | os.PathLike[str], frames: list[Frame]) -> Path:
             )
             writer.write(c_scan, ns, ser(msg, SCAN_TYPE))
     return p
+
+
+def replace_rosbag(path: str | os.PathLike[str], frames: list[Frame]) -> Path:
+    """:func:`write_rosbag` to a temporary bag next to ``path``, then rename it over ``path``, so
+    that ``path`` is never half a bag."""
+    p = Path(path)
+    tmp = p.with_name(f".{p.stem}.tmp{p.suffix}")
+    tmp.unlink(missing_ok=True)
+    write_rosbag(tmp, frames)
+    os.replace(tmp, p)
+    return p

@@ -27,13 +27,13 @@ from numpy.typing import NDArray
 
 from slam2d import geometry
 from slam2d.config import SlamConfig
-from slam2d.io.atomic import atomic_path
 from slam2d.io.tabular import TabularLog, write_tabular
+from slam2d.io.world_files import save_world, write_world_png
 from slam2d.motion.differential import WheelGeometry
 from slam2d.sensors.camera import CameraModel
 from slam2d.sensors.sync import interpolate_poses
 from slam2d.sim.camera import render_frame
-from slam2d.sim.simulate import T0, _world_image, plan_trajectory, save_world, simulate_scans
+from slam2d.sim.simulate import T0, plan_trajectory, simulate_scans
 from slam2d.sim.worlds import World, make_world
 from slam2d.types import FloatArray, OdometryTrack, Trajectory
 
@@ -167,8 +167,6 @@ def write_multisensor(
 ) -> dict[str, Path]:
     """Write ``log.npz`` (tabular), ``truth.tum`` (truth at the lidar stamps), ``world.npz``,
     ``world.png`` and ``sim.json`` (the configuration) into ``out_dir``, each atomically."""
-    from PIL import Image
-
     from slam2d.io.atomic import atomic_write_text
     from slam2d.io.trajectory import write_tum
 
@@ -184,8 +182,7 @@ def write_multisensor(
     write_tabular(paths["log"], result.log)
     write_tum(paths["truth"], result.truth)
     save_world(result.world, paths["world"])
-    with atomic_path(paths["image"]) as tmp:
-        Image.fromarray(_world_image(result.world), mode="L").save(tmp, format="PNG")
+    write_world_png(result.world, paths["image"])
     keep = {k: cfg.model_dump(mode="json")[k] for k in ("sim", "fusion_sim", "camera")}
     atomic_write_text(paths["config"], json.dumps(keep, indent=2, sort_keys=True) + "\n")
     return paths

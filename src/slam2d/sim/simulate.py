@@ -24,8 +24,8 @@ from scipy.sparse.csgraph import dijkstra
 
 from slam2d import geometry
 from slam2d.config import SimConfig
-from slam2d.errors import InputError, SimulationError
-from slam2d.io.atomic import atomic_path
+from slam2d.errors import SimulationError
+from slam2d.io.world_files import load_world, save_world, write_world_png
 from slam2d.maps.grid import GridSpec
 from slam2d.sensors.specs import sensor_spec
 from slam2d.sim.lidar import cast_rays_batch, mark_visible
@@ -633,54 +633,6 @@ def simulate(cfg: SimConfig | None = None, world: World | None = None) -> SimRes
 # files
 
 
-def _world_image(world: World) -> NDArray[np.uint8]:
-    """Grey image (+y up): occupied 0, reachable free space 255, other free cells 170."""
-    img = np.full(world.occupied.shape, 170, dtype=np.uint8)
-    img[world.free_space] = 255
-    img[world.occupied] = 0
-    return np.ascontiguousarray(img[::-1])
-
-
-def save_world(world: World, path: str | os.PathLike[str]) -> None:
-    """Atomically write ``world`` to an ``.npz`` file (grids, spec fields, start, name)."""
-    s = world.spec
-    with atomic_path(path) as tmp, open(tmp, "wb") as f:
-        np.savez_compressed(
-            f,
-            occupied=world.occupied,
-            free_space=world.free_space,
-            resolution=s.resolution,
-            origin_x=s.origin_x,
-            origin_y=s.origin_y,
-            width=s.width,
-            height=s.height,
-            start=world.start,
-            name=np.array(world.name),
-        )
-
-
-def load_world(path: str | os.PathLike[str]) -> World:
-    """Read a world written by :func:`write_simulation` / :func:`save_world`."""
-    try:
-        with np.load(Path(path), allow_pickle=False) as z:
-            spec = GridSpec(
-                float(z["resolution"]),
-                float(z["origin_x"]),
-                float(z["origin_y"]),
-                int(z["width"]),
-                int(z["height"]),
-            )
-            occ = np.asarray(z["occupied"], dtype=bool)
-            free = np.asarray(z["free_space"], dtype=bool)
-            start = np.asarray(z["start"], dtype=np.float64)
-            name = str(z["name"])
-    except (OSError, KeyError, ValueError) as exc:
-        raise InputError(path, f"not a slam2d world file: {exc}") from None
-    if occ.shape != spec.shape or free.shape != spec.shape or start.shape != (3,):
-        raise InputError(path, "grid shapes do not match the stored spec")
-    return World(spec, occ, free, start, name)
-
-
 def write_simulation(
     result: SimResult,
     out_dir: str | os.PathLike[str],
@@ -695,8 +647,6 @@ def write_simulation(
     ``world``, ``image``. Every file is written atomically (the bag: replaced at the end);
     ``out_dir`` is created if needed.
     """
-    from PIL import Image
-
     from slam2d.io.carmen import write_carmen
     from slam2d.io.trajectory import write_tum
 
@@ -724,14 +674,10 @@ def write_simulation(
     if log_format == "carmen":
         write_carmen(paths["log"], result.frames, odometry=None, header=lines)
     else:
-        from slam2d.io.rosbag import write_rosbag
+        from slam2d.io.rosbag import replace_rosbag
 
-        tmp_bag = d / ".log.bag.tmp.bag"
-        tmp_bag.unlink(missing_ok=True)
-        write_rosbag(tmp_bag, result.frames)
-        os.replace(tmp_bag, paths["log"])
+        replace_rosbag(paths["log"], result.frames)
     write_tum(paths["truth"], result.truth)
     save_world(result.world, paths["world"])
-    with atomic_path(paths["image"]) as tmp:
-        Image.fromarray(_world_image(result.world), mode="L").save(tmp, format="PNG")
+    write_world_png(result.world, paths["image"])
     return paths

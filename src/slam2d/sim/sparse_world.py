@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from slam2d.sim.worlds import World, _Canvas
+from slam2d.sim.worlds import Canvas, World
 
 __all__ = ["rectilinear_floor"]
 
@@ -21,7 +21,7 @@ def rectilinear_floor(rng: np.random.Generator, resolution: float = 0.05) -> Wor
     Walls are 0.1 m thick; each room has a 1.0 m door onto the corridor at a jittered position.
     Start: ``(1.5, 5.0, 0.0)``.
     """
-    c = _Canvas(-0.5, 16.5, -0.5, 10.5, resolution)
+    c = Canvas(-0.5, 16.5, -0.5, 10.5, resolution)
     t = 0.1
     c.box(0.0, 0.0, 16.0, t)
     c.box(0.0, 10.0 - t, 16.0, 10.0)

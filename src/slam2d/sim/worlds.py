@@ -8,8 +8,6 @@ a deterministic function of the generator's state.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 from numpy.typing import NDArray
 from scipy import ndimage
@@ -17,6 +15,7 @@ from scipy import ndimage
 from slam2d.config import SimConfig
 from slam2d.errors import SimulationError
 from slam2d.maps.grid import GridSpec
+from slam2d.maps.world import World, clearance_map
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -36,43 +35,6 @@ ROBOT_RADIUS = 0.3
 """Radius (m) of the simulated robot's footprint; ``free_space`` keeps this clearance to walls."""
 
 
-@dataclass(frozen=True, eq=False)
-class World:
-    """A simulated world.
-
-    Attributes:
-        spec: grid geometry (cell size ``SimConfig.world_resolution``, metres).
-        occupied: ``(H, W)`` bool truth grid, ``True`` for walls and obstacles.
-        free_space: ``(H, W)`` bool mask of cells the robot centre can reach from ``start``
-            while keeping at least :data:`ROBOT_RADIUS` to every occupied cell.
-        start: ``(3,)`` start pose ``(x, y, theta)`` of the robot base in the world frame.
-        name: world kind (``"office"``, ``"random"``, ``"corridor"``).
-    """
-
-    spec: GridSpec
-    occupied: BoolArray
-    free_space: BoolArray
-    start: FloatArray
-    name: str
-
-    def clearance(self) -> FloatArray:
-        """``(H, W)`` distance (m) from each cell centre to the nearest occupied cell's boundary."""
-        return clearance_map(self.occupied, self.spec.resolution)
-
-
-def clearance_map(occupied: BoolArray, resolution: float) -> FloatArray:
-    """Distance (m) from each cell centre to the nearest occupied cell, minus half a cell.
-
-    The Euclidean distance transform measures centre-to-centre distances; subtracting
-    ``resolution / 2`` approximates the distance to the occupied cell's boundary (exact for
-    axis-aligned walls). Occupied cells get 0.
-    """
-    if not occupied.any():
-        return np.full(occupied.shape, np.inf)
-    d = ndimage.distance_transform_edt(~occupied) * resolution - 0.5 * resolution
-    return np.maximum(np.asarray(d, dtype=np.float64), 0.0)
-
-
 def reachable_free_space(
     occupied: BoolArray, spec: GridSpec, start_xy: tuple[float, float], radius: float = ROBOT_RADIUS
 ) -> BoolArray:
@@ -85,7 +47,7 @@ def reachable_free_space(
     return np.asarray(labels == labels[iy, ix])
 
 
-class _Canvas:
+class Canvas:
     """Paints axis-aligned boxes (metres, world frame) into a bool grid."""
 
     def __init__(self, xmin: float, xmax: float, ymin: float, ymax: float, resolution: float) -> None:
@@ -127,7 +89,7 @@ def office_world(rng: np.random.Generator, resolution: float = 0.05) -> World:
     corridor form many loops); 0.3 m pillars along the corridor walls (alternating sides) and
     2-4 clutter boxes per room kept >= 1.5 m from every door. Start: ``(2.0, 10.0, 0.0)``.
     """
-    c = _Canvas(-0.5, 30.5, -0.5, 20.5, resolution)
+    c = Canvas(-0.5, 30.5, -0.5, 20.5, resolution)
     t_out, t_in = 0.15, 0.1
     cy0, cy1 = 8.8, 11.2  # corridor free band
     c.box(0.0, 0.0, 30.0, t_out)
@@ -211,7 +173,7 @@ def random_world(
     """
     if not 0.0 <= density < 1.0:
         raise SimulationError(f"density must be in [0, 1), got {density}")
-    c = _Canvas(-0.5, size_m + 0.5, -0.5, size_m + 0.5, resolution)
+    c = Canvas(-0.5, size_m + 0.5, -0.5, size_m + 0.5, resolution)
     n = max(1, round(size_m / block_m))
     blocks = rng.random((n, n)) < density
     mid = n // 2
@@ -241,7 +203,7 @@ def corridor_world(rng: np.random.Generator, length_m: float = 88.0, resolution:
     if length_m < 10.0:
         raise SimulationError(f"corridor length must be >= 10 m, got {length_m}")
     L = float(length_m)
-    c = _Canvas(-1.0, L + 1.0, -8.0, 10.0, resolution)
+    c = Canvas(-1.0, L + 1.0, -8.0, 10.0, resolution)
     c.occ[:] = True
     c.box(0.0, 0.0, L, 2.0, value=False)
     c.box(0.0, 2.0, 2.0, 8.0, value=False)  # west stub going north
