@@ -36,7 +36,6 @@ it. Poses are robot base poses in the map frame, which is the odometry frame at 
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 from numba import njit
@@ -207,7 +206,6 @@ class MultiscanSlam:
         self.n_new = 0
         self.n_resamples = 0
         self.accept: list[float] = []
-        self._t0 = time.perf_counter()
 
     # -- bookkeeping ------------------------------------------------------------------------
     def _append_poses(self) -> None:
@@ -494,6 +492,10 @@ class MultiscanSlam:
         """``(T, 3)`` the whole path of the particle with the largest weight."""
         best = int(np.argmax(self.logw))
         return self._traj[best, : self._n].copy()
+
+    def snapshot(self) -> SlamResult:
+        """The result so far (for checkpoints): the same as :meth:`result`."""
+        return self.result()
 
     def result(self) -> SlamResult:
         poses = self.best_path()

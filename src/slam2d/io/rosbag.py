@@ -30,8 +30,8 @@ from typing import Any
 import numpy as np
 
 from slam2d.errors import InputError
-from slam2d.io import sync
 from slam2d.io.rosbag_sensors import SENSOR_TYPES, fuse_imu, read_bag_sensors
+from slam2d.sensors import sync
 from slam2d.types import FloatArray, Frame, LaserScan, Log
 
 SCAN_TYPE = "sensor_msgs/msg/LaserScan"
@@ -442,4 +442,15 @@ def write_rosbag(path: str | os.PathLike[str], frames: list[Frame]) -> Path:
                 intensities=np.asarray(inten, dtype=np.float32),
             )
             writer.write(c_scan, ns, ser(msg, SCAN_TYPE))
+    return p
+
+
+def replace_rosbag(path: str | os.PathLike[str], frames: list[Frame]) -> Path:
+    """:func:`write_rosbag` to a temporary bag next to ``path``, then rename it over ``path``, so
+    that ``path`` is never half a bag."""
+    p = Path(path)
+    tmp = p.with_name(f".{p.stem}.tmp{p.suffix}")
+    tmp.unlink(missing_ok=True)
+    write_rosbag(tmp, frames)
+    os.replace(tmp, p)
     return p
