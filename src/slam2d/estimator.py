@@ -11,9 +11,13 @@ from typing import Any, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
+from slam2d.config import GridConfig
+from slam2d.errors import EstimatorError
 from slam2d.maps.occupancy import OccupancyGrid
 from slam2d.maps.tsdf import TsdfGrid
 from slam2d.types import Frame, Trajectory
+
+FloatArray = NDArray[np.float64]
 
 
 @dataclass(frozen=True)
@@ -64,3 +68,41 @@ class Estimator(Protocol):
     def result(self) -> SlamResult:
         """The final result: trajectory (one pose per processed scan), map and statistics."""
         ...
+
+
+def check_first_scan(frame: Frame, usable: int) -> None:
+    """Raise :class:`EstimatorError` when the first scan has no usable beam (``usable`` counts the
+    returns, and for estimators that map free space the max-range rays): no map can start from it."""
+    if usable == 0:
+        raise EstimatorError(f"scan {frame.index} at t={frame.stamp:.6f} has no usable beams")
+
+
+class ScanLog:
+    """The processed scans an estimator keeps to render its final map at its final poses.
+
+    ``stamps`` holds each processed scan's stamp (s); ``beams`` its beam end points ``(M, 2)`` in
+    the laser frame, their hit mask ``(M,)`` (False: a max-range ray that only clears cells) and
+    the mounting pose ``T_robot_laser`` ``(3,)``.
+    """
+
+    def __init__(self) -> None:
+        self.stamps: list[float] = []
+        self.beams: list[tuple[FloatArray, NDArray[np.bool_], FloatArray]] = []
+
+    def __len__(self) -> int:
+        return len(self.stamps)
+
+    def trajectory(self, poses: FloatArray) -> Trajectory:
+        """The trajectory of ``poses`` ``(K, 3)``, one per logged stamp."""
+        return Trajectory(np.asarray(self.stamps, dtype=np.float64), poses)
+
+    def render(self, cfg: GridConfig, poses: FloatArray, skip_empty: bool = True) -> OccupancyGrid:
+        """The log-odds grid of every logged scan integrated at ``poses`` ``(K, 3)`` (map frame),
+        centred on the first pose. ``skip_empty=False`` also integrates scans without beams (they
+        still extend the grid to the robot's position)."""
+        first = (float(poses[0, 0]), float(poses[0, 1])) if len(poses) else (0.0, 0.0)
+        grid = OccupancyGrid(cfg, center=first)
+        for pose, (pts, mask, T_rl) in zip(poses, self.beams, strict=True):
+            if pts.shape[0] or not skip_empty:
+                grid.integrate_scan(pose, T_rl, pts, mask)
+        return grid

@@ -44,7 +44,7 @@ from numpy.typing import NDArray
 from slam2d import geometry
 from slam2d.config import MultiscanConfig, SlamConfig
 from slam2d.errors import EstimatorError
-from slam2d.estimator import Estimate, SlamResult
+from slam2d.estimator import Estimate, ScanLog, SlamResult
 from slam2d.filters.constraints import rectilinear_step
 from slam2d.filters.fixed_lag import (
     LagMultiscan,
@@ -59,11 +59,10 @@ from slam2d.filters.fixed_lag import (
 )
 from slam2d.filters.particles import n_eff, normalize_log_weights, resample
 from slam2d.maps.landmarks import LandmarkMaps, ekf_update, gate_distance, init_landmark
-from slam2d.maps.occupancy import OccupancyGrid
 from slam2d.matching.features import LineFit, fit_lines, segment_sequences
 from slam2d.motion.covariance import RelativePoseAccumulator
 from slam2d.sensors.preprocess import prepare_scan
-from slam2d.types import Frame, Trajectory
+from slam2d.types import Frame
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -177,7 +176,6 @@ class MultiscanSlam:
         self.logw = np.zeros(n)
         self._traj = np.zeros((n, 256, 3))
         self._n = 0
-        self._stamps: list[float] = []
         self._odom: list[FloatArray] = []
         self.maps = LandmarkMaps.empty(n)
         self.rect_state = np.zeros((n, 3))  # beta, beta_var, has_beta
@@ -194,9 +192,7 @@ class MultiscanSlam:
         self._win_turn = 0.0  # absolute odometry rotation (rad) within the current multiscan
         self._anchor = 0
         # map rendering inputs, per frame (laser frame)
-        self._scan_pts: list[FloatArray] = []
-        self._scan_hits: list[BoolArray] = []
-        self._scan_T: list[FloatArray] = []
+        self._scans = ScanLog()
         # statistics
         self.belief_stamps: list[float] = []
         self.belief_means: list[FloatArray] = []
@@ -432,9 +428,7 @@ class MultiscanSlam:
         scan = frame.scan
         prepared = prepare_scan(scan, self.cfg.laser)
         pts_all, hit_mask = prepared.all_points()
-        self._scan_pts.append(pts_all)
-        self._scan_hits.append(hit_mask)
-        self._scan_T.append(np.asarray(scan.T_robot_laser, dtype=np.float64).copy())
+        self._scans.beams.append((pts_all, hit_mask, np.asarray(scan.T_robot_laser, dtype=np.float64).copy()))
         odom = np.asarray(frame.odom, dtype=np.float64).copy()
         if not np.all(np.isfinite(odom)):
             raise EstimatorError(f"frame {frame.index} at t={frame.stamp:.6f} has a non-finite odometry pose")
@@ -452,7 +446,7 @@ class MultiscanSlam:
             self.acc.add(prev, odom)
             self._win_turn += abs(float(geometry.wrap_angle(odom[2] - prev[2])))
         self._odom.append(odom)
-        self._stamps.append(frame.stamp)
+        self._scans.stamps.append(frame.stamp)
         self._append_poses()
         # robot-frame end points of every beam (invalid ones masked, kept for indexing)
         r = scan.ranges
@@ -499,12 +493,7 @@ class MultiscanSlam:
 
     def result(self) -> SlamResult:
         poses = self.best_path()
-        stamps = np.asarray(self._stamps, dtype=np.float64)
-        grid = OccupancyGrid(
-            self.cfg.grid, center=(float(poses[0, 0]), float(poses[0, 1])) if len(poses) else (0, 0)
-        )
-        for k in range(len(poses)):
-            grid.integrate_scan(poses[k], self._scan_T[k], self._scan_pts[k], self._scan_hits[k])
+        grid = self._scans.render(self.cfg.grid, poses, skip_empty=False)
         best = int(np.argmax(self.logw))
         stats = {
             "scans": self._n,
@@ -519,4 +508,4 @@ class MultiscanSlam:
             "rectilinear": self.c.rectilinear,
             "roughening_acceptance": float(np.mean(self.accept)) if self.accept else float("nan"),
         }
-        return SlamResult(Trajectory(stamps, poses), grid, stats)
+        return SlamResult(self._scans.trajectory(poses), grid, stats)

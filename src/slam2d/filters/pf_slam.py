@@ -22,8 +22,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from slam2d.config import SlamConfig
-from slam2d.errors import EstimatorError
-from slam2d.estimator import Estimate, SlamResult
+from slam2d.estimator import Estimate, SlamResult, check_first_scan
 from slam2d.filters.particles import n_eff, normalize_log_weights, resample
 from slam2d.geometry import transform_points
 from slam2d.maps.occupancy import OccupancyGrid
@@ -173,8 +172,8 @@ class ParticleFilterSlam:
         ne = n_eff(w)
 
         if accepted:
-            if first and hits_robot.shape[0] == 0 and prepared.free.shape[0] == 0:
-                raise EstimatorError(f"scan {frame.index} at t={frame.stamp:.6f} has no usable beams")
+            if first:
+                check_first_scan(frame, hits_robot.shape[0] + prepared.free.shape[0])
             self.grid.integrate_scan(pose, T_rl, pts_all, hit_mask)
 
         if matched and ne < p.neff_threshold * p.n_particles:

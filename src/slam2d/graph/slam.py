@@ -50,7 +50,7 @@ from numpy.typing import NDArray
 from slam2d import geometry
 from slam2d.config import SlamConfig
 from slam2d.errors import EstimatorError
-from slam2d.estimator import Estimate, SlamResult
+from slam2d.estimator import Estimate, ScanLog, SlamResult, check_first_scan
 from slam2d.graph.local_maps import CellHash, LocalMap, LocalMapStore, fuse_cells
 from slam2d.graph.loop_closure import Verdict, correlative_search, loop_candidates, register_maps, verify
 from slam2d.graph.odometry_faults import OdometryMonitor, nearer_cv, prefer_cv
@@ -61,7 +61,7 @@ from slam2d.matching.nearest import PointGrid
 from slam2d.motion.covariance import RelativePoseAccumulator, compound
 from slam2d.motion.odometry import odometry_pose_covariance
 from slam2d.sensors.preprocess import prepare_scan
-from slam2d.types import Frame, Trajectory
+from slam2d.types import Frame
 
 FloatArray = NDArray[np.float64]
 
@@ -132,10 +132,9 @@ class GraphSlam:
             np.diag([g.edge_min_std_xy, g.edge_min_std_xy, np.deg2rad(g.edge_min_std_theta_deg)]) ** 2
         )
         # per scan
-        self._stamps: list[float] = []
         self._scan_node: list[int] = []
         self._scan_rel: list[FloatArray] = []
-        self._scan_beams: list[tuple[FloatArray, NDArray[np.bool_], FloatArray]] = []
+        self._scans = ScanLog()
         self._scan_match: list[FloatArray] = []
         self.n_track_fail = 0
         self.n_track_edges = 0
@@ -175,7 +174,7 @@ class GraphSlam:
         scan = frame.scan
         prepared = prepare_scan(scan, self.cfg.laser)
         pts_all, hit_mask = prepared.all_points()
-        self._scan_beams.append((pts_all, hit_mask, scan.T_robot_laser))
+        self._scans.beams.append((pts_all, hit_mask, scan.T_robot_laser))
         return geometry.transform_points(scan.T_robot_laser, prepared.hits)
 
     def _track(self, src: FloatArray, predicted: FloatArray, pred_cov: FloatArray) -> FloatArray:
@@ -723,10 +722,9 @@ class GraphSlam:
         src, _ = fuse_cells(hits, self.gc.track_cell)
         # the local maps keep map_radius around their origins: farther returns have no partners
         src = src[np.einsum("ij,ij->i", src, src) <= self.gc.map_radius**2]
-        k_scan = len(self._stamps)
+        k_scan = len(self._scans.stamps)
         if self._prev_odom is None:
-            if hits.shape[0] == 0:
-                raise EstimatorError(f"scan {frame.index} at t={frame.stamp:.6f} has no usable beams")
+            check_first_scan(frame, hits.shape[0])
             self._start_active(k_scan, odom)
         else:
             step = geometry.between(self._prev_odom, odom)
@@ -734,7 +732,7 @@ class GraphSlam:
             m = self.cfg.motion
             floor = np.diag([m.min_std_xy**2, m.min_std_xy**2, m.min_std_theta**2])
             mon = self._monitor
-            dt = frame.stamp - self._stamps[-1]
+            dt = frame.stamp - self._scans.stamps[-1]
             before = (self._odom.pose, self._odom.cov)  # (compound makes new arrays)
             self._odom.add(self._prev_odom, odom)
             odo_cov = self._odom.last_cov  # the step's covariance, previous robot frame
@@ -807,7 +805,7 @@ class GraphSlam:
         if len(self.store) == 0:
             self._build_target(self._active_world[:2])
         self._prev_odom = odom.copy()
-        self._stamps.append(frame.stamp)
+        self._scans.stamps.append(frame.stamp)
         self._scan_node.append(self._active.index)
         self._scan_rel.append(self._rel.copy())
         if self.gc.relocalize:
@@ -855,7 +853,7 @@ class GraphSlam:
                     continue
                 tree = PointGrid(pts)
                 for i in scans.tolist():
-                    pts_all, mask, T_rl = self._scan_beams[i]
+                    pts_all, mask, T_rl = self._scans.beams[i]
                     src, _ = fuse_cells(geometry.transform_points(T_rl, pts_all[mask]), g.track_cell)
                     src = src[np.einsum("ij,ij->i", src, src) <= g.map_radius**2]
                     if src.shape[0] < 10:
@@ -888,11 +886,7 @@ class GraphSlam:
         return out, moved
 
     def _render(self, poses: FloatArray) -> OccupancyGrid:
-        grid = OccupancyGrid(self.cfg.grid, center=(float(poses[0, 0]), float(poses[0, 1])))
-        for pose, (pts, mask, T_rl) in zip(poses, self._scan_beams, strict=True):
-            if pts.shape[0]:
-                grid.integrate_scan(pose, T_rl, pts, mask)
-        return grid
+        return self._scans.render(self.cfg.grid, poses)
 
     def _relocalize(self, grid: OccupancyGrid, poses: FloatArray) -> FloatArray:
         from slam2d.matching.correlation import match_poses
@@ -955,7 +949,7 @@ class GraphSlam:
         if self.gc.relocalize:
             poses = self._relocalize(grid, poses)
         stats = {
-            "scans": len(self._stamps),
+            "scans": len(self._scans.stamps),
             "local_maps": len(self.store) + 1,
             "local_edges": self.n_local_edges,
             "local_rejected": self.n_local_rejected,
@@ -983,4 +977,4 @@ class GraphSlam:
         }
         if self._monitor is not None:
             stats.update(self._monitor.stats())
-        return SlamResult(Trajectory(np.array(self._stamps), poses), grid, stats)
+        return SlamResult(self._scans.trajectory(poses), grid, stats)
