@@ -21,6 +21,7 @@ from rich.table import Table
 
 from slam2d.config import SlamConfig, dump_config, load_config
 from slam2d.errors import Slam2dError
+from slam2d.estimators import estimator_help
 
 app = typer.Typer(
     add_completion=False,
@@ -183,10 +184,7 @@ def run(
     set_: SetOpt = None,
     estimator: Annotated[
         str | None,
-        typer.Option(
-            help="estimator: graph (default; local-map graph SLAM), rbpf (GMapping-class "
-            "Rao-Blackwellized PF), pf (particle filter, one shared map) or multiscan (sparse sensing)"
-        ),
+        typer.Option(help=estimator_help()),
     ] = None,
     relations: Annotated[
         Path | None, typer.Option(help="reference relations to score the run against")
@@ -546,7 +544,6 @@ def bound(
 
 def main() -> None:
     """Console-script entry point."""
-    np.seterr(all="ignore")
     app()
 
 

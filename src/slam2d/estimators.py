@@ -14,13 +14,13 @@ from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
 
 from slam2d.errors import ConfigError
-from slam2d.estimator import Estimate, Estimator, SlamResult
-from slam2d.types import Frame
 
-if TYPE_CHECKING:
+if TYPE_CHECKING:  # the registry itself stays light: the CLI reads it for its help text
     from slam2d.config import SlamConfig
+    from slam2d.estimator import Estimate, Estimator, SlamResult
+    from slam2d.types import Frame
 
-__all__ = ["REGISTRY", "EstimatorInfo", "TsdfMapping", "make_estimator"]
+__all__ = ["REGISTRY", "EstimatorInfo", "TsdfMapping", "estimator_help", "make_estimator"]
 
 
 @dataclass(frozen=True)
@@ -68,6 +68,11 @@ REGISTRY: dict[str, EstimatorInfo] = {
         ),
     )
 }
+
+
+def estimator_help() -> str:
+    """One line per registered estimator, for the CLI's ``--estimator`` help."""
+    return "estimator: " + "; ".join(f"{e.name} ({e.summary})" for e in REGISTRY.values())
 
 
 def make_estimator(cfg: SlamConfig) -> Estimator:

@@ -1,4 +1,5 @@
-"""One section per estimator: ``pf``, ``rbpf``, ``graph``, ``multiscan``."""
+"""One section per estimator: ``pf``, ``rbpf``, ``graph``, ``multiscan``; and ``relocalize``, the
+final polish of every pose against the final map that the RBPF and the graph share."""
 
 from __future__ import annotations
 
@@ -7,6 +8,23 @@ from typing import Literal
 from pydantic import Field, model_validator
 
 from slam2d.config.base import Section
+
+
+class RelocalizeConfig(Section):
+    """The final polish of every scan's pose against the final map (``rbpf.relocalize``,
+    ``graph.relocalize``): a correlative window search around the pose on the map's score field,
+    then a Gauss-Newton refinement, with a Gaussian prior that keeps the pose where it was
+    wherever the scan says little."""
+
+    window_cells: int = Field(2, ge=0, le=20, description="half-width of the x/y search window, cells")
+    yaw_steps: int = Field(4, ge=0, le=40, description="yaw offsets searched on each side of the pose")
+    yaw_step_deg: float = Field(0.25, gt=0.0, le=5.0, description="spacing of those yaw offsets, degrees")
+    prior_xy: float = Field(0.03, gt=0.0, description="std (m) of the prior that keeps x/y in place")
+    prior_yaw_deg: float = Field(1.0, gt=0.0, description="std (degrees) of the prior that keeps the yaw")
+    temperature: float = Field(
+        10.0, gt=0.0, description="softmax temperature of the correlative match, in units of beams"
+    )
+    min_points: int = Field(10, ge=1, description="scans with fewer matching points keep their pose")
 
 
 class PFConfig(Section):
@@ -115,9 +133,6 @@ class RBPFConfig(Section):
     deskew: bool = Field(True, description="undo motion distortion when scans carry per-beam times")
     relocalize: bool = Field(
         True, description="polish every scan's output pose against the final (best particle's) map"
-    )
-    relocalize_temperature: float = Field(
-        10.0, gt=0.0, description="softmax temperature of that polish's correlative match, in units of beams"
     )
     tsdf_project_normals: bool = Field(
         False,
@@ -344,9 +359,6 @@ class GraphConfig(Section):
     relocalize: bool = Field(
         False,
         description="polish every scan's pose against the final map (a correlative match; ICP is finer)",
-    )
-    relocalize_temperature: float = Field(
-        10.0, gt=0.0, description="softmax temperature of that correlative match, in units of beams"
     )
     polish: bool = Field(
         True,

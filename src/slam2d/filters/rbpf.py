@@ -326,18 +326,9 @@ class RaoBlackwellizedPF:
 
     def _relocalize_on(self, score: NDArray[np.float32], spec: GridSpec, poses: FloatArray) -> FloatArray:
         """:meth:`_relocalize` on any score field ``score`` ``(H, W)`` on ``spec``."""
-        from slam2d.matching.correlation import match_poses
+        from slam2d.matching.relocalize import relocalize_poses
 
-        temperature = self.rc.relocalize_temperature
-        yaw = np.deg2rad(np.arange(-4, 5) * 0.25)
-        out = poses.copy()
-        for i, pts in enumerate(self._frame_pts):
-            if pts.shape[0] >= 10:
-                cand, _ = match_poses(
-                    score, spec, pts, poses[i : i + 1], yaw, 2, 0.03, np.deg2rad(1.0), temperature
-                )
-                out[i] = cand[0]
-        return out
+        return relocalize_poses(score, spec, self._frame_pts, poses, self.cfg.relocalize)
 
     def snapshot(self) -> SlamResult:
         """The result so far (for checkpoints): the same as :meth:`result`."""

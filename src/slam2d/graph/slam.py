@@ -58,6 +58,7 @@ from slam2d.graph.pose_graph import Edge, PoseGraph
 from slam2d.maps.occupancy import OccupancyGrid
 from slam2d.matching.icp import IcpResult, estimate_normals, icp_point_to_line
 from slam2d.matching.nearest import PointGrid
+from slam2d.matching.relocalize import relocalize_poses
 from slam2d.motion.covariance import RelativePoseAccumulator, compound
 from slam2d.motion.odometry import odometry_pose_covariance
 from slam2d.sensors.preprocess import prepare_scan
@@ -889,26 +890,7 @@ class GraphSlam:
         return self._scans.render(self.cfg.grid, poses)
 
     def _relocalize(self, grid: OccupancyGrid, poses: FloatArray) -> FloatArray:
-        from slam2d.matching.correlation import match_poses
-
-        score = grid.score
-        yaw = np.deg2rad(np.arange(-4, 5) * 0.25)
-        out = poses.copy()
-        for i, pts in enumerate(self._scan_match):
-            if pts.shape[0] >= 10:
-                cand, _ = match_poses(
-                    score,
-                    grid.spec,
-                    pts,
-                    poses[i : i + 1],
-                    yaw,
-                    2,
-                    0.03,
-                    np.deg2rad(1.0),
-                    self.gc.relocalize_temperature,
-                )
-                out[i] = cand[0]
-        return out
+        return relocalize_poses(grid.score, grid.spec, self._scan_match, poses, self.cfg.relocalize)
 
     def result(self) -> SlamResult:
         """Every scan's pose from the optimised graph, and the map rendered at those poses."""
