@@ -113,6 +113,72 @@ class _Target:
     grid: PointGrid
 
 
+@dataclass
+class _TrackProblem:
+    """One scan's tracking: the scan ``src`` ``(M, 2)`` (robot frame), the target local maps, the
+    prediction ``(3,)`` and its covariance ``(3, 3)`` (world frame), and the ICP's prior."""
+
+    slam: GraphSlam
+    src: FloatArray
+    target: _Target
+    predicted: FloatArray
+    pred_cov: FloatArray
+    prior: tuple[FloatArray, FloatArray] | None
+
+    def run(self, start: FloatArray, distance: float) -> IcpResult:
+        """Point-to-line ICP of the scan on the target from ``start``, pairs within ``distance`` m."""
+        g = self.slam.gc
+        t = self.target
+        return icp_point_to_line(
+            self.src,
+            t.points,
+            t.normals,
+            t.grid,
+            start,
+            distance,
+            max_iterations=g.icp_iterations,
+            prior=self.prior,
+            prior_ratio=g.track_prior_ratio,
+        )
+
+    def check(self, res: IcpResult, max_deg: float | None = None) -> Verdict:
+        """Is ``res`` a fit (inliers, residual, correction within ``max_deg``, default
+        ``graph.max_correction_deg``)?"""
+        g = self.slam.gc
+        deg = g.max_correction_deg if max_deg is None else max_deg
+        return verify(
+            res,
+            self.predicted,
+            g.min_inlier_ratio,
+            g.track_max_residual,
+            g.max_correction,
+            np.deg2rad(deg),
+            require_converged=False,
+        )
+
+    def search(self, syaw: float) -> tuple[IcpResult, float]:
+        """A correlative search over the prediction's uncertainty, then ICP from its optimum;
+        returns the result and the search's heading ambiguity (the best score at a heading 10 deg
+        or more from the optimum, over the optimum's: a corridor's axis is no doubt about the
+        heading)."""
+        g = self.slam.gc
+        sd = np.sqrt(np.maximum(np.diag(self.pred_cov), 0.0))
+        sxy = min(max(g.track_search_xy, 3.0 * float(max(sd[0], sd[1]))), g.max_correction)
+        match = correlative_search(
+            self.src,
+            self.target.points,
+            self.predicted,
+            sxy,
+            syaw,
+            0.05,
+            max_points=300,
+            distinct_xy=np.inf,
+            distinct_yaw=float(np.deg2rad(10.0)),
+        )
+        self.slam.n_track_search += 1
+        return self.run(self.run(match.pose, g.loop_distance).pose, g.track_distance), match.ambiguity
+
+
 class GraphSlam:
     """Local-map graph SLAM with Kd-ICP registration and GTSAM relaxation (see the module doc)."""
 
@@ -198,80 +264,8 @@ class GraphSlam:
                 [g.track_prior_min_std_xy, g.track_prior_min_std_xy, np.deg2rad(g.track_prior_min_std_deg)]
             )
             prior = (predicted, g.track_point_std**2 * np.linalg.inv(pred_cov + lo**2))
-
-        def run(start: FloatArray, distance: float) -> IcpResult:
-            assert t is not None
-            return icp_point_to_line(
-                src,
-                t.points,
-                t.normals,
-                t.grid,
-                start,
-                distance,
-                max_iterations=g.icp_iterations,
-                prior=prior,
-                prior_ratio=g.track_prior_ratio,
-            )
-
-        def check(res: IcpResult, max_deg: float = g.max_correction_deg) -> Verdict:
-            return verify(
-                res,
-                predicted,
-                g.min_inlier_ratio,
-                g.track_max_residual,
-                g.max_correction,
-                np.deg2rad(max_deg),
-                require_converged=False,
-            )
-
-        def search(syaw: float) -> tuple[IcpResult, float]:
-            # a correlative search over the prediction's uncertainty, then ICP from its optimum;
-            # returns the result and the search's heading ambiguity (the best score at a heading
-            # 10 deg or more from the optimum, over the optimum's: a corridor's axis is no doubt
-            # about the heading)
-            assert t is not None
-            sd = np.sqrt(np.maximum(np.diag(pred_cov), 0.0))
-            sxy = min(max(g.track_search_xy, 3.0 * float(max(sd[0], sd[1]))), g.max_correction)
-            match = correlative_search(
-                src,
-                t.points,
-                predicted,
-                sxy,
-                syaw,
-                0.05,
-                max_points=300,
-                distinct_xy=np.inf,
-                distinct_yaw=float(np.deg2rad(10.0)),
-            )
-            self.n_track_search += 1
-            return run(run(match.pose, g.loop_distance).pose, g.track_distance), match.ambiguity
-
-        res = run(predicted, g.track_distance)
-        v = check(res)
-        if v.ok and g.track_second_start:
-            res = self._second_start(src, res, predicted, run, check)
-        if not v.ok:  # the odometry may be far off: a wide pass first, then the tight one
-            res = run(run(predicted, g.loop_distance).pose, g.track_distance)
-            v = check(res)
-        if not v.ok and g.track_search_xy > 0.0:
-            # still no fit: the scan may be a metre and several degrees from the last (keyframe
-            # logs), out of ICP's basin
-            sd_yaw = 3.0 * float(np.sqrt(max(pred_cov[2, 2], 0.0)))
-            syaw = min(max(np.deg2rad(g.track_search_deg), sd_yaw), np.deg2rad(g.max_correction_deg))
-            res, _ = search(syaw)
-            v = check(res)
-            if not v.ok and g.track_turn_search:
-                # The odometry may have missed a turn altogether (a wheel off the floor, a stale
-                # odometry message): every heading, accepted only when the fit is good and no
-                # other heading explains the scan nearly as well.
-                res, ambiguity = search(np.pi)
-                v = check(res, 180.0)
-                if v.ok and (
-                    ambiguity > g.track_turn_ambiguity or res.inlier_ratio < g.track_turn_min_inliers
-                ):
-                    v = Verdict(False, "ambiguous")
-                if v.ok:
-                    self.n_track_turns += 1
+        p = _TrackProblem(self, src, t, predicted, pred_cov, prior)
+        res, v = self._track_fit(p)
         if not v.ok:
             self.n_track_fail += 1
             self.track_rejections[v.reason] += 1
@@ -280,6 +274,38 @@ class GraphSlam:
         self._track_cov = res.covariance
         self._last_corr = geometry.between(predicted, res.pose)
         return res.pose
+
+    def _track_fit(self, p: _TrackProblem) -> tuple[IcpResult, Verdict]:
+        """ICP from the prediction; failing that, a wide pass, then a correlative search over the
+        prediction's uncertainty and (``graph.track_turn_search``) over every heading."""
+        g = self.gc
+        res = p.run(p.predicted, g.track_distance)
+        v = p.check(res)
+        if v.ok and g.track_second_start:
+            res = self._second_start(p.src, res, p.predicted, p.run, p.check)
+        if not v.ok:  # the odometry may be far off: a wide pass first, then the tight one
+            res = p.run(p.run(p.predicted, g.loop_distance).pose, g.track_distance)
+            v = p.check(res)
+        if not v.ok and g.track_search_xy > 0.0:
+            # still no fit: the scan may be a metre and several degrees from the last (keyframe
+            # logs), out of ICP's basin
+            sd_yaw = 3.0 * float(np.sqrt(max(p.pred_cov[2, 2], 0.0)))
+            syaw = min(max(np.deg2rad(g.track_search_deg), sd_yaw), np.deg2rad(g.max_correction_deg))
+            res, _ = p.search(syaw)
+            v = p.check(res)
+            if not v.ok and g.track_turn_search:
+                # The odometry may have missed a turn altogether (a wheel off the floor, a stale
+                # odometry message): every heading, accepted only when the fit is good and no
+                # other heading explains the scan nearly as well.
+                res, ambiguity = p.search(np.pi)
+                v = p.check(res, 180.0)
+                if v.ok and (
+                    ambiguity > g.track_turn_ambiguity or res.inlier_ratio < g.track_turn_min_inliers
+                ):
+                    v = Verdict(False, "ambiguous")
+                if v.ok:
+                    self.n_track_turns += 1
+        return res, v
 
     def _track_counts(self) -> tuple[int, int, int, int, int, Counter[str]]:
         """The tracking's counters (:meth:`_track` adds to them), to undo a tracking not kept."""
@@ -728,79 +754,7 @@ class GraphSlam:
             check_first_scan(frame, hits.shape[0])
             self._start_active(k_scan, odom)
         else:
-            step = geometry.between(self._prev_odom, odom)
-            previous = geometry.compose(self._active_world, self._rel)
-            m = self.cfg.motion
-            floor = np.diag([m.min_std_xy**2, m.min_std_xy**2, m.min_std_theta**2])
-            mon = self._monitor
-            dt = frame.stamp - self._scans.stamps[-1]
-            before = (self._odom.pose, self._odom.cov)  # (compound makes new arrays)
-            self._odom.add(self._prev_odom, odom)
-            odo_cov = self._odom.last_cov  # the step's covariance, previous robot frame
-            try_cv = mon is not None and mon.screen(k_scan, frame.stamp, dt, step, odo_cov)
-            predicted = geometry.compose(previous, step)
-            _, step_cov = odometry_pose_covariance(
-                previous, self._prev_odom, odom, m.alphas, (m.min_std_xy, m.min_std_theta)
-            )
-            # the prediction's uncertainty grows over scans the tracking had to skip
-            carried = 0.0 if self._track_ok else self._pred_cov
-            self._pred_cov = step_cov + floor + carried
-            counts = self._track_counts() if try_cv else None
-            last_corr = self._last_corr
-            world = self._track(src, predicted, self._pred_cov)
-            faulty = False
-            if try_cv:
-                # an odometry fault is suspected (or a window is open): the scan is tracked from
-                # the tracked velocity's prediction (loosely) as well, and the better-supported
-                # result kept
-                assert mon is not None and counts is not None
-                kept = (world, self._track_ok, self._track_cov, self._last_corr, self._pred_cov)
-                counts_odo = self._track_counts()
-                self._set_track_counts(counts)
-                self._last_corr = last_corr
-                cv, cv_cov = mon.cv_step(dt)
-                self._pred_cov = _rotate_cov(cv_cov, float(previous[2])) + floor + carried
-                world_cv = self._track(src, geometry.compose(previous, cv), self._pred_cov)
-                cv_ok = self._track_ok
-                fit_odo = self._fit(src, world) if kept[1] else 0.0
-                fit_cv = self._fit(src, world_cv) if cv_ok else 0.0
-                faulty = prefer_cv(
-                    self.gc, (world, kept[1], fit_odo), (world_cv, cv_ok, fit_cv), mon.suspected
-                )
-                confirmed = False
-                if faulty:
-                    confirmed = nearer_cv(
-                        world_cv, (predicted, kept[4]), (geometry.compose(previous, cv), self._pred_cov)
-                    )
-                    world = world_cv
-                else:
-                    world, self._track_ok, self._track_cov, self._last_corr, self._pred_cov = kept
-                    self._set_track_counts(counts_odo)
-                mon.resolve(k_scan, frame.stamp, faulty, cv_ok, confirmed)
-            if mon is not None:
-                mon.observe(
-                    k_scan,
-                    frame.stamp,
-                    dt,
-                    step,
-                    odo_cov,
-                    previous,
-                    world,
-                    self._track_cov if self._track_ok else None,
-                )
-            if mon is not None and (faulty or mon.active):
-                # the odometry edges must not carry the faulty increment: the tracked one, loosely
-                self._odom.pose, self._odom.cov = before
-                self._odom.add_increment(geometry.between(previous, world), mon.cv_step(dt)[1])
-            self._rel = geometry.between(self._active_world, world)
-            g = self.gc
-            if float(np.hypot(self._rel[0], self._rel[1])) > g.node_distance or abs(
-                float(self._rel[2])
-            ) > np.deg2rad(g.node_angle_deg):
-                rel = self._rel.copy()
-                self._close_active()
-                self._start_active(k_scan, rel, self._track_ok)
-                self._build_target(self._active_world[:2])
+            self._advance(k_scan, self._predict_and_track(frame, odom, src, k_scan))
         assert self._active is not None
         self._active.cells.add(geometry.transform_points(self._rel, hits))
         if len(self.store) == 0:
@@ -813,6 +767,109 @@ class GraphSlam:
             self._scan_match.append(src)
         pose = geometry.compose(self._active_world, self._rel)
         return Estimate(frame.stamp, pose, float("nan"), True)
+
+    def _predict_and_track(self, frame: Frame, odom: FloatArray, src: FloatArray, k_scan: int) -> FloatArray:
+        """World pose of scan ``k_scan``: the odometry's prediction tracked against the local
+        maps; under a suspected odometry fault also the tracked velocity's, and the better kept
+        (the odometry edge then carries the tracked increment, not the faulty one)."""
+        assert self._prev_odom is not None
+        step = geometry.between(self._prev_odom, odom)
+        previous = geometry.compose(self._active_world, self._rel)
+        m = self.cfg.motion
+        floor = np.diag([m.min_std_xy**2, m.min_std_xy**2, m.min_std_theta**2])
+        mon = self._monitor
+        dt = frame.stamp - self._scans.stamps[-1]
+        before = (self._odom.pose, self._odom.cov)  # (compound makes new arrays)
+        self._odom.add(self._prev_odom, odom)
+        odo_cov = self._odom.last_cov  # the step's covariance, previous robot frame
+        try_cv = mon is not None and mon.screen(k_scan, frame.stamp, dt, step, odo_cov)
+        predicted = geometry.compose(previous, step)
+        _, step_cov = odometry_pose_covariance(
+            previous, self._prev_odom, odom, m.alphas, (m.min_std_xy, m.min_std_theta)
+        )
+        # the prediction's uncertainty grows over scans the tracking had to skip
+        carried = 0.0 if self._track_ok else self._pred_cov
+        self._pred_cov = step_cov + floor + carried
+        counts = self._track_counts() if try_cv else None
+        last_corr = self._last_corr
+        world = self._track(src, predicted, self._pred_cov)
+        faulty = False
+        if try_cv:
+            assert counts is not None
+            world, faulty = self._track_from_velocity(
+                src,
+                world,
+                (predicted, previous),
+                (floor, carried),
+                (counts, last_corr),
+                (k_scan, frame.stamp, dt),
+            )
+        if mon is not None:
+            track_cov = self._track_cov if self._track_ok else None
+            mon.observe(k_scan, frame.stamp, dt, step, odo_cov, previous, world, track_cov)
+        if mon is not None and (faulty or mon.active):
+            # the odometry edges must not carry the faulty increment: the tracked one, loosely
+            self._odom.pose, self._odom.cov = before
+            self._odom.add_increment(geometry.between(previous, world), mon.cv_step(dt)[1])
+        return world
+
+    def _track_from_velocity(
+        self,
+        src: FloatArray,
+        world: FloatArray,
+        poses: tuple[FloatArray, FloatArray],
+        added: tuple[FloatArray, FloatArray | float],
+        undo: tuple[tuple[int, int, int, int, int, Counter[str]], FloatArray],
+        when: tuple[int, float, float],
+    ) -> tuple[FloatArray, bool]:
+        """An odometry fault is suspected (or a window is open): the scan is tracked from the
+        tracked velocity's prediction (loosely) as well, and the better-supported result kept.
+        ``world`` is the odometry-predicted tracking's result, ``poses`` that prediction and the
+        previous pose, ``added`` the covariance floor and the one carried over skipped scans,
+        ``undo`` the tracking counters and correction before it, ``when`` the scan index, stamp
+        and step (s).
+        Returns the kept pose and whether the velocity's won."""
+        mon = self._monitor
+        assert mon is not None
+        predicted, previous = poses
+        counts, last_corr = undo
+        k_scan, stamp, dt = when
+        kept = (world, self._track_ok, self._track_cov, self._last_corr, self._pred_cov)
+        counts_odo = self._track_counts()
+        self._set_track_counts(counts)
+        self._last_corr = last_corr
+        cv, cv_cov = mon.cv_step(dt)
+        floor, carried = added
+        self._pred_cov = _rotate_cov(cv_cov, float(previous[2])) + floor + carried
+        world_cv = self._track(src, geometry.compose(previous, cv), self._pred_cov)
+        cv_ok = self._track_ok
+        fit_odo = self._fit(src, world) if kept[1] else 0.0
+        fit_cv = self._fit(src, world_cv) if cv_ok else 0.0
+        faulty = prefer_cv(self.gc, (world, kept[1], fit_odo), (world_cv, cv_ok, fit_cv), mon.suspected)
+        confirmed = False
+        if faulty:
+            confirmed = nearer_cv(
+                world_cv, (predicted, kept[4]), (geometry.compose(previous, cv), self._pred_cov)
+            )
+            world = world_cv
+        else:
+            world, self._track_ok, self._track_cov, self._last_corr, self._pred_cov = kept
+            self._set_track_counts(counts_odo)
+        mon.resolve(k_scan, stamp, faulty, cv_ok, confirmed)
+        return world, faulty
+
+    def _advance(self, k_scan: int, world: FloatArray) -> None:
+        """Place scan ``k_scan`` at ``world`` relative to the active node; a new node starts when
+        the robot has moved ``graph.node_distance`` or turned ``graph.node_angle_deg`` from it."""
+        self._rel = geometry.between(self._active_world, world)
+        g = self.gc
+        if float(np.hypot(self._rel[0], self._rel[1])) > g.node_distance or abs(
+            float(self._rel[2])
+        ) > np.deg2rad(g.node_angle_deg):
+            rel = self._rel.copy()
+            self._close_active()
+            self._start_active(k_scan, rel, self._track_ok)
+            self._build_target(self._active_world[:2])
 
     def _node_poses(self, poses: FloatArray) -> FloatArray:
         """World poses of every node, the active one included ``(K + 1, 3)``."""
