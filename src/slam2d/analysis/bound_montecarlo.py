@@ -1,15 +1,15 @@
-"""Monte Carlo check of the map-error bound in the seed's own setting (seed 000, slide "Model").
+"""Monte Carlo check of the map-error bound in Beevers and Huang's own setting (Beevers and Huang, slide "Model").
 
 One trial: an ``M x M`` grid of ``delta`` m cells, each occupied independently with probability
 ``d``, on a torus (so that every cell has the same surroundings, as the bound assumes); ``T F``
 firings of the sensor from poses drawn uniformly at random (position uniform over the grid,
-heading uniform); beams on the seed's ring ``i 2 pi / rho`` plus ``U[-sigma_beta, sigma_beta]``,
+heading uniform); beams on Beevers and Huang's ring ``i 2 pi / rho`` plus ``U[-sigma_beta, sigma_beta]``,
 with the beam model of :mod:`slam2d.sim.sparse` (misclassifications included) in its *centre*
 geometry by default: a cell is in a beam if its centre lies in the cone ``axis +- Delta_beta``,
-at its centre's distance, so that beams hold the number of cells the seed's formulas count
+at its centre's distance, so that beams hold the number of cells Beevers and Huang's formulas count
 (``centre=False`` gives the simulator's traversed beams, at least one cell wide).
 
-Mapping is the seed's region-in-beam occupancy update. A beam that reports range ``r`` updates
+Mapping is Beevers and Huang's region-in-beam occupancy update. A beam that reports range ``r`` updates
 its cells (distance ``t`` from the sensor, m) in two regions:
 
 - ``C_E``: ``t < r - sigma_r``: ``bel(E) += p0``;

@@ -1,6 +1,6 @@
-"""The analytic bound on the expected error of an occupancy map built with a given sensor (seed 000).
+"""The analytic bound on the expected error of an occupancy map built with a given sensor (Beevers and Huang).
 
-The seed ("Mapping with limited sensing", slides "Model" to "Application: comparing real
+Beevers and Huang ("Mapping with limited sensing", slides "Model" to "Application: comparing real
 sensors") fixes the mapping algorithm and bounds the expected number of wrongly mapped cells for
 any sensor of its model (:class:`slam2d.sensors.specs.SensorSpec`). The slides print the
 formulas without numbers; this module numbers them in the order they appear there:
@@ -25,7 +25,7 @@ cell size (m), ``T`` the mapping time (s); ``tau`` counts cells of distance from
 cell. A ``tau`` term whose denominator ``(tau delta + sigma_r)^2`` is 0 (``tau = 0`` with
 ``sigma_r = 0``) covers no area and contributes 0.
 
-The seed's "laser-normalized running time" of a sensor is the time it needs, relative to the
+Beevers and Huang's "laser-normalized running time" of a sensor is the time it needs, relative to the
 scanning laser, to reach the same bound (9): ``E[o_ab]`` grows linearly in ``T``, so equal
 bounds need ``T_s / T_laser = k_laser (1/2 - p_laser)^2 / (k_s (1/2 - p_s)^2)`` with
 ``k = E[o_ab] / T``; it depends only on the sensors, the density and the cell size, not on ``M``
@@ -137,7 +137,7 @@ def incorrect_update_probabilities(
 
 @dataclass(frozen=True)
 class MapErrorBound:
-    """The seed's bound for one sensor, broadcast over densities and times.
+    """Beevers and Huang's bound for one sensor, broadcast over densities and times.
 
     Attributes:
         e_empty: E_E, equation (1).
@@ -212,7 +212,7 @@ def laser_normalized_time(
     cell: float = DEFAULT_CELL,
     reference: SensorSpec | None = None,
 ) -> FloatArray:
-    """The seed's laser-normalized running time: ``T_sensor / T_laser`` for equal bounds (9).
+    """Beevers and Huang's laser-normalized running time: ``T_sensor / T_laser`` for equal bounds (9).
 
     ``reference`` defaults to the SICK LMS 200 of the catalogue. ``inf`` where ``spec`` does not
     converge; ``nan`` where the reference itself does not.

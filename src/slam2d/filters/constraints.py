@@ -1,4 +1,4 @@
-"""Rectilinearity constraints on line landmarks (seed 000, "constrained SLAM").
+"""Rectilinearity constraints on line landmarks (Beevers and Huang, "constrained SLAM").
 
 Indoor walls are mostly parallel or orthogonal to each other. Each particle infers which of its
 landmarks obey that and enforces it:

@@ -1,4 +1,4 @@
-"""Multiscan landmark SLAM for sparse range sensors (seed 000; Beevers & Huang, "SLAM with sparse
+"""Multiscan landmark SLAM for sparse range sensors (Beevers & Huang, "SLAM with sparse
 sensing").
 
 A 5-beam IR ring gives too few points per scan to extract features, so every particle groups

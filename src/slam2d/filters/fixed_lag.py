@@ -1,4 +1,4 @@
-"""Fixed-lag moves of the recent trajectory of every particle (seed 000, "improving consistency").
+"""Fixed-lag moves of the recent trajectory of every particle (Beevers and Huang, "improving consistency").
 
 Most particle filters never revisit a pose once sampled. Two cheap ways of using the newest
 odometry and measurements to improve the last ``L`` multiscans' poses of each particle:

@@ -26,7 +26,7 @@ def normalize_log_weights(logw: ArrayLike) -> FloatArray:
 
 
 def softmax(scores: ArrayLike, temperature: float = 1.0) -> FloatArray:
-    """Softmax of ``scores / temperature`` ``(N,)`` (seed 001's weight update)."""
+    """Softmax of ``scores / temperature`` ``(N,)`` (the RGB-D particle-filter report's weight update)."""
     return normalize_log_weights(np.asarray(scores, dtype=np.float64) / temperature)
 
 
@@ -64,7 +64,7 @@ def systematic_resample(weights: ArrayLike, rng: np.random.Generator, n: int | N
 
 
 def multinomial_resample(weights: ArrayLike, rng: np.random.Generator, n: int | None = None) -> IntArray:
-    """Multinomial resampling: N independent draws with replacement (seed 002's importance resampling)."""
+    """Multinomial resampling: N independent draws with replacement (the stereo particle-filter report's importance resampling)."""
     c = _cumulative(weights)
     m = c.size if n is None else n
     return _select(c, np.sort(rng.random(m)))

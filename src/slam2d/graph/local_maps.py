@@ -1,4 +1,4 @@
-"""Local maps (seed 004 §3.2): the robot's perceptual space around one pose-graph node.
+"""Local maps (Pomerleau 2009 §3.2): the robot's perceptual space around one pose-graph node.
 
 A local map has an origin pose in the world (its node, ``T_world_map``; changed by
 registration and by the pose-graph optimisation) and a set of cells in its own frame kept in a

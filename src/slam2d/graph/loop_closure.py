@@ -1,4 +1,4 @@
-"""Registration of local maps and loop-closure candidates with their verification (seed 004).
+"""Registration of local maps and loop-closure candidates with their verification (Pomerleau 2009).
 
 A *registration* aligns a new local map (source) to a stored one (target) with point-to-line
 ICP (``matching.icp``), rejecting pairs by normal compatibility and by the MAD rule, the best

@@ -1,4 +1,4 @@
-"""Pose graph over SE(2) nodes, optimised with GTSAM (maximum-likelihood relaxation, seed 004 §2.6).
+"""Pose graph over SE(2) nodes, optimised with GTSAM (maximum-likelihood relaxation, Pomerleau 2009 §2.6).
 
 Nodes are poses ``(x, y, theta)`` (m, m, rad) in the world frame; an edge ``(i, j, z, cov)`` says
 ``T_i_j = z`` with covariance ``cov`` ``(3, 3)`` in frame ``i`` (m², m·rad, rad²). Loop-closure

@@ -21,7 +21,7 @@ Per frame:
    and a new active map starts at the current pose.
 3. **Registration.** A closed map is registered against the recent stored maps within
    ``graph.register_radius``; every verified registration is an edge, and the map's position is
-   the information-weighted mean of what they say (the seed averages them). Where none is
+   the information-weighted mean of what they say (Pomerleau 2009 averages them). Where none is
    verified, the tracked offset of the map's first scan joins it to the previous map
    (``graph.track_edges``; keyframe logs, a metre between scans), else an odometry edge with
    the error-propagated covariance (``motion.covariance``).
@@ -694,7 +694,7 @@ class GraphSlam:
         self.n_local_edges += len(accepted)
         if k > 0:
             # the uncertainty since the last closure grows by this map's (error propagation along
-            # the chain: seed 004, appendix B): the registrations' combined covariance, else the
+            # the chain: Pomerleau 2009, appendix B): the registrations' combined covariance, else the
             # tracking edge's, else the odometry edge's, in the previous map's frame
             prev = self.store.poses[k - 1]
             if accepted:

@@ -1,4 +1,4 @@
-"""Multi-sensor tabular logs (seeds 001/002): wheel encoders, gyro or FOG, lidar and camera, each at
+"""Multi-sensor tabular logs (the particle-filter SLAM reports (RGB-D and stereo)): wheel encoders, gyro or FOG, lidar and camera, each at
 its own rate, as one ``.npz`` file or a folder of CSV files.
 
 Layout (documented with examples in ``docs/sensor_fusion.md``). Times are seconds, strictly

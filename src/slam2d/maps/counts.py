@@ -1,4 +1,4 @@
-"""Hit/miss counting map (seed 003 §4.3.1; the "counting model" of reflection probabilities).
+"""Hit/miss counting map (the GMapping report §4.3.1; the "counting model" of reflection probabilities).
 
 Every beam adds a *miss* to each cell its Bresenham line passes through before the end cell and a
 *hit* to the end cell of a real return; a no-return beam (cleared up to a cap) adds misses only,

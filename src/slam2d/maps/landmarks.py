@@ -7,7 +7,7 @@ reference pose of a multiscan): ``r_z >= 0`` (the robot is never on the wall), `
 
 The per-particle maps are padded arrays, vectorised over particles: ``mean (N, K, 2)``,
 ``cov (N, K, 2, 2)``, ``count (N,)`` (landmarks ``[0, count)`` are live), ``n_obs (N, K)`` and
-the per-landmark flag ``constrained (N, K)`` of seed 000's rectilinearity constraints (the
+the per-landmark flag ``constrained (N, K)`` of Beevers and Huang's rectilinearity constraints (the
 particles' rectilinear frames are kept by the filter, see :mod:`slam2d.filters.constraints`).
 """
 

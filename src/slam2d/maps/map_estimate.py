@@ -1,4 +1,4 @@
-"""Maximum a posteriori occupancy grid with a forward sensor model (seed 003 §3.3.1, Fig. 5;
+"""Maximum a posteriori occupancy grid with a forward sensor model (the GMapping report §3.3.1, Fig. 5;
 Thrun, Burgard, Fox, *Probabilistic Robotics* §9.4).
 
 The map ``m`` (one binary value per cell) maximises ``sum_i m_i l0 + sum_t log p(z_t | x_t, m)``

@@ -1,7 +1,7 @@
 """Rebuild a map from scans with known poses by any method, and the TSDF output of estimators.
 
 Methods (``METHODS``): ``logodds`` (the estimators' inverse-model grid, :mod:`.occupancy`), ``map``
-(the MAP grid of seed 003 Fig. 5, :mod:`.map_estimate`), ``tsdf`` (:mod:`.tsdf`) and ``counts``
+(the MAP grid of the GMapping report Fig. 5, :mod:`.map_estimate`), ``tsdf`` (:mod:`.tsdf`) and ``counts``
 (hit/miss counting, :mod:`.counts`). Each yields a :class:`BuiltMap`: a three-state grid (for the
 ROS map and for scoring) and a float image (for the PNG).
 """

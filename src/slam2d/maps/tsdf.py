@@ -1,4 +1,4 @@
-"""2D truncated signed distance field (seed 003 §3.3.2; Cartographer's TSDF option).
+"""2D truncated signed distance field (the GMapping report §3.3.2; Cartographer's TSDF option).
 
 Each cell holds the weighted running average ``TSDF`` of the signed distances ``tsdf_i`` that the
 beams passing near it measured, normalised by the truncation ``t`` to ``[-1, 1]``, and its weight
@@ -69,7 +69,7 @@ def beam_band(
 
 @njit(cache=True, inline="always")
 def fuse(value: float, weight: float, obs: float, max_weight: float) -> tuple[float, float]:
-    """Seed 003 §3.3.2's weighted running average: a cell's ``(value, weight)`` after the
+    """The GMapping report §3.3.2's weighted running average: a cell's ``(value, weight)`` after the
     observation ``obs`` (truncated distance / t, weight 1), the weight capped at ``max_weight``."""
     wn = weight + 1.0
     return (weight * value + obs) / wn, (wn if wn < max_weight else max_weight)

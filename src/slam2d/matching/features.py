@@ -1,6 +1,6 @@
 """Line features from a multiscan: split-and-merge segmentation and total-least-squares lines.
 
-A *multiscan* (seed 000, Beevers & Huang's "SLAM with sparse sensing") groups ``m`` consecutive
+A *multiscan* (Beevers & Huang, "SLAM with sparse sensing", 2006) groups ``m`` consecutive
 sparse scans (e.g. 5 IR readings each) and puts their end points into one frame using the
 trajectory of one particle. The points of one beam over the ``m`` scans trace the surfaces that
 beam swept; each such trace is an ordered *sequence*, segmented here by iterative end-point fit

@@ -1,4 +1,4 @@
-"""Error propagation for dead reckoning (seed 004, appendix B; Siegwart & Nourbakhsh §5.2.4).
+"""Error propagation for dead reckoning (Pomerleau 2009, appendix B; Siegwart & Nourbakhsh §5.2.4).
 
 The law is ``Sigma' = F_p Sigma F_p^T + F_u Sigma_u F_u^T`` with ``F_p`` the Jacobian of the pose
 update with respect to the previous pose and ``F_u`` with respect to the increment. Two forms:

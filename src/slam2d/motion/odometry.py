@@ -1,4 +1,4 @@
-"""Odometry motion model (Thrun, Burgard, Fox: Probabilistic Robotics, Table 5.6; seed 003 Fig. 4).
+"""Odometry motion model (Thrun, Burgard, Fox: Probabilistic Robotics, Table 5.6; the GMapping report Fig. 4).
 
 An odometry increment between two odometry poses is decomposed into ``rot1, trans, rot2``;
 noise with standard deviations
@@ -9,7 +9,7 @@ noise with standard deviations
 
 is added to each part and the noisy increment is applied to every particle pose.
 
-GMapping's variant (seed 003 §4.2, ``MotionModel::drawFromMotion``) perturbs the Cartesian increment
+GMapping's variant (the GMapping report §4.2, ``MotionModel::drawFromMotion``) perturbs the Cartesian increment
 ``(dx, dy, dtheta)`` expressed in the previous robot frame instead; see
 :func:`sample_motion_model_gmapping`. :func:`odometry_pose_covariance` and
 :func:`gmapping_pose_covariance` give the first/second moments of both models in closed form (for
@@ -96,7 +96,7 @@ def sample_motion_model_odometry(
 
 
 # --------------------------------------------------------------------------------------------------
-# GMapping's motion model (seed 003 §4.2; openslam_gmapping gridfastslam/motionmodel.cpp)
+# GMapping's motion model (the GMapping report §4.2; openslam_gmapping gridfastslam/motionmodel.cpp)
 # --------------------------------------------------------------------------------------------------
 
 GMAPPING_DEFAULTS: dict[str, float] = {"srr": 0.1, "srt": 0.2, "str_": 0.1, "stt": 0.2}
@@ -117,11 +117,11 @@ def gmapping_stds(
     The gains are *standard deviations* (GMapping's ``sampleGaussian`` takes sigma), so the model is
     linear in |motion|, unlike Thrun's variance-based alphas.
 
-    Heading, ``split_rotation=True`` (the seed's §4.2 code, default): two independent draws, one per
+    Heading, ``split_rotation=True`` (the GMapping report's §4.2 code, default): two independent draws, one per
     rotation part, ``stt*|alpha1| + srt*d`` and ``stt*|alpha2| + srt*d``, so
     ``s_theta = hypot(stt*|alpha1| + srt*d, stt*|alpha2| + srt*d)``. Here ``alpha1, alpha2`` are
     :func:`decompose`'s ``rot1, rot2`` of ``delta``: ``alpha1 = atan2(dy, dx)`` (0 below 1 mm of
-    translation, folded by pi when driving backwards) and ``alpha2 = dtheta - alpha1``. The seed's
+    translation, folded by pi when driving backwards) and ``alpha2 = dtheta - alpha1``. The GMapping report's
     code writes ``atan2(delta.y, delta.x) - pold.theta``, but its ``delta`` is already in the previous
     robot frame, so subtracting the absolute odometry heading again would make the noise depend on
     where the robot faces in the odometry frame; we use the frame-consistent bearing.
@@ -161,7 +161,7 @@ def sample_motion_model_gmapping(
     Gaussian noise with the standard deviations of :func:`gmapping_stds`, and the noisy increment
     is composed onto each particle in the particle's own frame (GMapping's ``absoluteSum``):
     ``new = compose(pose, delta + noise)``. ``poses`` is ``(K, 3)`` or ``(3,)``; the odometry poses
-    are ``(3,)`` in the odometry frame. The seed's two heading draws are merged into one draw with
+    are ``(3,)`` in the odometry frame. The GMapping report's two heading draws are merged into one draw with
     the summed variance (same distribution, one ``rng.standard_normal((K, 3))`` call).
     """
     p = np.atleast_2d(np.asarray(poses, dtype=np.float64))

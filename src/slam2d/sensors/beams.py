@@ -1,7 +1,7 @@
 """Subsample a scan to a sparse ring: ``N`` evenly spread beams of the original scan.
 
 ``slam2d run LOG --estimator multiscan --beams 5`` turns a 180-beam laser into a 5-beam array at
--90, -45, 0, 45 and 90 degrees (seed 000's sparse-sensing experiments).
+-90, -45, 0, 45 and 90 degrees (Beevers and Huang's sparse-sensing experiments).
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Pinhole camera geometry for RGB-D and stereo frames (seeds 001/002).
+"""Pinhole camera geometry for RGB-D and stereo frames.
 
 Frames:
 
@@ -10,7 +10,7 @@ Frames:
 
 ``T_a_b`` are 4x4 homogeneous transforms mapping b-coordinates into a. Pixel ``(u, v)`` is the
 column and row of the pixel centre (``u`` along x, ``v`` along y of the optical frame). The
-stereo model is seed 002's::
+stereo model (the particle-filter SLAM stereo report) is::
 
     [u_L, v_L, d]^T = [[f s_u, 0, c_u, 0], [0, f s_v, c_v, 0], [0, 0, 0, f s_u b]] [x, y, z, 1]^T / z
 
@@ -161,7 +161,7 @@ class CameraModel:
         return pts, valid
 
     def project(self, points_optical: ArrayLike) -> FloatArray:
-        """Seed 002's stereo projection: ``(N, 3)`` optical points -> ``(N, 3)`` ``(u_L, v_L, d)``."""
+        """The stereo projection: ``(N, 3)`` optical points -> ``(N, 3)`` ``(u_L, v_L, d)``."""
         p = np.asarray(points_optical, dtype=np.float64).reshape(-1, 3)
         z = p[:, 2]
         with np.errstate(divide="ignore", invalid="ignore"):
@@ -187,7 +187,7 @@ class CameraModel:
     ) -> tuple[FloatArray, NDArray[np.bool_]]:
         """World points ``(height*width, 3)`` of a depth image seen from robot pose ``T_world_robot``.
 
-        Optical frame -> camera body -> robot -> world (seed 001's chain). Returns the points and
+        Optical frame -> camera body -> robot -> world (the RGB-D report's chain). Returns the points and
         the valid-pixel mask, row-major.
         """
         pts, valid = self.backproject(depth)

@@ -1,20 +1,20 @@
-"""Catalogue of range/bearing sensors in the sensor model of seed 000 ("Mapping with limited sensing").
+"""Catalogue of range/bearing sensors in Beevers and Huang's sensor model ("Mapping with limited sensing").
 
-The seed models every mapping sensor by a few numbers (slide "Model"):
+Beevers and Huang model every mapping sensor by a few numbers (slide "Model"):
 
-- ``beams`` (rho): beams per firing; the seed's ring puts beam ``i`` at ``i * 2 pi / rho``
+- ``beams`` (rho): beams per firing; Beevers and Huang's ring puts beam ``i`` at ``i * 2 pi / rho``
   plus uniform angular noise ``U[-sigma_beta, sigma_beta]``;
 - ``rate_hz`` (F): firings (scans) per second;
 - ``angle_noise`` (sigma_beta, rad): half-width of that uniform bearing noise;
 - ``beam_width`` (Delta_beta, rad): the *half*-angle of one beam's cone: a beam covers bearings
-  ``axis +- Delta_beta`` (the seed's formulas count ``2 Delta_beta tau`` cells at distance ``tau``
+  ``axis +- Delta_beta`` (Beevers and Huang's formulas count ``2 Delta_beta tau`` cells at distance ``tau``
   and ``Delta_beta tau^2`` cells within it: the areas of a sector of half-angle ``Delta_beta``);
 - ``max_range`` (r+, m) and ``range_noise`` (sigma_r, m): the reported range lies within
-  ``sigma_r`` of the distance to the detected cell (the seed's beam regions are ``+- sigma_r``
+  ``sigma_r`` of the distance to the detected cell (Beevers and Huang's beam regions are ``+- sigma_r``
   wide, so ``sigma_r`` is a bound on the range error; the simulator draws ``U[-sigma_r, sigma_r]``);
 - ``eps_empty`` (epsilon_E): probability that an empty cell in a beam registers as occupied;
 - ``eps_full`` (epsilon_F): probability that an occupied cell in a beam registers as empty
-  (the seed's E_E = (1-d)(1-eps_E) + d eps_F and E_F = d(1-eps_F) + (1-d) eps_E fix this meaning).
+  (Beevers and Huang's E_E = (1-d)(1-eps_E) + d eps_F and E_F = d(1-eps_F) + (1-d) eps_E fix this meaning).
 
 Both rates are per cell of :data:`RATE_CELL` m (0.1 m).
 
@@ -23,7 +23,7 @@ each sensor's physical beam angles (``angles``, sensor frame, rad, +x forward, c
 for the simulator; the bound only uses ``beams``.
 
 Values come from the manufacturers' datasheets and the literature; ``sources`` names the source
-of every number (the seed names its three real sensors but prints no parameter values). Values
+of every number (the slides name its three real sensors but prints no parameter values). Values
 marked "assumed" have no published figure: they are round numbers consistent with the sensor's
 known behaviour, stated so that nobody mistakes them for measurements.
 """
@@ -55,7 +55,7 @@ __all__ = [
 
 @dataclass(frozen=True)
 class SensorSpec:
-    """One sensor in the seed's model (symbols of the seed in brackets).
+    """One sensor in Beevers and Huang's model (symbols of the slides in brackets).
 
     Attributes:
         name: catalogue key (``sensor_spec(name)``).
@@ -70,7 +70,7 @@ class SensorSpec:
         eps_empty: epsilon_E, probability an empty cell in the beam registers as occupied.
         eps_full: epsilon_F, probability an occupied cell in the beam registers as empty.
         angles: ``(beams,)`` beam directions (rad) in the sensor frame, as mounted.
-        min_range: smallest reportable range (m); informative, the seed's model has none.
+        min_range: smallest reportable range (m); informative, Beevers and Huang's model has none.
         sources: ``(field, source)`` pairs: where each number comes from.
     """
 
@@ -120,7 +120,7 @@ class SensorSpec:
 
 
 def ring_angles(beams: int) -> FloatArray:
-    """The seed's ring: ``(beams,)`` angles ``i * 2 pi / beams`` (rad), wrapped to [-pi, pi)."""
+    """Beevers and Huang's ring: ``(beams,)`` angles ``i * 2 pi / beams`` (rad), wrapped to [-pi, pi)."""
     a = np.arange(beams, dtype=np.float64) * (2.0 * math.pi / beams)
     return np.asarray((a + math.pi) % (2.0 * math.pi) - math.pi, dtype=np.float64)
 
@@ -281,8 +281,8 @@ _CATALOGUE: tuple[SensorSpec, ...] = (
         angles=tuple(math.radians(a) for a in (-90.0, -45.0, 0.0, 45.0, 90.0)),
         min_range=0.1,
         sources=(
-            ("beams", "the seed's sparse-sensing robot: 5 readings per scan instead of 180"),
-            ("angles", "five IR sensors across the front half, 45 deg apart (seed: infrared array)"),
+            ("beams", "Beevers and Huang's sparse-sensing robot: 5 readings per scan instead of 180"),
+            ("angles", "five IR sensors across the front half, 45 deg apart (slides: infrared array)"),
             ("rate_hz", _SHARP_DS + "measurement period 38.3 ms, all five fired together"),
             ("angle_noise", "as sharp_gp2d12"),
             ("beam_width", "as sharp_gp2d12"),
@@ -308,7 +308,7 @@ _CATALOGUE: tuple[SensorSpec, ...] = (
         sources=(
             (
                 "beams",
-                "seed 000's multiscan experiments: laser scans subsampled to 5 readings per scan "
+                "Beevers and Huang's multiscan experiments: laser scans subsampled to 5 readings per scan "
                 "(instead of 180), standing in for an IR array",
             ),
             ("angles", "as ir_ring5: across the front half, 45 deg apart"),
@@ -346,7 +346,7 @@ _CATALOGUE: tuple[SensorSpec, ...] = (
             ("max_range", "assumed: features usable up to 8 m indoors"),
             (
                 "range_noise",
-                "no range information (seed: 'bearing only'): the range error bound is the "
+                "no range information (slides: 'bearing only'): the range error bound is the "
                 "whole range, sigma_r = r+",
             ),
             ("eps_empty", "assumed: spurious features"),
@@ -367,14 +367,14 @@ _CATALOGUE: tuple[SensorSpec, ...] = (
         angles=(0.0,),
         min_range=0.0,
         sources=(
-            ("beams", "one omnidirectional reading (seed: 'no bearing information (range only)')"),
+            ("beams", "one omnidirectional reading (slides: 'no bearing information (range only)')"),
             ("rate_hz", "assumed: 10 readings per second"),
             ("angle_noise", "0: no bearing is reported at all"),
             ("beam_width", "pi (half-angle): the beam covers every direction"),
-            ("max_range", "assumed: 5 m (seed: mid-range)"),
+            ("max_range", "assumed: 5 m (slides: mid-range)"),
             (
                 "range_noise",
-                "assumed: 0.5 m (seed: inaccurate); RSSI ranging errors of metres, Patwari et al. 2005",
+                "assumed: 0.5 m (slides: inaccurate); RSSI ranging errors of metres, Patwari et al. 2005",
             ),
             ("eps_empty", "assumed"),
             ("eps_full", "assumed: RF passes some obstacles"),
@@ -385,17 +385,17 @@ _CATALOGUE: tuple[SensorSpec, ...] = (
 _BY_NAME = {s.name: s for s in _CATALOGUE}
 
 RATE_CELL = 0.1
-"""Cell size (m) the misclassification rates refer to (the seed's rates are per cell): the
+"""Cell size (m) the misclassification rates refer to (Beevers and Huang's rates are per cell): the
 analysis uses them as they are on cells of this size; the simulator rescales them to its grid."""
 
 if tuple(_BY_NAME) != SENSOR_NAMES:  # the config validates sim.sensor against its copy of the keys
     raise RuntimeError(f"slam2d.config.sim.SENSOR_NAMES {SENSOR_NAMES} != the catalogue {tuple(_BY_NAME)}")
 
 SEED_REAL_SENSORS: tuple[str, ...] = ("sick_lms200", "polaroid_6500", "sharp_gp2d12")
-"""The three real sensors the seed compares (laser, sonar, IR)."""
+"""The three real sensors the slides compare (laser, sonar, IR)."""
 
 LASER_REFERENCE = "sick_lms200"
-"""The sensor the seed's laser-normalized running time is measured against."""
+"""The sensor Beevers and Huang's laser-normalized running time is measured against."""
 
 
 def sensor_spec(name: str) -> SensorSpec:

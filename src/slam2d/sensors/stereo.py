@@ -1,4 +1,4 @@
-"""Disparity from a rectified stereo pair by block matching (seed 002's ``compute_stereo`` step).
+"""Disparity from a rectified stereo pair by block matching (the stereo report's ``compute_stereo`` step).
 
 For every disparity ``d`` in ``[0, max_disparity]`` the cost of pixel ``(u, v)`` of the left image
 is the sum of absolute grey-level differences ``|L(u', v') - R(u' - d, v')|`` over a

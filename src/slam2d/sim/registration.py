@@ -1,24 +1,24 @@
-"""The seed thesis's ICP test environment (Pomerleau 2009, section 3.1), rebuilt geometrically.
+"""Pomerleau's (2009) ICP test environment (Pomerleau 2009, section 3.1), rebuilt geometrically.
 
 An 88 m corridor along the world x axis (free band ``|y| < 1.1`` m) with straight walls, a
 circular rotunda and semicircular alcoves, side corridors (intersections, with their corners),
 recessed doors, wall steps (corners) and obstacles (boxes, round pillars). Walls are polylines
-and circular arcs (world frame, metres), rasterised at the 4 cm pixel size of the seed's map
+and circular arcs (world frame, metres), rasterised at the 4 cm pixel size of the thesis's map
 image. Each colour-coded primitive carries an RGB colour and an outward surface normal.
 
 Local maps sit on ``y = 0`` along x, 20-60 cm apart (uniform). A local map holds the obstacle
-pixels within 5 m of its position (the seed cuts local maps out of the global map image, so
+pixels within 5 m of its position (the thesis cuts local maps out of the global map image, so
 there is no line-of-sight), degraded as in the seed:
 
 * Gaussian noise: sub-pixel position noise (``position_sigma``), colour noise (10 % of the
-  channel range) and sporadic spurious readings in free space (the seed's alpha-channel noise,
+  channel range) and sporadic spurious readings in free space (the thesis's alpha-channel noise,
   ``spurious_fraction`` of the points);
 * sensor imprecision: every pixel is spread by up to 2 pixels in x and y (GIMP's Spread);
 * occlusion: a 0.8 m radius disc centred on a random point of the map is deleted.
 
 Pair ``k`` registers map ``k + 1`` (source) onto map ``k`` (target). The target cloud is in the
 frame ``(x_k, 0, 0)``; the source cloud is in the frame ``(x_{k+1}, 0, delta_k)``, i.e. rotated by a
-random orientation error ``delta_k`` uniform in ±25° (the seed adds it to the point clouds). The
+random orientation error ``delta_k`` uniform in ±25° (the thesis adds it to the point clouds). The
 first guess is the odometry-like ``(0.4, 0, 0)``, so its error is the translation
 ``dx - 0.4`` in ±20 cm plus the rotation ``delta_k``. Everything is drawn from the passed
 :class:`numpy.random.Generator`, so the environment is a deterministic function of its state.
@@ -46,7 +46,7 @@ __all__ = [
 ]
 
 PIXEL = 0.04
-"""Pixel size (m) of the seed's map image."""
+"""Pixel size (m) of the thesis's map image."""
 HALF_WIDTH = 1.1
 """Half width (m) of the corridor's free band around ``y = 0``."""
 
@@ -345,7 +345,7 @@ def make_registration_environment(
 
     Args:
         rng: the only source of randomness.
-        n_maps: local maps (the seed uses 176, i.e. 175 registrations).
+        n_maps: local maps (the thesis uses 176, i.e. 175 registrations).
         length: corridor length (m).
         start_x: x (m) of the first local map.
         spacing: range (m) of the uniform spacing between consecutive maps along x.

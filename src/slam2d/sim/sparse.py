@@ -1,4 +1,4 @@
-"""Readings of any catalogue sensor by the beam model of seed 000 (numba kernels).
+"""Readings of any catalogue sensor by Beevers and Huang's beam model (numba kernels).
 
 A beam is the cone ``axis +- Delta_beta`` (``SensorSpec.beam_width``, a half-angle). Its cells
 are found by rays spread over the cone (at most half a cell apart at the far end; one ray for a
@@ -7,9 +7,9 @@ beam narrower than that), in one of two geometries:
 - *traversed* (the simulator's default): every cell a ray passes through, at the distance at
   which the first ray *enters* it, so a beam is at least one cell wide, like a real beam that
   cannot slip between cells;
-- *centre* (the seed's analysis): the cells whose centre lies inside the cone, at their centre's
+- *centre* (Beevers and Huang's analysis): the cells whose centre lies inside the cone, at their centre's
   distance; the number of beam cells then follows the cone's area, ``2 Delta_beta tau`` cells at
-  distance ``tau``, as the seed's formulas count them (a very narrow beam misses most cells).
+  distance ``tau``, as Beevers and Huang's formulas count them (a very narrow beam misses most cells).
  The beam runs outwards through its cells in order
 of that distance until one *registers as occupied*: an occupied cell registers with probability
 ``1 - eps_F`` (``eps_full``), an empty one with probability ``eps_E`` (``eps_empty``), each cell
@@ -20,7 +20,7 @@ With ``beam_width = 0``, no misclassification and no noise the reading is exactl
 :func:`slam2d.sim.lidar.cast_rays`.
 
 Grids are ``(H, W)`` bool truth grids on a :class:`~slam2d.maps.grid.GridSpec` (``[iy, ix]``).
-``wrap=True`` treats the grid as a torus (the setting of the seed's analysis, where every cell
+``wrap=True`` treats the grid as a torus (the setting of Beevers and Huang's analysis, where every cell
 has the same surroundings); otherwise cells outside the grid are free and unmapped. Random draws
 come from the caller's :class:`numpy.random.Generator` (passed into the kernels), so a
 generator state fixes the result.
@@ -273,7 +273,7 @@ def sparse_scans(
     """Readings ``(K, N)`` (m; ``inf``: no return) of ``sensor`` from sensor poses ``(K, 3)``.
 
     ``angles`` ``(N,)`` (rad, sensor frame) default to the sensor's mounted ``beam_angles``. The
-    beam model is the module's (seed 000); every draw comes from ``rng``. The catalogue's
+    beam model is the module's (Beevers and Huang); every draw comes from ``rng``. The catalogue's
     misclassification rates hold for cells of ``rate_cell`` m; on a grid of cell size ``res``
     they become ``1 - (1 - eps_E)^(res / rate_cell)`` and ``eps_F^(res / rate_cell)``, so that the
     chance of a false return per metre of free space, and of missing a wall of given thickness,

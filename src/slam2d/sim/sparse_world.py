@@ -1,4 +1,4 @@
-"""A small uncluttered rectilinear floor for sparse-sensing simulations (seed 000).
+"""A small uncluttered rectilinear floor for sparse-sensing simulations (Beevers and Huang).
 
 The office world's door jambs, pillars and furniture put many short parallel surfaces 0.15-0.3 m
 apart, which a 5-beam ring cannot tell apart; this floor keeps the rooms-and-corridor layout but
