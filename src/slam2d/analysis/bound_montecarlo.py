@@ -1,4 +1,4 @@
-"""Monte Carlo check of the map-error bound in Beevers and Huang's own setting (Beevers and Huang, slide "Model").
+"""Monte Carlo check of the map-error bound in Beevers and Huang's own setting (slide "Model").
 
 One trial: an ``M x M`` grid of ``delta`` m cells, each occupied independently with probability
 ``d``, on a torus (so that every cell has the same surroundings, as the bound assumes); ``T F``

@@ -64,7 +64,7 @@ def systematic_resample(weights: ArrayLike, rng: np.random.Generator, n: int | N
 
 
 def multinomial_resample(weights: ArrayLike, rng: np.random.Generator, n: int | None = None) -> IntArray:
-    """Multinomial resampling: N independent draws with replacement (the stereo particle-filter report's importance resampling)."""
+    """Multinomial resampling: N independent draws with replacement (importance resampling)."""
     c = _cumulative(weights)
     m = c.size if n is None else n
     return _select(c, np.sort(rng.random(m)))

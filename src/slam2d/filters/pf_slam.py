@@ -5,8 +5,8 @@ Per scan:
 1. **Predict**: move every particle by the odometry increment with the alpha1-alpha4 noise
    (:func:`slam2d.motion.odometry.sample_motion_model_odometry`).
 2. **Update** (every ``predict_update_ratio``-th scan): project the scan from each particle,
-   search a small window in x, y and yaw for the highest map correlation (the RGB-D particle-filter report's conclusion
-   asks for the yaw search), polish it to sub-cell accuracy, move the particle there and
+   search a small window in x, y and yaw for the highest map correlation (the RGB-D
+   particle-filter report's conclusion asks for the yaw search), polish it to sub-cell accuracy, move the particle there and
    multiply its weight by ``softmax(corr / temperature)``.
 3. **Resample** (stratified by default; systematic or multinomial) when
    ``N_eff < neff_threshold * N``.

@@ -7,7 +7,8 @@ depth) and ``sensor_msgs/CameraInfo`` (intrinsics), read for :mod:`slam2d.io.ros
   odometry standstills of at least 0.5 s (:func:`slam2d.motion.differential.standstill_bias`).
 * Image: ``rgb8``/``bgr8``/``rgba8``/``bgra8`` are colour, ``16UC1`` (mm) and ``32FC1`` (m)
   depth. The busiest colour and depth topics are used; each colour image is paired with the
-  depth image of the nearest stamp (the RGB-D particle-filter report's nearest-timestamp synchronisation) within
+  depth image of the nearest stamp (the RGB-D particle-filter report's nearest-timestamp
+  synchronisation) within
   :data:`PAIR_TOL_S`; a colour topic without depth gives no camera frames (a note says so).
 * CameraInfo: ``K`` of the first message gives ``fx, fy, cx, cy`` and its width and height.
 """

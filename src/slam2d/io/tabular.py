@@ -1,5 +1,5 @@
-"""Multi-sensor tabular logs (the particle-filter SLAM reports (RGB-D and stereo)): wheel encoders, gyro or FOG, lidar and camera, each at
-its own rate, as one ``.npz`` file or a folder of CSV files.
+"""Multi-sensor tabular logs (as in the particle-filter SLAM reports): wheel encoders, gyro or FOG,
+lidar and camera, each at its own rate, as one ``.npz`` file or a folder of CSV files.
 
 Layout (documented with examples in ``docs/sensor_fusion.md``). Times are seconds, strictly
 increasing within each sensor; lengths metres, angles radians, ticks cumulative counts.

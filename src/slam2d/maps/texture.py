@@ -1,8 +1,9 @@
-"""Texture (floor colour) maps from RGB-D and stereo frames (the particle-filter SLAM reports (RGB-D and stereo)).
+"""Texture (floor colour) maps from RGB-D and stereo frames (the particle-filter SLAM reports).
 
 Per frame: depth (RGB-D) or depth from disparity ``z = f s_u b / d`` (stereo) -> points in the
 optical frame -> camera body -> robot -> world (:meth:`CameraModel.points_world`); points with
-``|z_world| < floor_height`` are the floor (the RGB-D particle-filter report's threshold); their pixels' colours are
+``|z_world| < floor_height`` are the floor (the RGB-D particle-filter report's threshold); their
+pixels' colours are
 accumulated into the grid cell under them. A cell's colour is the mean of every floor pixel that
 landed in it. All steps are vectorised over pixels; accumulation is one ``np.bincount`` per
 channel.

@@ -1,6 +1,8 @@
-"""Differential-drive odometry from wheel encoders and a gyro or fibre-optic gyro (the stereo particle-filter report eq. 3).
+"""Differential-drive odometry from wheel encoders and a gyro or fibre-optic gyro (the stereo
+particle-filter report, eq. 3).
 
-The stereo particle-filter report integrates ``x_{t+1} = x_t + tau * (v_t cos(theta_t), v_t sin(theta_t), omega_t)`` with
+The stereo report integrates
+``x_{t+1} = x_t + tau * (v_t cos(theta_t), v_t sin(theta_t), omega_t)`` with
 the linear velocity ``v`` from the encoders and the yaw rate ``omega`` from the FOG. Here each
 encoder interval moves ``ds = (ds_left + ds_right) / 2`` metres along the *midpoint* heading
 ``theta_t + dtheta / 2`` (:func:`dead_reckon`; exact for a constant-curvature step and second

@@ -9,7 +9,8 @@ noise with standard deviations
 
 is added to each part and the noisy increment is applied to every particle pose.
 
-GMapping's variant (the GMapping report §4.2, ``MotionModel::drawFromMotion``) perturbs the Cartesian increment
+GMapping's variant (the GMapping report §4.2, ``MotionModel::drawFromMotion``) perturbs the
+Cartesian increment
 ``(dx, dy, dtheta)`` expressed in the previous robot frame instead; see
 :func:`sample_motion_model_gmapping`. :func:`odometry_pose_covariance` and
 :func:`gmapping_pose_covariance` give the first/second moments of both models in closed form (for
@@ -117,7 +118,8 @@ def gmapping_stds(
     The gains are *standard deviations* (GMapping's ``sampleGaussian`` takes sigma), so the model is
     linear in |motion|, unlike Thrun's variance-based alphas.
 
-    Heading, ``split_rotation=True`` (the GMapping report's §4.2 code, default): two independent draws, one per
+    Heading, ``split_rotation=True`` (the GMapping report's §4.2 code, default): two independent
+    draws, one per
     rotation part, ``stt*|alpha1| + srt*d`` and ``stt*|alpha2| + srt*d``, so
     ``s_theta = hypot(stt*|alpha1| + srt*d, stt*|alpha2| + srt*d)``. Here ``alpha1, alpha2`` are
     :func:`decompose`'s ``rot1, rot2`` of ``delta``: ``alpha1 = atan2(dy, dx)`` (0 below 1 mm of

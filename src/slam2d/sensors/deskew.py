@@ -1,7 +1,8 @@
 """Scan deskewing: undo the motion distortion of a sequentially measured laser scan.
 
 A 2-D rangefinder measures its beams one after the other, so while the robot moves every beam
-is taken from a different robot pose. Following Hong et al. (2010) (as the GMapping report does, section 3.1) the
+is taken from a different robot pose. Following Hong et al. (2010) (as the GMapping report does,
+section 3.1) the
 robot's body velocity ``V = (vx, vy, omega)`` (m/s, m/s, rad/s, robot frame) is assumed constant
 over the scan and estimated from odometry by a backward difference
 ``V = log(T_{i-1}⁻¹ T_i) / dt``. The robot pose at time ``t_ref + tau`` is then
