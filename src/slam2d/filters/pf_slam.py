@@ -1,4 +1,5 @@
-"""Particle-filter SLAM with map-correlation weights (the particle-filter SLAM reports (RGB-D and stereo)).
+"""Particle-filter SLAM with map-correlation weights (the particle-filter SLAM reports,
+RGB-D and stereo).
 
 Per scan:
 
@@ -6,8 +7,8 @@ Per scan:
    (:func:`slam2d.motion.odometry.sample_motion_model_odometry`).
 2. **Update** (every ``predict_update_ratio``-th scan): project the scan from each particle,
    search a small window in x, y and yaw for the highest map correlation (the RGB-D
-   particle-filter report's conclusion asks for the yaw search), polish it to sub-cell accuracy, move the particle there and
-   multiply its weight by ``softmax(corr / temperature)``.
+   particle-filter report's conclusion asks for the yaw search), polish it to sub-cell accuracy,
+   move the particle there and multiply its weight by ``softmax(corr / temperature)``.
 3. **Resample** (stratified by default; systematic or multinomial) when
    ``N_eff < neff_threshold * N``.
 4. **Map**: integrate the scan into the one shared log-odds grid from the best particle.
