@@ -69,6 +69,7 @@ IntArray = NDArray[np.int64]
 BoolArray = NDArray[np.bool_]
 
 
+# long kernel: one pass over every particle x line pair (gate, update, new landmark) in one loop nest
 @njit(cache=True)
 def _associate_update(
     mean: FloatArray,

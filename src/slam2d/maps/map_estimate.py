@@ -233,6 +233,7 @@ def _mark_beams(
             dirty[inc_cell[r]] = True
 
 
+# long kernel: the sweep over cells with its incremental log-posterior bookkeeping is one loop nest
 @njit(cache=True)
 def _hill_climb(
     ptr: NDArray[np.int64],
