@@ -247,16 +247,15 @@ def _param_float(path: object, params: dict[str, tuple[int, str]], name: str) ->
     return float(parse_numbers(path, line, [value], (name,))[0])
 
 
-def read_carmen(path: str | os.PathLike[str], laser: str = "front") -> Log:
-    """Read a CARMEN log (plain or gzip) into a :class:`Log`.
+def _group_lines(
+    spath: str, text: str
+) -> tuple[dict[str, list[tuple[int, list[str]]]], dict[str, int], dict[str, tuple[int, str]]]:
+    """Sort the lines of a CARMEN log by message type.
 
-    ``laser`` is ``"front"`` (first present of FLASER, ROBOTLASER1, RAWLASER1), ``"rear"`` (RLASER,
-    RAWLASER2) or an explicit message name. Odometry comes from ODOM lines (interpolated at the
-    scan stamps) or else from the pose embedded in FLASER/RLASER (``odom_*``) or ROBOTLASER1
-    (``robot_pose``) lines. Laser lines out of time order are re-sorted (noted in the log).
+    Returns ``(groups, unknown, params)``: the ``(line, tokens)`` of each known message type, the
+    count of each unknown type and each ``PARAM`` value with its line. Comments and blank lines
+    are skipped; a file without any message is refused.
     """
-    spath = str(path)
-    text = read_text(path)
     groups: dict[str, list[tuple[int, list[str]]]] = {}
     unknown: dict[str, int] = {}
     params: dict[str, tuple[int, str]] = {}
@@ -280,13 +279,12 @@ def read_carmen(path: str | os.PathLike[str], laser: str = "front") -> Log:
             unknown[name] = unknown.get(name, 0) + 1
     if not any_content:
         raise InputError(spath, "empty file: no CARMEN messages")
-    chosen = _choose_laser(spath, groups, laser)
-    notes: list[str] = []
-    for other in LASER_MESSAGES:
-        if other != chosen and other in groups:
-            notes.append(f"ignored {len(groups[other])} {other} messages (reading {chosen})")
+    return groups, unknown, params
 
-    side = "rear" if chosen in ("RLASER", "RAWLASER2") else "front"
+
+def _laser_params(spath: str, params: dict[str, tuple[int, str]], side: str) -> tuple[float | None, float]:
+    """``(x offset, range_max)`` of the ``side`` laser from the ``PARAM`` lines (offset None and
+    :data:`DEFAULT_RANGE_MAX` when absent)."""
     offset = _param_float(spath, params, f"robot_{side}laser_offset")
     range_max = DEFAULT_RANGE_MAX
     for pname in _RANGE_MAX_PARAMS[side]:
@@ -294,19 +292,39 @@ def read_carmen(path: str | os.PathLike[str], laser: str = "front") -> Log:
         if v is not None:
             range_max = v
             break
+    return offset, range_max
+
+
+def _parse_laser_lines(
+    spath: str, lines: list[tuple[int, list[str]]], chosen: str, params: dict[str, tuple[int, str]]
+) -> list[_Record]:
+    """Parse the ``chosen`` laser message's lines into records with their laser mounting."""
+    side = "rear" if chosen in ("RLASER", "RAWLASER2") else "front"
+    offset, range_max = _laser_params(spath, params, side)
     if chosen in ("FLASER", "RLASER"):
-        recs = [_parse_flaser(spath, ln, tk, range_max) for ln, tk in groups[chosen]]
+        recs = [_parse_flaser(spath, ln, tk, range_max) for ln, tk in lines]
         mount = np.array([offset or 0.0, 0.0, np.pi if chosen == "RLASER" else 0.0])
         for r in recs:
             r.mount = mount
     elif chosen == "ROBOTLASER1":
-        recs = [_parse_robotlaser(spath, ln, tk) for ln, tk in groups[chosen]]
+        recs = [_parse_robotlaser(spath, ln, tk) for ln, tk in lines]
     else:
-        recs = [_parse_rawlaser(spath, ln, tk) for ln, tk in groups[chosen]]
+        recs = [_parse_rawlaser(spath, ln, tk) for ln, tk in lines]
         mount = np.array([offset or 0.0, 0.0, np.pi if side == "rear" else 0.0])
         for r in recs:
             r.mount = mount
+    return recs
 
+
+def _order_in_time(
+    spath: str,
+    recs: list[_Record],
+    chosen: str,
+    groups: dict[str, list[tuple[int, list[str]]]],
+    notes: list[str],
+) -> tuple[list[_Record], FloatArray]:
+    """Records and their stamps in time order, or in message order with synthesised stamps when
+    the laser lines have no usable timestamps (then ``ODOM`` lines are dropped from ``groups``)."""
     stamps, time_note = sync.stamps_in_message_order(
         [r.stamp for r in recs], [r.stamped for r in recs], spath, f"{chosen} lines", [r.line for r in recs]
     )
@@ -332,7 +350,19 @@ def read_carmen(path: str | os.PathLike[str], laser: str = "front") -> Log:
                 f"odometry is the pose embedded in the {chosen} lines"
             )
             del groups["ODOM"]
+    return recs, stamps
 
+
+def _odometry(
+    spath: str,
+    groups: dict[str, list[tuple[int, list[str]]]],
+    recs: list[_Record],
+    stamps: FloatArray,
+    chosen: str,
+    notes: list[str],
+) -> tuple[OdometryTrack, FloatArray]:
+    """Odometry track (from ``ODOM`` lines, else the laser lines' embedded poses) and its poses at
+    the scan ``stamps``."""
     track: OdometryTrack
     if "ODOM" in groups:
         od = [_parse_odom(spath, ln, tk) for ln, tk in groups["ODOM"]]
@@ -345,7 +375,11 @@ def read_carmen(path: str | os.PathLike[str], laser: str = "front") -> Log:
         poses = sync.poses_at(track, stamps, notes)
     else:
         raise InputError(spath, f"no odometry: no ODOM messages and {chosen} lines carry no odometry pose")
+    return track, poses
 
+
+def _frames(recs: list[_Record], poses: FloatArray) -> list[Frame]:
+    """One :class:`Frame` per laser record, with its odometry pose."""
     frames = []
     for i, r in enumerate(recs):
         scan = LaserScan(
@@ -358,7 +392,28 @@ def read_carmen(path: str | os.PathLike[str], laser: str = "front") -> Log:
             intensities=r.intensities,
         )
         frames.append(Frame(index=i, scan=scan, odom=poses[i]))
-    return Log(path=spath, frames=frames, odometry=track, unknown=unknown, notes=notes)
+    return frames
+
+
+def read_carmen(path: str | os.PathLike[str], laser: str = "front") -> Log:
+    """Read a CARMEN log (plain or gzip) into a :class:`Log`.
+
+    ``laser`` is ``"front"`` (first present of FLASER, ROBOTLASER1, RAWLASER1), ``"rear"`` (RLASER,
+    RAWLASER2) or an explicit message name. Odometry comes from ODOM lines (interpolated at the
+    scan stamps) or else from the pose embedded in FLASER/RLASER (``odom_*``) or ROBOTLASER1
+    (``robot_pose``) lines. Laser lines out of time order are re-sorted (noted in the log).
+    """
+    spath = str(path)
+    groups, unknown, params = _group_lines(spath, read_text(path))
+    chosen = _choose_laser(spath, groups, laser)
+    notes: list[str] = []
+    for other in LASER_MESSAGES:
+        if other != chosen and other in groups:
+            notes.append(f"ignored {len(groups[other])} {other} messages (reading {chosen})")
+    recs = _parse_laser_lines(spath, groups[chosen], chosen, params)
+    recs, stamps = _order_in_time(spath, recs, chosen, groups, notes)
+    track, poses = _odometry(spath, groups, recs, stamps, chosen, notes)
+    return Log(path=spath, frames=_frames(recs, poses), odometry=track, unknown=unknown, notes=notes)
 
 
 def _choose_laser(path: str, groups: dict[str, list[tuple[int, list[str]]]], laser: str) -> str:

@@ -32,7 +32,7 @@ import numpy as np
 from slam2d.errors import InputError
 from slam2d.io.rosbag_sensors import SENSOR_TYPES, fuse_imu, read_bag_sensors
 from slam2d.sensors import sync
-from slam2d.types import FloatArray, Frame, LaserScan, Log
+from slam2d.types import FloatArray, Frame, LaserScan, Log, OdometryTrack
 
 SCAN_TYPE = "sensor_msgs/msg/LaserScan"
 ODOM_TYPE = "nav_msgs/msg/Odometry"
@@ -193,8 +193,9 @@ def read_rosbag(
         raise InputError(p, f"corrupt or unreadable bag: {msg}") from None
 
 
-def _read(reader: Any, p: Path, scan_topic: str | None, odom_topic: str | None) -> Log:
-    notes: list[str] = []
+def _count_topics(reader: Any) -> tuple[dict[str, dict[str, int]], dict[str, int]]:
+    """Message counts per topic of the LaserScan and Odometry types, and per message type of the
+    other types (TF not counted)."""
     counts: dict[str, dict[str, int]] = {SCAN_TYPE: {}, ODOM_TYPE: {}}
     other: dict[str, int] = {}
     for c in reader.connections:
@@ -202,29 +203,85 @@ def _read(reader: Any, p: Path, scan_topic: str | None, odom_topic: str | None) 
             counts[c.msgtype][c.topic] = counts[c.msgtype].get(c.topic, 0) + c.msgcount
         elif c.msgtype != TF_TYPE:
             other[c.msgtype] = other.get(c.msgtype, 0) + c.msgcount
+    return counts, other
+
+
+def _topic_messages(reader: Any, topic: str) -> list[Any]:
+    """All messages of ``topic``, deserialised, in bag order."""
+    conns = [c for c in reader.connections if c.topic == topic]
+    return [reader.deserialize(raw, c.msgtype) for c, _, raw in reader.messages(connections=conns)]
+
+
+def _odometry_track(odoms: list[Any], p: Path, notes: list[str]) -> OdometryTrack:
+    """Odometry track ``(x, y, yaw)`` of the Odometry messages at their header stamps."""
+    ostamps = np.array([_stamp(m.header) for m in odoms])
+    oposes = np.array(
+        [[m.pose.pose.position.x, m.pose.pose.position.y, _yaw(m.pose.pose.orientation)] for m in odoms]
+    )
+    return sync.make_track(ostamps, oposes, p, notes)
+
+
+def _scan_frame(
+    index: int, m: Any, stamp: float, odom: FloatArray, mount: FloatArray, flipped: bool
+) -> Frame:
+    """:class:`Frame` of one LaserScan message (beams mirrored when the laser is ``flipped``)."""
+    ranges = np.asarray(m.ranges, dtype=np.float64)
+    n = ranges.shape[0]
+    angles = float(m.angle_min) + np.arange(n, dtype=np.float64) * float(m.angle_increment)
+    if flipped:
+        angles = -angles
+    inten = np.asarray(m.intensities, dtype=np.float64)
+    toff = np.arange(n, dtype=np.float64) * float(m.time_increment) if m.time_increment > 0 else None
+    scan = LaserScan(
+        stamp=stamp,
+        ranges=ranges,
+        angles=angles,
+        range_min=float(m.range_min),
+        range_max=float(m.range_max),
+        T_robot_laser=mount.copy(),
+        time_offsets=toff,
+        intensities=inten if inten.shape[0] == n and n > 0 else None,
+    )
+    return Frame(index=index, scan=scan, odom=odom)
+
+
+def _beam_count_note(scans: list[Any]) -> str | None:
+    """Note on the scans whose ``ranges`` hold a different number of beams than their angle fields
+    announce (None when all agree within one beam)."""
+    short: list[tuple[int, int]] = []  # (beams in ranges, beams announced) of mismatching scans
+    for m in scans:
+        n = len(m.ranges)
+        announced = _announced_beams(m)
+        if announced is not None and abs(announced - n) > 1:
+            short.append((n, announced))
+    if not short:
+        return None
+    fewer = sum(1 for n, a in short if n < a)
+    n0, a0 = short[0]
+    return (
+        f"{len(short)} scans hold a different number of ranges than angle_min..angle_max / "
+        f"angle_increment announce ({fewer} fewer; first: {n0} for {a0}): read as len(ranges) "
+        "beams at angle_min + i * angle_increment"
+    )
+
+
+def _read(reader: Any, p: Path, scan_topic: str | None, odom_topic: str | None) -> Log:
+    """:class:`Log` of the scan and odometry topics (and the sensor topics) of an open bag reader."""
+    notes: list[str] = []
+    counts, other = _count_topics(reader)
     stopic = _pick_topic(p, "LaserScan", counts[SCAN_TYPE], scan_topic, notes)
     otopic = _pick_topic(p, "Odometry", counts[ODOM_TYPE], odom_topic, notes)
     if stopic is None:
         raise InputError(p, "no sensor_msgs/LaserScan topic in bag")
     if otopic is None:
         raise InputError(p, "no odometry: no nav_msgs/Odometry topic in bag")
-
-    def messages(topic: str) -> Iterable[Any]:
-        conns = [c for c in reader.connections if c.topic == topic]
-        for c, _, raw in reader.messages(connections=conns):
-            yield reader.deserialize(raw, c.msgtype)
-
-    scans = list(messages(stopic))
-    odoms = list(messages(otopic))
+    scans = _topic_messages(reader, stopic)
+    odoms = _topic_messages(reader, otopic)
     if not scans:
         raise InputError(p, f"scan topic {stopic} has no messages")
     if not odoms:
         raise InputError(p, f"no odometry: odometry topic {otopic} has no messages")
-    ostamps = np.array([_stamp(m.header) for m in odoms])
-    oposes = np.array(
-        [[m.pose.pose.position.x, m.pose.pose.position.y, _yaw(m.pose.pose.orientation)] for m in odoms]
-    )
-    track = sync.make_track(ostamps, oposes, p, notes)
+    track = _odometry_track(odoms, p, notes)
     extras = read_bag_sensors(reader, notes)
     track = fuse_imu(track, extras, notes)
     for t in SENSOR_TYPES:
@@ -243,40 +300,13 @@ def _read(reader: Any, p: Path, scan_topic: str | None, odom_topic: str | None) 
     mounts: dict[str, tuple[FloatArray, bool]] = {}
     for lf in sorted({_frame(m.header.frame_id) for m in scans}):
         mounts[lf] = _mount(reader, base, lf, odom_edge, notes)
-
     frames = []
-    short: list[tuple[int, int]] = []  # (beams in ranges, beams announced) of mismatching scans
     for i, m in enumerate(scans):
-        ranges = np.asarray(m.ranges, dtype=np.float64)
-        n = ranges.shape[0]
-        announced = _announced_beams(m)
-        if announced is not None and abs(announced - n) > 1:
-            short.append((n, announced))
         mount, flipped = mounts[_frame(m.header.frame_id)]
-        angles = float(m.angle_min) + np.arange(n, dtype=np.float64) * float(m.angle_increment)
-        if flipped:
-            angles = -angles
-        inten = np.asarray(m.intensities, dtype=np.float64)
-        toff = np.arange(n, dtype=np.float64) * float(m.time_increment) if m.time_increment > 0 else None
-        scan = LaserScan(
-            stamp=float(stamps[i]),
-            ranges=ranges,
-            angles=angles,
-            range_min=float(m.range_min),
-            range_max=float(m.range_max),
-            T_robot_laser=mount.copy(),
-            time_offsets=toff,
-            intensities=inten if inten.shape[0] == n and n > 0 else None,
-        )
-        frames.append(Frame(index=i, scan=scan, odom=poses[i]))
-    if short:
-        fewer = sum(1 for n, a in short if n < a)
-        n0, a0 = short[0]
-        notes.append(
-            f"{len(short)} scans hold a different number of ranges than angle_min..angle_max / "
-            f"angle_increment announce ({fewer} fewer; first: {n0} for {a0}): read as len(ranges) "
-            "beams at angle_min + i * angle_increment"
-        )
+        frames.append(_scan_frame(i, m, float(stamps[i]), poses[i], mount, flipped))
+    beam_note = _beam_count_note(scans)
+    if beam_note is not None:
+        notes.append(beam_note)
     return Log(
         path=str(p),
         frames=frames,
@@ -346,6 +376,85 @@ def _scan_layout(f: Frame) -> tuple[float, float, bool]:
     return float(a[0]), inc, flipped
 
 
+def _header_msg(t: Any, ros1: bool, stamp: float, frame: str) -> Any:
+    """``std_msgs/Header`` at ``stamp`` (s) in ``frame`` (ROS 1 headers carry ``seq = 0``)."""
+    ns = int(round(stamp * 1e9))
+    time = t["builtin_interfaces/msg/Time"](sec=ns // 10**9, nanosec=ns % 10**9)
+    hdr = t["std_msgs/msg/Header"]
+    return hdr(seq=0, stamp=time, frame_id=frame) if ros1 else hdr(stamp=time, frame_id=frame)
+
+
+def _quaternion_msg(t: Any, yaw: float, roll_pi: bool) -> Any:
+    """``geometry_msgs/Quaternion`` of a rotation by ``yaw`` about z, then by pi about x when
+    ``roll_pi``."""
+    q = t["geometry_msgs/msg/Quaternion"]
+    c, s = float(np.cos(yaw / 2)), float(np.sin(yaw / 2))
+    return q(x=c, y=s, z=0.0, w=0.0) if roll_pi else q(x=0.0, y=0.0, z=s, w=c)
+
+
+def _tf_static_msg(t: Any, ros1: bool, stamp: float, mount: FloatArray, roll_pi: bool) -> Any:
+    """``tf2_msgs/TFMessage`` with the one transform ``base_link`` -> ``laser`` (0.2 m up)."""
+    vec = t["geometry_msgs/msg/Vector3"]
+    tr = t["geometry_msgs/msg/TransformStamped"](
+        header=_header_msg(t, ros1, stamp, "base_link"),
+        child_frame_id="laser",
+        transform=t["geometry_msgs/msg/Transform"](
+            translation=vec(x=float(mount[0]), y=float(mount[1]), z=0.2),
+            rotation=_quaternion_msg(t, float(mount[2]), roll_pi),
+        ),
+    )
+    return t[TF_TYPE](transforms=[tr])
+
+
+def _odometry_msg(t: Any, ros1: bool, f: Frame) -> Any:
+    """``nav_msgs/Odometry`` ``odom`` -> ``base_link`` of a frame's odometry pose (zero twist)."""
+    vec = t["geometry_msgs/msg/Vector3"]
+    zero = vec(x=0.0, y=0.0, z=0.0)
+    pose = t["geometry_msgs/msg/Pose"](
+        position=t["geometry_msgs/msg/Point"](x=float(f.odom[0]), y=float(f.odom[1]), z=0.0),
+        orientation=_quaternion_msg(t, float(f.odom[2]), False),
+    )
+    return t[ODOM_TYPE](
+        header=_header_msg(t, ros1, f.stamp, "odom"),
+        child_frame_id="base_link",
+        pose=t["geometry_msgs/msg/PoseWithCovariance"](pose=pose, covariance=np.zeros(36)),
+        twist=t["geometry_msgs/msg/TwistWithCovariance"](
+            twist=t["geometry_msgs/msg/Twist"](linear=zero, angular=zero), covariance=np.zeros(36)
+        ),
+    )
+
+
+def _scan_msg(t: Any, ros1: bool, f: Frame, amin: float, inc: float) -> Any:
+    """``sensor_msgs/LaserScan`` in frame ``laser`` of a frame's scan with beams at ``amin + i * inc``."""
+    s = f.scan
+    n = len(s)
+    inten = s.intensities if s.intensities is not None else np.zeros(0)
+    return t[SCAN_TYPE](
+        header=_header_msg(t, ros1, f.stamp, "laser"),
+        angle_min=np.float32(amin),
+        angle_max=np.float32(amin + (n - 1) * inc),
+        angle_increment=np.float32(inc),
+        time_increment=np.float32(0.0),
+        scan_time=np.float32(0.0),
+        range_min=np.float32(s.range_min),
+        range_max=np.float32(s.range_max),
+        ranges=np.asarray(s.ranges, dtype=np.float32),
+        intensities=np.asarray(inten, dtype=np.float32),
+    )
+
+
+def _bag_writer(p: Path, ros1: bool, ts: Any) -> tuple[Any, Any]:
+    """``(writer, serialize)``: a ROS 1 bag writer with ROS 1 serialisation, or a ROS 2 (version 9)
+    bag writer with CDR serialisation."""
+    if ros1:
+        from rosbags.rosbag1 import Writer as Writer1
+
+        return Writer1(p), ts.serialize_ros1
+    from rosbags.rosbag2 import Writer as Writer2
+
+    return Writer2(p, version=9), ts.serialize_cdr
+
+
 def write_rosbag(path: str | os.PathLike[str], frames: list[Frame]) -> Path:
     """Write frames as a ROS 1 bag (``path`` ending in ``.bag``) or a ROS 2 bag folder (sqlite3).
 
@@ -371,77 +480,18 @@ def write_rosbag(path: str | os.PathLike[str], frames: list[Frame]) -> Path:
     if len(flipped) > 1:
         raise ValueError("frames mix mirrored and normal beam orders; one bag has one laser mounting")
     mount = np.asarray(frames[0].scan.T_robot_laser, dtype=np.float64)
-    writer: Any
-    if ros1:
-        from rosbags.rosbag1 import Writer as Writer1
-
-        writer = Writer1(p)
-        ser = ts.serialize_ros1
-    else:
-        from rosbags.rosbag2 import Writer as Writer2
-
-        writer = Writer2(p, version=9)
-        ser = ts.serialize_cdr
-
-    def header(stamp: float, frame: str) -> Any:
-        ns = int(round(stamp * 1e9))
-        time = t["builtin_interfaces/msg/Time"](sec=ns // 10**9, nanosec=ns % 10**9)
-        hdr = t["std_msgs/msg/Header"]
-        return hdr(seq=0, stamp=time, frame_id=frame) if ros1 else hdr(stamp=time, frame_id=frame)
-
-    def quat(yaw: float, roll_pi: bool) -> Any:
-        q = t["geometry_msgs/msg/Quaternion"]
-        c, s = float(np.cos(yaw / 2)), float(np.sin(yaw / 2))
-        return q(x=c, y=s, z=0.0, w=0.0) if roll_pi else q(x=0.0, y=0.0, z=s, w=c)
-
-    vec = t["geometry_msgs/msg/Vector3"]
-    zero = vec(x=0.0, y=0.0, z=0.0)
+    writer, ser = _bag_writer(p, ros1, ts)
     with writer:
         kw: dict[str, Any] = {"typestore": ts}
         c_tf = writer.add_connection("/tf_static", TF_TYPE, **kw)
         c_odom = writer.add_connection("/odom", ODOM_TYPE, **kw)
         c_scan = writer.add_connection("/scan", SCAN_TYPE, **kw)
-        tr = t["geometry_msgs/msg/TransformStamped"](
-            header=header(frames[0].stamp, "base_link"),
-            child_frame_id="laser",
-            transform=t["geometry_msgs/msg/Transform"](
-                translation=vec(x=float(mount[0]), y=float(mount[1]), z=0.2),
-                rotation=quat(float(mount[2]), flipped == {True}),
-            ),
-        )
-        ns0 = int(round(frames[0].stamp * 1e9))
-        writer.write(c_tf, ns0, ser(t[TF_TYPE](transforms=[tr]), TF_TYPE))
+        tf_msg = _tf_static_msg(t, ros1, frames[0].stamp, mount, flipped == {True})
+        writer.write(c_tf, int(round(frames[0].stamp * 1e9)), ser(tf_msg, TF_TYPE))
         for f, (amin, inc, _) in zip(frames, layout, strict=True):
             ns = int(round(f.stamp * 1e9))
-            pose = t["geometry_msgs/msg/Pose"](
-                position=t["geometry_msgs/msg/Point"](x=float(f.odom[0]), y=float(f.odom[1]), z=0.0),
-                orientation=quat(float(f.odom[2]), False),
-            )
-            odom = t[ODOM_TYPE](
-                header=header(f.stamp, "odom"),
-                child_frame_id="base_link",
-                pose=t["geometry_msgs/msg/PoseWithCovariance"](pose=pose, covariance=np.zeros(36)),
-                twist=t["geometry_msgs/msg/TwistWithCovariance"](
-                    twist=t["geometry_msgs/msg/Twist"](linear=zero, angular=zero), covariance=np.zeros(36)
-                ),
-            )
-            writer.write(c_odom, ns, ser(odom, ODOM_TYPE))
-            s = f.scan
-            n = len(s)
-            inten = s.intensities if s.intensities is not None else np.zeros(0)
-            msg = t[SCAN_TYPE](
-                header=header(f.stamp, "laser"),
-                angle_min=np.float32(amin),
-                angle_max=np.float32(amin + (n - 1) * inc),
-                angle_increment=np.float32(inc),
-                time_increment=np.float32(0.0),
-                scan_time=np.float32(0.0),
-                range_min=np.float32(s.range_min),
-                range_max=np.float32(s.range_max),
-                ranges=np.asarray(s.ranges, dtype=np.float32),
-                intensities=np.asarray(inten, dtype=np.float32),
-            )
-            writer.write(c_scan, ns, ser(msg, SCAN_TYPE))
+            writer.write(c_odom, ns, ser(_odometry_msg(t, ros1, f), ODOM_TYPE))
+            writer.write(c_scan, ns, ser(_scan_msg(t, ros1, f, amin, inc), SCAN_TYPE))
     return p
 
 

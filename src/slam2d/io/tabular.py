@@ -367,13 +367,13 @@ def _load_csv(d: Path) -> TabularLog:
     return _build(msrc, f, sources, msrc)
 
 
-def _build(
-    meta: _Source, f: dict[str, Any], tables: _Source | dict[str, _Source], cam: _Source
-) -> TabularLog:
-    def src(kind: str) -> _Source:
-        return tables if isinstance(tables, _Source) else tables[kind]
+def _table_source(tables: _Source | dict[str, _Source], kind: str) -> _Source:
+    """Where the ``kind`` sensor's table lives: the one source of an ``.npz``, or its CSV file."""
+    return tables if isinstance(tables, _Source) else tables[kind]
 
-    es = src("encoder")
+
+def _encoders(es: _Source, f: dict[str, Any]) -> tuple[FloatArray, NDArray[Any], NDArray[Any]]:
+    """Validated encoder times and left/right tick counts (at least 2 samples)."""
     et = _times(es, "encoder_t", f["encoder_t"])
     left = np.asarray(f["encoder_left"]).reshape(-1)
     right = np.asarray(f["encoder_right"]).reshape(-1)
@@ -382,13 +382,21 @@ def _build(
     _finite(es, "encoder_right", right)
     if et.shape[0] < 2:
         raise es.error("encoder_t", f"need at least 2 encoder samples, got {et.shape[0]}")
-    wheels = WheelGeometry(
+    return et, left, right
+
+
+def _wheel_geometry(meta: _Source, f: dict[str, Any]) -> WheelGeometry:
+    """Validated wheel geometry (positive ticks per revolution, radii and wheel base)."""
+    return WheelGeometry(
         _scalar(meta, "wheel_ticks_per_rev", f["wheel_ticks_per_rev"]),
         _scalar(meta, "wheel_radius_left", f["wheel_radius_left"]),
         _scalar(meta, "wheel_radius_right", f["wheel_radius_right"]),
         _scalar(meta, "wheel_base", f["wheel_base"]),
     )
-    ls = src("lidar")
+
+
+def _lidar(ls: _Source, meta: _Source, f: dict[str, Any]) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Validated scan times, ``(S, N)`` ranges and ``(N,)`` finite beam angles."""
     lt = _times(ls, "lidar_t", f["lidar_t"])
     ranges = np.asarray(f["lidar_ranges"], dtype=np.float64)
     angles = np.asarray(f["lidar_angles"], dtype=np.float64).reshape(-1)
@@ -396,9 +404,83 @@ def _build(
         raise ls.error("lidar_ranges", f"shape {ranges.shape} does not match {angles.shape[0]} beam angles")
     _same_length(ls, ("lidar_t", "lidar_ranges"), (lt, ranges))
     _finite(meta, "lidar_angles", angles[None, :])
+    return lt, ranges, angles
+
+
+def _laser_mount(meta: _Source, f: dict[str, Any]) -> FloatArray:
+    """Validated ``T_robot_laser`` (zero when absent)."""
     t_rl = np.asarray(f.get("T_robot_laser", np.zeros(3)), dtype=np.float64).reshape(-1)
     if t_rl.shape != (3,) or not np.all(np.isfinite(t_rl)):
         raise meta.error("T_robot_laser", f"expected 3 finite numbers (x, y, theta), got {t_rl.tolist()}")
+    return t_rl
+
+
+def _add_heading_sensors(out: TabularLog, f: dict[str, Any], tables: _Source | dict[str, _Source]) -> None:
+    """Validate the optional gyro and FOG series and set them on ``out`` (both keys or neither)."""
+    for kind, tkey, vkey in (("gyro", "gyro_t", "gyro_wz"), ("fog", "fog_t", "fog_dyaw")):
+        if (tkey in f) != (vkey in f):
+            raise _table_source(tables, kind).error(
+                vkey if tkey in f else tkey, f"missing (given {tkey if tkey in f else vkey})"
+            )
+        if tkey in f:
+            s = _table_source(tables, kind)
+            t = _times(s, tkey, f[tkey])
+            v = np.asarray(f[vkey], dtype=np.float64).reshape(-1)
+            _same_length(s, (tkey, vkey), (t, v))
+            _finite(s, vkey, v)
+            setattr(out, tkey, t)
+            setattr(out, vkey, v)
+
+
+def _add_camera(out: TabularLog, cam: _Source, f: dict[str, Any]) -> None:
+    """Validate the optional camera series (``camera_t`` and what comes with it) and set them on
+    ``out``; depth in uint16 millimetres is converted to float metres."""
+    if "camera_t" not in f:
+        return
+    ct = _times(cam, "camera_t", f["camera_t"])
+    if "camera_rgb" not in f:
+        raise cam.error("camera_rgb", "missing (given camera_t)")
+    rgb = np.asarray(f["camera_rgb"])
+    if rgb.ndim != 4 or rgb.shape[3] != 3 or rgb.dtype != np.uint8:
+        raise cam.error("camera_rgb", f"expected (C, H, W, 3) uint8 images, got {rgb.shape} {rgb.dtype}")
+    _same_length(cam, ("camera_t", "camera_rgb"), (ct, rgb))
+    out.camera_t, out.camera_rgb = ct, rgb
+    for key in ("camera_depth", "camera_disparity"):
+        if key in f:
+            raw_img = np.asarray(f[key])
+            scale = 1e-3 if (key == "camera_depth" and raw_img.dtype == np.uint16) else 1.0
+            img = raw_img.astype(np.float32) * np.float32(scale)
+            if img.shape != rgb.shape[:3]:
+                raise cam.error(key, f"shape {img.shape} does not match the colour images {rgb.shape[:3]}")
+            setattr(out, key, img)
+    if "camera_rgb_right" in f:
+        right = np.asarray(f["camera_rgb_right"])
+        if right.shape != rgb.shape or right.dtype != np.uint8:
+            raise cam.error(
+                "camera_rgb_right", f"expected {rgb.shape} uint8 images, got {right.shape} {right.dtype}"
+            )
+        out.camera_rgb_right = right
+    if "camera_intrinsics" in f:
+        k = np.asarray(f["camera_intrinsics"], dtype=np.float64).reshape(-1)
+        if k.shape != (4,) or not np.all(np.isfinite(k)) or k[0] <= 0 or k[1] <= 0:
+            raise cam.error("camera_intrinsics", f"expected fx, fy, cx, cy (fx, fy > 0), got {k.tolist()}")
+        out.camera_intrinsics = k
+    if "camera_baseline" in f:
+        out.camera_baseline = _scalar(cam, "camera_baseline", f["camera_baseline"])
+
+
+def _build(
+    meta: _Source, f: dict[str, Any], tables: _Source | dict[str, _Source], cam: _Source
+) -> TabularLog:
+    """Validate the raw fields ``f`` of a tabular log into a :class:`TabularLog`.
+
+    ``meta`` names the scalars' source, ``tables`` the sensor tables' (one source, or one per
+    sensor kind) and ``cam`` the camera arrays'.
+    """
+    et, left, right = _encoders(_table_source(tables, "encoder"), f)
+    wheels = _wheel_geometry(meta, f)
+    lt, ranges, angles = _lidar(_table_source(tables, "lidar"), meta, f)
+    t_rl = _laser_mount(meta, f)
     out = TabularLog(
         encoder_t=et,
         encoder_left=left.astype(np.int64),
@@ -411,54 +493,8 @@ def _build(
         lidar_range_max=_scalar(meta, "lidar_range_max", f.get("lidar_range_max", np.inf), positive=False),
         T_robot_laser=t_rl,
     )
-    for kind, tkey, vkey in (("gyro", "gyro_t", "gyro_wz"), ("fog", "fog_t", "fog_dyaw")):
-        if (tkey in f) != (vkey in f):
-            raise src(kind).error(
-                vkey if tkey in f else tkey, f"missing (given {tkey if tkey in f else vkey})"
-            )
-        if tkey in f:
-            s = src(kind)
-            t = _times(s, tkey, f[tkey])
-            v = np.asarray(f[vkey], dtype=np.float64).reshape(-1)
-            _same_length(s, (tkey, vkey), (t, v))
-            _finite(s, vkey, v)
-            setattr(out, tkey, t)
-            setattr(out, vkey, v)
-    if "camera_t" in f:
-        ct = _times(cam, "camera_t", f["camera_t"])
-        if "camera_rgb" not in f:
-            raise cam.error("camera_rgb", "missing (given camera_t)")
-        rgb = np.asarray(f["camera_rgb"])
-        if rgb.ndim != 4 or rgb.shape[3] != 3 or rgb.dtype != np.uint8:
-            raise cam.error("camera_rgb", f"expected (C, H, W, 3) uint8 images, got {rgb.shape} {rgb.dtype}")
-        _same_length(cam, ("camera_t", "camera_rgb"), (ct, rgb))
-        out.camera_t, out.camera_rgb = ct, rgb
-        for key in ("camera_depth", "camera_disparity"):
-            if key in f:
-                raw_img = np.asarray(f[key])
-                scale = 1e-3 if (key == "camera_depth" and raw_img.dtype == np.uint16) else 1.0
-                img = raw_img.astype(np.float32) * np.float32(scale)
-                if img.shape != rgb.shape[:3]:
-                    raise cam.error(
-                        key, f"shape {img.shape} does not match the colour images {rgb.shape[:3]}"
-                    )
-                setattr(out, key, img)
-        if "camera_rgb_right" in f:
-            right = np.asarray(f["camera_rgb_right"])
-            if right.shape != rgb.shape or right.dtype != np.uint8:
-                raise cam.error(
-                    "camera_rgb_right", f"expected {rgb.shape} uint8 images, got {right.shape} {right.dtype}"
-                )
-            out.camera_rgb_right = right
-        if "camera_intrinsics" in f:
-            k = np.asarray(f["camera_intrinsics"], dtype=np.float64).reshape(-1)
-            if k.shape != (4,) or not np.all(np.isfinite(k)) or k[0] <= 0 or k[1] <= 0:
-                raise cam.error(
-                    "camera_intrinsics", f"expected fx, fy, cx, cy (fx, fy > 0), got {k.tolist()}"
-                )
-            out.camera_intrinsics = k
-        if "camera_baseline" in f:
-            out.camera_baseline = _scalar(cam, "camera_baseline", f["camera_baseline"])
+    _add_heading_sensors(out, f, tables)
+    _add_camera(out, cam, f)
     return out
 
 

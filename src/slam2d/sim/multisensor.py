@@ -26,7 +26,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from slam2d import geometry
-from slam2d.config import SlamConfig
+from slam2d.config import FusionSimConfig, SimConfig, SlamConfig
 from slam2d.io.tabular import TabularLog, write_tabular
 from slam2d.io.world_files import save_world, write_world_png
 from slam2d.motion.differential import WheelGeometry
@@ -70,26 +70,25 @@ def _stamps(rng: np.random.Generator, t0: float, t1: float, hz: float, jitter: f
     return np.asarray(np.clip(base + j, t0, t1), dtype=np.float64)
 
 
-def simulate_multisensor(cfg: SlamConfig | None = None) -> MultiSensorSim:
-    """Simulate a multi-sensor log from ``cfg.sim`` (world, trajectory, lidar), ``cfg.fusion_sim``
-    (rates, noise) and ``cfg.camera`` (intrinsics, mounting). Same config, same result."""
-    cfg = SlamConfig() if cfg is None else cfg
-    sc, fc = cfg.sim, cfg.fusion_sim
-    rng = np.random.default_rng(sc.seed)
-    world = make_world(sc, rng)
-    moving = plan_trajectory(world, sc, rng)
+def _truth_track(moving: FloatArray, sc: SimConfig, fc: FusionSimConfig) -> OdometryTrack:
+    """Truth poses at the lidar rate from ``T0``: ``fc.still_s`` of standstill, then ``moving``."""
     n_still = int(round(fc.still_s * sc.rate_hz))
     poses = np.concatenate([np.repeat(moving[:1], n_still, axis=0), moving])
     stamps = T0 + np.arange(poses.shape[0]) / sc.rate_hz
-    track = OdometryTrack(stamps, poses)
-    t_end = float(stamps[-1])
+    return OdometryTrack(stamps, poses)
 
-    # wheels: arc lengths from the twist of every planner step (exact for constant twist)
-    twist = geometry.log_map(geometry.between(poses[:-1], poses[1:]))
+
+def _encoder_ticks(
+    rng: np.random.Generator, fc: FusionSimConfig, track: OdometryTrack, twist: FloatArray
+) -> tuple[FloatArray, list[NDArray[np.int64]], WheelGeometry]:
+    """Encoder stamps, cumulative ``[left, right]`` ticks with slip noise, and the wheel geometry
+    the log states (radii off by ``radius_error``)."""
+    # arc lengths from the twist of every planner step (exact for constant twist)
+    stamps = track.stamps
     half = 0.5 * fc.wheel_base
     arc_l = np.concatenate([[0.0], np.cumsum(twist[:, 0] - half * twist[:, 2])])
     arc_r = np.concatenate([[0.0], np.cumsum(twist[:, 0] + half * twist[:, 2])])
-    enc_t = _stamps(rng, T0, t_end, fc.encoder_hz, fc.stamp_jitter)
+    enc_t = _stamps(rng, T0, float(stamps[-1]), fc.encoder_hz, fc.stamp_jitter)
     counts = []
     for arc, radius in ((arc_l, fc.wheel_radius), (arc_r, fc.wheel_radius * (1.0 + fc.radius_asymmetry))):
         per_tick = 2.0 * np.pi * radius / fc.ticks_per_rev
@@ -99,17 +98,77 @@ def simulate_multisensor(cfg: SlamConfig | None = None) -> MultiSensorSim:
         counts.append(np.floor(s / per_tick + 1e-9).astype(np.int64))
     r_log = fc.wheel_radius * (1.0 + fc.radius_error)
     wheels = WheelGeometry(float(fc.ticks_per_rev), r_log, r_log, fc.wheel_base)
+    return enc_t, counts, wheels
 
-    # gyro: true rate (constant within a planner step) + bias + bias walk + white noise
-    gyro_t = _stamps(rng, T0, t_end, fc.gyro_hz, fc.stamp_jitter)
+
+def _gyro_rates(
+    rng: np.random.Generator, sc: SimConfig, fc: FusionSimConfig, track: OdometryTrack, twist: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """Gyro stamps and yaw rates: the true rate (constant within a planner step) + bias + bias walk
+    + white noise."""
+    stamps = track.stamps
+    gyro_t = _stamps(rng, T0, float(stamps[-1]), fc.gyro_hz, fc.stamp_jitter)
     rate = twist[:, 2] * sc.rate_hz
     step = np.clip(np.searchsorted(stamps, gyro_t, side="right") - 1, 0, rate.shape[0] - 1)
     dt = np.diff(gyro_t, prepend=gyro_t[0])
     walk = np.cumsum(fc.gyro_bias_walk * np.sqrt(dt) * rng.standard_normal(gyro_t.shape[0]))
     wz = rate[step] + fc.gyro_bias + walk + fc.gyro_noise * rng.standard_normal(gyro_t.shape[0])
+    return gyro_t, wz
+
+
+def _add_camera(
+    log: TabularLog, cfg: SlamConfig, world: World, track: OdometryTrack, rng: np.random.Generator
+) -> None:
+    """Render the camera frames (``fusion_sim.camera``: RGB-D, stereo disparity or an image pair)
+    at their own jittered stamps and set them, with the intrinsics, on ``log``."""
+    fc = cfg.fusion_sim
+    model = CameraModel.from_config(cfg.camera)
+    cam_t = _stamps(rng, T0, float(track.stamps[-1]), fc.camera_hz, fc.stamp_jitter)
+    cam_poses = interpolate_poses(track, cam_t)[0]
+    rgb, meas, rights = [], [], []
+    right_model = model.right_camera()
+    for pose in cam_poses:
+        fr = render_frame(
+            world,
+            model,
+            pose,
+            rng,
+            depth_noise_k=fc.depth_noise_k,
+            disparity_noise=fc.disparity_noise,
+            colour_noise=fc.colour_noise,
+        )
+        rgb.append(fr.rgb)
+        meas.append(fr.depth if fc.camera == "rgbd" else fr.disparity)
+        if fc.camera == "stereo_pair":
+            rights.append(render_frame(world, right_model, pose, rng, colour_noise=fc.colour_noise).rgb)
+    log.camera_t = cam_t
+    log.camera_rgb = np.stack(rgb)
+    stack: NDArray[np.float32] = np.stack(meas).astype(np.float32)
+    if fc.camera == "rgbd":
+        log.camera_depth = stack
+    elif fc.camera == "stereo":
+        log.camera_disparity = stack
+    else:
+        log.camera_rgb_right = np.stack(rights)
+    if fc.camera != "rgbd":
+        log.camera_baseline = model.baseline
+    log.camera_intrinsics = np.array([model.fx, model.fy, model.cx, model.cy])
+
+
+def simulate_multisensor(cfg: SlamConfig | None = None) -> MultiSensorSim:
+    """Simulate a multi-sensor log from ``cfg.sim`` (world, trajectory, lidar), ``cfg.fusion_sim``
+    (rates, noise) and ``cfg.camera`` (intrinsics, mounting). Same config, same result."""
+    cfg = SlamConfig() if cfg is None else cfg
+    sc, fc = cfg.sim, cfg.fusion_sim
+    rng = np.random.default_rng(sc.seed)
+    world = make_world(sc, rng)
+    track = _truth_track(plan_trajectory(world, sc, rng), sc, fc)
+    twist = geometry.log_map(geometry.between(track.poses[:-1], track.poses[1:]))
+    enc_t, counts, wheels = _encoder_ticks(rng, fc, track, twist)
+    gyro_t, wz = _gyro_rates(rng, sc, fc, track, twist)
 
     # lidar at its own (jittered) stamps
-    lidar_t = _stamps(rng, T0, t_end, sc.rate_hz, fc.stamp_jitter)
+    lidar_t = _stamps(rng, T0, float(track.stamps[-1]), sc.rate_hz, fc.stamp_jitter)
     truth_l = interpolate_poses(track, lidar_t)[0]
     ranges, angles, t_rl = simulate_scans(world, truth_l, sc, rng)
 
@@ -128,37 +187,7 @@ def simulate_multisensor(cfg: SlamConfig | None = None) -> MultiSensorSim:
         gyro_wz=wz,
     )
     if fc.camera_hz > 0:
-        model = CameraModel.from_config(cfg.camera)
-        cam_t = _stamps(rng, T0, t_end, fc.camera_hz, fc.stamp_jitter)
-        cam_poses = interpolate_poses(track, cam_t)[0]
-        rgb, meas, rights = [], [], []
-        right_model = model.right_camera()
-        for pose in cam_poses:
-            fr = render_frame(
-                world,
-                model,
-                pose,
-                rng,
-                depth_noise_k=fc.depth_noise_k,
-                disparity_noise=fc.disparity_noise,
-                colour_noise=fc.colour_noise,
-            )
-            rgb.append(fr.rgb)
-            meas.append(fr.depth if fc.camera == "rgbd" else fr.disparity)
-            if fc.camera == "stereo_pair":
-                rights.append(render_frame(world, right_model, pose, rng, colour_noise=fc.colour_noise).rgb)
-        log.camera_t = cam_t
-        log.camera_rgb = np.stack(rgb)
-        stack: NDArray[np.float32] = np.stack(meas).astype(np.float32)
-        if fc.camera == "rgbd":
-            log.camera_depth = stack
-        elif fc.camera == "stereo":
-            log.camera_disparity = stack
-        else:
-            log.camera_rgb_right = np.stack(rights)
-        if fc.camera != "rgbd":
-            log.camera_baseline = model.baseline
-        log.camera_intrinsics = np.array([model.fx, model.fy, model.cx, model.cy])
+        _add_camera(log, cfg, world, track, rng)
     return MultiSensorSim(log, world, Trajectory(lidar_t, truth_l), track)
 
 

@@ -174,80 +174,104 @@ def _fill_wall(b: _Builder, y: float, gaps: list[tuple[float, float]], length: f
         b.segment(x, y, length, y)
 
 
-def build_corridor(rng: np.random.Generator, length: float = 88.0) -> CorridorGeometry:
-    """Lay out the corridor: features every 1-3 m along x, alternating kinds and sides.
+_Gaps = dict[int, list[tuple[float, float]]]
+"""Wall gaps ``(x0, x1)`` (m) on each side (``1``: ``y = +HALF_WIDTH``, ``-1``: ``y = -HALF_WIDTH``)."""
 
-    Kinds: recessed door (0.9 m gap, 0.25-0.4 m jambs, closed leaf), intersection (2 m side
-    corridor, one or both sides, walls running 4 m out), rotunda (circle of radius 2.6-3.2 m
-    centred on the path), semicircular alcove (radius 0.6-1.0 m), wall step (the wall sets back
-    0.6-1.2 m for 2-4 m: two corners), box obstacle and round pillar (>= 0.5 m from ``y = 0``).
-    The ends of the corridor are closed.
-    """
-    b = _Builder(rng)
+
+def _add_door(b: _Builder, rng: np.random.Generator, x: float, side: int, gaps: _Gaps) -> float:
+    """Recessed door at ``x`` (0.9 m gap, 0.25-0.4 m jambs, closed leaf); returns its end x."""
     w = HALF_WIDTH
-    gaps: dict[int, list[tuple[float, float]]] = {1: [], -1: []}
-    kinds = ["door", "intersection", "rotunda", "alcove", "step", "box", "pillar"]
-    probs = np.array([0.3, 0.12, 0.06, 0.12, 0.12, 0.14, 0.14])
-    x = 1.5
-    while x < length - 5.0:
-        kind = kinds[int(rng.choice(len(kinds), p=probs))]
-        side = int(rng.choice([-1, 1]))
-        if kind == "door":
-            dw, depth = 0.9, float(rng.uniform(0.25, 0.4))
-            y0, y1 = side * w, side * (w + depth)
-            b.segment(x, y0, x, y1)
-            b.segment(x + dw, y0, x + dw, y1)
-            b.segment(x, y1, x + dw, y1)
-            gaps[side].append((x, x + dw))
-            x += dw
-        elif kind == "intersection":
-            cw = 2.0
-            sides = [-1, 1] if rng.uniform() < 0.5 else [side]
-            for s in sides:
-                b.segment(x, s * w, x, s * (w + 4.0))
-                b.segment(x + cw, s * w, x + cw, s * (w + 4.0))
-                gaps[s].append((x, x + cw))
-            x += cw
-        elif kind == "rotunda":
-            r = float(rng.uniform(2.6, 3.2))
-            a = float(np.sqrt(r * r - w * w))
-            cx = x + r
-            phi = float(np.arcsin(w / r))
-            b.arc(cx, 0.0, r, phi, np.pi - phi)
-            b.arc(cx, 0.0, r, np.pi + phi, 2.0 * np.pi - phi)
-            gaps[1].append((cx - a, cx + a))
-            gaps[-1].append((cx - a, cx + a))
-            x = cx + r
-        elif kind == "alcove":
-            r = float(rng.uniform(0.6, 1.0))
-            cx = x + r
-            a0, a1 = (0.0, np.pi) if side > 0 else (np.pi, 2.0 * np.pi)
-            b.arc(cx, side * w, r, a0, a1)
-            gaps[side].append((cx - r, cx + r))
-            x = cx + r
-        elif kind == "step":
-            d = float(rng.uniform(0.6, 1.2))
-            ln = float(rng.uniform(2.0, 4.0))
-            b.segment(x, side * w, x, side * (w + d))
-            b.segment(x, side * (w + d), x + ln, side * (w + d))
-            b.segment(x + ln, side * (w + d), x + ln, side * w)
-            gaps[side].append((x, x + ln))
-            x += ln
-        elif kind == "box":
-            sx, sy = rng.uniform(0.3, 0.6, 2)
-            b.box(x, side * w, x + sx, side * (w - sy))
-            x += sx
-        else:  # pillar
-            r = float(rng.uniform(0.1, 0.2))
-            yc = side * float(rng.uniform(0.5 + r, w - r))
-            b.circle(x + r, yc, r)
-            x += 2 * r
-        x += float(rng.uniform(1.0, 3.0))
-    _fill_wall(b, w, gaps[1], length)
-    _fill_wall(b, -w, gaps[-1], length)
-    b.segment(0.0, -w, 0.0, w)
-    b.segment(length, -w, length, w)
+    dw, depth = 0.9, float(rng.uniform(0.25, 0.4))
+    y0, y1 = side * w, side * (w + depth)
+    b.segment(x, y0, x, y1)
+    b.segment(x + dw, y0, x + dw, y1)
+    b.segment(x, y1, x + dw, y1)
+    gaps[side].append((x, x + dw))
+    return x + dw
 
+
+def _add_intersection(b: _Builder, rng: np.random.Generator, x: float, side: int, gaps: _Gaps) -> float:
+    """2 m side corridor at ``x`` (one or both sides, walls running 4 m out); returns its end x."""
+    w = HALF_WIDTH
+    cw = 2.0
+    sides = [-1, 1] if rng.uniform() < 0.5 else [side]
+    for s in sides:
+        b.segment(x, s * w, x, s * (w + 4.0))
+        b.segment(x + cw, s * w, x + cw, s * (w + 4.0))
+        gaps[s].append((x, x + cw))
+    return x + cw
+
+
+def _add_rotunda(b: _Builder, rng: np.random.Generator, x: float, side: int, gaps: _Gaps) -> float:
+    """Circle of radius 2.6-3.2 m starting at ``x``, centred on the path; returns its end x."""
+    w = HALF_WIDTH
+    r = float(rng.uniform(2.6, 3.2))
+    a = float(np.sqrt(r * r - w * w))
+    cx = x + r
+    phi = float(np.arcsin(w / r))
+    b.arc(cx, 0.0, r, phi, np.pi - phi)
+    b.arc(cx, 0.0, r, np.pi + phi, 2.0 * np.pi - phi)
+    gaps[1].append((cx - a, cx + a))
+    gaps[-1].append((cx - a, cx + a))
+    return cx + r
+
+
+def _add_alcove(b: _Builder, rng: np.random.Generator, x: float, side: int, gaps: _Gaps) -> float:
+    """Semicircular alcove of radius 0.6-1.0 m starting at ``x``; returns its end x."""
+    w = HALF_WIDTH
+    r = float(rng.uniform(0.6, 1.0))
+    cx = x + r
+    a0, a1 = (0.0, np.pi) if side > 0 else (np.pi, 2.0 * np.pi)
+    b.arc(cx, side * w, r, a0, a1)
+    gaps[side].append((cx - r, cx + r))
+    return cx + r
+
+
+def _add_step(b: _Builder, rng: np.random.Generator, x: float, side: int, gaps: _Gaps) -> float:
+    """Wall set back 0.6-1.2 m for 2-4 m from ``x`` (two corners); returns its end x."""
+    w = HALF_WIDTH
+    d = float(rng.uniform(0.6, 1.2))
+    ln = float(rng.uniform(2.0, 4.0))
+    b.segment(x, side * w, x, side * (w + d))
+    b.segment(x, side * (w + d), x + ln, side * (w + d))
+    b.segment(x + ln, side * (w + d), x + ln, side * w)
+    gaps[side].append((x, x + ln))
+    return x + ln
+
+
+def _add_box(b: _Builder, rng: np.random.Generator, x: float, side: int, gaps: _Gaps) -> float:
+    """Box obstacle (0.3-0.6 m sides) against the wall at ``x``; returns its end x."""
+    w = HALF_WIDTH
+    sx, sy = rng.uniform(0.3, 0.6, 2)
+    b.box(x, side * w, x + sx, side * (w - sy))
+    return float(x + sx)
+
+
+def _add_pillar(b: _Builder, rng: np.random.Generator, x: float, side: int, gaps: _Gaps) -> float:
+    """Round pillar (radius 0.1-0.2 m, >= 0.5 m from ``y = 0``) at ``x``; returns its end x."""
+    w = HALF_WIDTH
+    r = float(rng.uniform(0.1, 0.2))
+    yc = side * float(rng.uniform(0.5 + r, w - r))
+    b.circle(x + r, yc, r)
+    return x + 2 * r
+
+
+_FEATURES = {
+    "door": _add_door,
+    "intersection": _add_intersection,
+    "rotunda": _add_rotunda,
+    "alcove": _add_alcove,
+    "step": _add_step,
+    "box": _add_box,
+    "pillar": _add_pillar,
+}
+"""Corridor features by kind, in the order of ``_FEATURE_PROBS``."""
+_FEATURE_PROBS = np.array([0.3, 0.12, 0.06, 0.12, 0.12, 0.14, 0.14])
+"""Probability of each kind of feature."""
+
+
+def _rasterise(b: _Builder, length: float) -> CorridorGeometry:
+    """The builder's walls on the 4 cm pixel grid, one point (the first drawn) per pixel."""
     pts = np.concatenate(b.pts)
     nrm = np.concatenate(b.nrm)
     col = np.concatenate(b.col)
@@ -261,6 +285,32 @@ def build_corridor(rng: np.random.Generator, length: float = 88.0) -> CorridorGe
         labels=lab[first],
         length=length,
     )
+
+
+def build_corridor(rng: np.random.Generator, length: float = 88.0) -> CorridorGeometry:
+    """Lay out the corridor: features every 1-3 m along x, alternating kinds and sides.
+
+    Kinds: recessed door (0.9 m gap, 0.25-0.4 m jambs, closed leaf), intersection (2 m side
+    corridor, one or both sides, walls running 4 m out), rotunda (circle of radius 2.6-3.2 m
+    centred on the path), semicircular alcove (radius 0.6-1.0 m), wall step (the wall sets back
+    0.6-1.2 m for 2-4 m: two corners), box obstacle and round pillar (>= 0.5 m from ``y = 0``).
+    The ends of the corridor are closed.
+    """
+    b = _Builder(rng)
+    w = HALF_WIDTH
+    gaps: _Gaps = {1: [], -1: []}
+    kinds = list(_FEATURES)
+    x = 1.5
+    while x < length - 5.0:
+        kind = kinds[int(rng.choice(len(kinds), p=_FEATURE_PROBS))]
+        side = int(rng.choice([-1, 1]))
+        x = _FEATURES[kind](b, rng, x, side, gaps)
+        x += float(rng.uniform(1.0, 3.0))
+    _fill_wall(b, w, gaps[1], length)
+    _fill_wall(b, -w, gaps[-1], length)
+    b.segment(0.0, -w, 0.0, w)
+    b.segment(length, -w, length, w)
+    return _rasterise(b, length)
 
 
 # --------------------------------------------------------------------------------------------
