@@ -88,6 +88,9 @@ def test_interrupt_keeps_what_was_done(
             self.n += 1
             return self.inner.update(frame)
 
+        def snapshot(self) -> Any:
+            return self.inner.snapshot()
+
         def result(self) -> Any:
             return self.inner.result()
 
@@ -144,44 +147,6 @@ def test_demo_command_reports_ratio_and_map_error(tmp_path: Path) -> None:
     assert m["ate_ratio"] <= 0.4
     assert m["map_error"]["error_fraction"] <= 0.05
     assert (tmp_path / "sim" / "log.clf").exists() and (tmp_path / "map.pgm").exists()
-
-
-def test_real_sigint_stops_cleanly(tmp_path: Path) -> None:
-    """A real Ctrl-C (SIGINT to the process) mid-run: exit 130, valid outputs, no traceback."""
-    import signal
-    import subprocess
-    import sys
-    import time
-
-    sim = tmp_path / "sim"
-    res = runner.invoke(app, ["simulate", "--out", str(sim), "--set", "sim.steps=6000"])
-    assert res.exit_code == 0, res.output
-    out = tmp_path / "out"
-    proc = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "slam2d.cli",
-            "run",
-            str(sim / "log.clf"),
-            "--out",
-            str(out),
-            "--estimator",
-            "pf",
-        ],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
-    time.sleep(10.0)
-    assert proc.poll() is None, "the run finished before it could be interrupted"
-    proc.send_signal(signal.SIGINT)
-    _, err = proc.communicate(timeout=60)
-    assert proc.returncode == 130, err
-    assert "Traceback" not in err
-    report = json.loads((out / "report.json").read_text())
-    assert report["interrupted"] is True and 0 < report["processed_scans"] < 6000
-    assert len(read_tum(out / "trajectory.tum")) == report["processed_scans"]
 
 
 def test_register_prints_the_icp_result(sim_dir: Path) -> None:

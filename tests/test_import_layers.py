@@ -15,7 +15,7 @@ SRC = Path(__file__).resolve().parents[1] / "src" / "slam2d"
 
 #: lowest first; a package may import its own package and the packages of lower layers only
 LAYERS: list[list[str]] = [
-    ["errors", "geometry", "kernels"],
+    ["errors", "geometry", "kernels", "signals"],
     ["config"],
     ["types"],
     ["sensors", "motion"],
@@ -30,6 +30,7 @@ LAYERS: list[list[str]] = [
     ["reporting", "pipeline"],
     ["remap", "api"],
     ["cli"],
+    ["entry"],
 ]
 RANK = {name: i for i, layer in enumerate(LAYERS) for name in layer}
 
@@ -60,7 +61,7 @@ def _violations() -> list[str]:
     for path in sorted(SRC.rglob("*.py")):
         rel = path.relative_to(SRC)
         unit = rel.parts[0] if len(rel.parts) > 1 else rel.stem
-        if unit == "__init__":
+        if unit in ("__init__", "__main__"):
             continue
         assert unit in RANK, f"{rel}: package {unit!r} has no layer in LAYERS (add it)"
         for line, target in _imports(path):

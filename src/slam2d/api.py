@@ -163,6 +163,7 @@ def run(
 
         report = source_report(data, Path(data.path))
     outcome = run_estimator(make_estimator(c), frames)
+    assert outcome.result is not None  # errors are raised, not kept, here
     report.update(outcome_report(outcome))
     rel = _relations(relations)
     tru = _truth(truth)

@@ -7,6 +7,7 @@ stderr with exit code 2; Ctrl-C during a run keeps what was done and exits with 
 from __future__ import annotations
 
 import functools
+import signal
 import sys
 import time
 from collections.abc import Callable
@@ -19,6 +20,7 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
+from slam2d import signals
 from slam2d.config import SlamConfig, dump_config, load_config
 from slam2d.errors import Slam2dError
 from slam2d.estimators import estimator_help
@@ -57,9 +59,10 @@ def _clean_errors(fn: F) -> F:
         except MemoryError:
             typer.echo("error: out of memory", err=True)
             raise typer.Exit(2) from None
-        except KeyboardInterrupt:
-            typer.echo("interrupted", err=True)
-            raise typer.Exit(130) from None
+        except KeyboardInterrupt as exc:
+            signum = getattr(exc, "signum", int(signal.SIGINT))
+            typer.echo(f"interrupted ({signals.signal_name(signum)})", err=True)
+            raise typer.Exit(signals.exit_code(signum)) from None
 
     return wrapper  # type: ignore[return-value]
 
@@ -99,7 +102,9 @@ class _Progress:
 
 
 def _run_frames(cfg: SlamConfig, frames: list[Any], out_dir: Path, report: dict[str, Any], label: str) -> Any:
-    """Run the configured estimator with progress and checkpoints; writes the output folder."""
+    """Run the configured estimator with progress and checkpoints (after 3 s, then every 30 s)
+    into ``out_dir``. An estimator error before any scan is kept is raised; one later ends the
+    run with what was done (``outcome.error``)."""
     from slam2d.io.run_output import write_run
     from slam2d.pipeline import make_estimator, run_estimator
     from slam2d.reporting import checkpoint_report
@@ -111,9 +116,31 @@ def _run_frames(cfg: SlamConfig, frames: list[Any], out_dir: Path, report: dict[
 
     with _Progress(len(frames), label) as prog:
         outcome = run_estimator(
-            estimator, frames, on_progress=prog, on_checkpoint=checkpoint, checkpoint_s=30.0
+            estimator,
+            frames,
+            on_progress=prog,
+            on_checkpoint=checkpoint,
+            checkpoint_s=30.0,
+            first_checkpoint_s=3.0,
+            keep_on_error=True,
         )
+    if outcome.result is None:
+        assert outcome.error is not None
+        raise outcome.error
     return outcome
+
+
+def _finish(outcome: Any, out_dir: Path) -> None:
+    """Exit as the run ended: 2 after an error (its one line), 128 + signal when stopped."""
+    out.print(f"outputs in {out_dir}")
+    if outcome.error is not None:
+        typer.echo(f"error: {outcome.error} (outputs hold the scans processed before it)", err=True)
+        raise typer.Exit(2)
+    if outcome.interrupted:
+        signum = outcome.signum if outcome.signum is not None else int(signal.SIGINT)
+        name = signals.signal_name(signum)
+        console.print(f"[yellow]interrupted ({name}):[/yellow] outputs hold the scans processed so far")
+        raise typer.Exit(signals.exit_code(signum))
 
 
 def _print_table(title: str, rows: list[tuple[str, str]]) -> None:
@@ -179,7 +206,7 @@ def run(
             "tabular .npz or CSV folder"
         ),
     ],
-    out_dir: Annotated[Path, typer.Option("--out", "-o", help="output folder")] = Path("out"),
+    out_arg: Annotated[str, typer.Option("--out", "-o", help="output folder")] = "out",
     config: ConfigOpt = None,
     set_: SetOpt = None,
     estimator: Annotated[
@@ -197,7 +224,7 @@ def run(
         str | None, typer.Option(help="ROS bag: Odometry topic (default: detected)")
     ] = None,
     laser: Annotated[str, typer.Option(help="CARMEN: front or rear laser")] = "front",
-    max_scans: Annotated[int | None, typer.Option(help="stop after this many scans")] = None,
+    max_scans: Annotated[int | None, typer.Option(min=1, help="stop after this many scans")] = None,
     texture: Annotated[
         bool, typer.Option(help="also write texture.png from the log's RGB-D or stereo frames (texture.*)")
     ] = False,
@@ -209,9 +236,10 @@ def run(
     """Run SLAM on a log and write map.png, map.pgm/yaml, trajectory.tum, config.yaml, report.json."""
     from slam2d.errors import InputError
     from slam2d.io.logs import read_log
-    from slam2d.io.run_output import write_run
-    from slam2d.reporting import outcome_report, score, source_report
+    from slam2d.io.run_output import check_out_dir, write_run
+    from slam2d.reporting import check_references, failed_report, outcome_report, score, source_report
 
+    out_dir = check_out_dir(out_arg)
     extra = [f"estimator={estimator}"] if estimator else []
     cfg = _config(config, set_, extra)
     rel = _load_relations(relations) if relations else None
@@ -225,6 +253,7 @@ def run(
         from slam2d.sensors.beams import subsample_frames
 
         frames = subsample_frames(frames, beams)
+    check_references(frames, rel, relations, tru, truth)
     for note in data.notes:
         console.print(f"[yellow]note:[/yellow] {note}", highlight=False)
     if data.unknown:
@@ -234,11 +263,18 @@ def run(
     if texture and not data.camera_frames:
         raise InputError(str(log), "no camera frames in the log: --texture needs RGB-D or stereo images")
     outcome = _run_frames(cfg, frames, out_dir, report, f"{cfg.estimator} {log.name}")
-    if texture:
-        report["texture"] = _write_texture(out_dir, data, outcome.result.trajectory, cfg)
-    metrics = score(outcome.result.trajectory, data.odometry_trajectory(), rel, tru)
-    report.update(outcome_report(outcome), metrics=metrics)
-    write_run(out_dir, outcome.result, cfg, report)
+    with signals.deferred():  # a second signal must not cut the final write short
+        report.update(outcome_report(outcome))
+        metrics: dict[str, Any] = {}
+        try:
+            if texture:
+                report["texture"] = _write_texture(out_dir, data, outcome.result.trajectory, cfg)
+            metrics = score(outcome.result.trajectory, data.odometry_trajectory(), rel, tru)
+            report["metrics"] = metrics
+        except Slam2dError as exc:
+            report = failed_report(report, exc)
+            outcome.error = outcome.error or exc
+        write_run(out_dir, outcome.result, cfg, report)
     rows = [
         ("scans", f"{outcome.processed} / {len(data.frames)}"),
         ("wall time", f"{outcome.wall_s:.1f} s"),
@@ -246,10 +282,7 @@ def run(
     ]
     rows += _metric_rows(metrics)
     _print_table(f"slam2d run {log.name}", rows)
-    out.print(f"outputs in {out_dir}")
-    if outcome.interrupted:
-        console.print("[yellow]interrupted:[/yellow] outputs hold the scans processed so far")
-        raise typer.Exit(130)
+    _finish(outcome, out_dir)
 
 
 def _write_texture(out_dir: Path, data: Any, trajectory: Any, cfg: SlamConfig) -> dict[str, Any]:
@@ -354,18 +387,19 @@ def evaluate(
 @app.command()
 @_clean_errors
 def demo(
-    out_dir: Annotated[Path, typer.Option("--out", "-o", help="output folder")] = Path("demo-out"),
+    out_arg: Annotated[str, typer.Option("--out", "-o", help="output folder")] = "demo-out",
     config: ConfigOpt = None,
     set_: SetOpt = None,
 ) -> None:
     """Simulate a world (office by default), run SLAM on its CARMEN log, score it against the truth."""
     from slam2d.io.carmen import read_carmen
-    from slam2d.io.run_output import write_run
+    from slam2d.io.run_output import check_out_dir, write_run
     from slam2d.io.trajectory import read_tum
     from slam2d.reporting import outcome_report, score_simulation, source_report
     from slam2d.sim.simulate import simulate as run_sim
     from slam2d.sim.simulate import write_simulation
 
+    out_dir = check_out_dir(out_arg)
     cfg = _config(config, set_)
     sim = run_sim(cfg.sim)
     paths = write_simulation(sim, out_dir / "sim")
@@ -374,9 +408,10 @@ def demo(
     report = source_report(log, paths["log"], demo=True)
     outcome = _run_frames(cfg, log.frames, out_dir, report, f"{cfg.estimator} simulated {cfg.sim.world}")
     res = outcome.result
-    m = score_simulation(res.trajectory, log.odometry_trajectory(), truth, res.grid, sim.world)
-    report.update(outcome_report(outcome), metrics=m)
-    write_run(out_dir, res, cfg, report)
+    with signals.deferred():  # a second signal must not cut the final write short
+        m = score_simulation(res.trajectory, log.odometry_trajectory(), truth, res.grid, sim.world)
+        report.update(outcome_report(outcome), metrics=m)
+        write_run(out_dir, res, cfg, report)
     est_ate, odo_ate, ratio = m["ate"], m["ate_odometry"], m["ate_ratio"]
     _print_table(
         f"slam2d demo (simulated {cfg.sim.world} world)",
@@ -389,9 +424,7 @@ def demo(
             ("map error (known cells)", f"{100 * m['map_error']['error_fraction']:.2f} %"),
         ],
     )
-    out.print(f"outputs in {out_dir}")
-    if outcome.interrupted:
-        raise typer.Exit(130)
+    _finish(outcome, out_dir)
 
 
 @app.command()
@@ -543,8 +576,23 @@ def bound(
 
 
 def main() -> None:
-    """Console-script entry point."""
-    app()
+    """Console-script entry point: stop signals raise :class:`slam2d.signals.Stopped` (one line,
+    exit 128 + signal) outside a run and stop a run between frames."""
+    signals.install()
+    try:
+        code = app(standalone_mode=False)
+    except typer.Abort:
+        typer.echo("interrupted (SIGINT)", err=True)
+        sys.exit(signals.exit_code(int(signal.SIGINT)))
+    except Exception as exc:
+        if not hasattr(exc, "format_message"):  # not a usage error (typer's ClickException)
+            raise
+        ctx = getattr(exc, "ctx", None)
+        command = ctx.command_path if ctx is not None else "slam2d"
+        typer.echo(f"error: {command}: {exc.format_message()} (see {command} --help)", err=True)
+        sys.exit(int(getattr(exc, "exit_code", 2)))
+    signals.ignore()  # the outputs are complete: a late signal must not turn the exit into a kill
+    sys.exit(code if isinstance(code, int) else 0)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -1,20 +1,20 @@
 """Run a configured estimator over a stream of frames, reporting progress through callbacks.
 
 The pipeline owns no files and prints nothing: the CLI (or any other caller) passes callbacks
-for progress and checkpoints and writes the outputs. Ctrl-C stops the run between frames and
-returns what was done, flagged ``interrupted``.
+for progress and checkpoints and writes the outputs. A stop signal (SIGINT, SIGTERM, SIGHUP:
+:mod:`slam2d.signals`) stops the run between frames and returns what was done, flagged
+``interrupted``; with ``keep_on_error`` an estimator error midway also returns what was done,
+with the error.
 """
 
 from __future__ import annotations
 
-import signal
-import threading
 import time
-from collections.abc import Callable, Iterable, Iterator
-from contextlib import contextmanager
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
-from typing import Any
 
+from slam2d import signals
+from slam2d.errors import Slam2dError
 from slam2d.estimator import Estimate, Estimator, SlamResult
 from slam2d.estimators import make_estimator
 from slam2d.types import Frame
@@ -27,35 +27,25 @@ CheckpointFn = Callable[[SlamResult, int], None]
 
 @dataclass
 class RunOutcome:
-    """What a run produced: the estimator's result, the frames processed and the wall time (s)."""
+    """What a run produced: the estimator's result (None when an error came before any scan
+    could be kept), the frames processed, the wall time (s), whether and by which signal it was
+    stopped, and the error that ended it (None: it ran to the end or was stopped)."""
 
-    result: SlamResult
+    result: SlamResult | None
     processed: int
     wall_s: float
     interrupted: bool
+    signum: int | None = None
+    error: Slam2dError | None = None
 
     @property
     def scans_per_s(self) -> float:
         return self.processed / self.wall_s if self.wall_s > 0 else float("nan")
 
-
-@contextmanager
-def _stop_on_sigint() -> Iterator[list[bool]]:
-    """While active, Ctrl-C (SIGINT) only sets a flag that the run loop checks between frames, so
-    the interrupt never lands inside a numba kernel. Outside the main thread it does nothing."""
-    flag = [False]
-    if threading.current_thread() is not threading.main_thread():
-        yield flag
-        return
-
-    def handler(_sig: int, _frame: Any) -> None:
-        flag[0] = True
-
-    old = signal.signal(signal.SIGINT, handler)
-    try:
-        yield flag
-    finally:
-        signal.signal(signal.SIGINT, old)
+    @property
+    def status(self) -> str:
+        """``complete``, ``interrupted`` or ``failed``."""
+        return "failed" if self.error is not None else "interrupted" if self.interrupted else "complete"
 
 
 def run_estimator(
@@ -65,38 +55,57 @@ def run_estimator(
     on_checkpoint: CheckpointFn | None = None,
     checkpoint_s: float = 0.0,
     max_frames: int | None = None,
+    first_checkpoint_s: float | None = None,
+    keep_on_error: bool = False,
 ) -> RunOutcome:
     """Feed ``frames`` to ``estimator`` in order.
 
-    ``on_progress(i, estimate)`` is called after every frame; ``on_checkpoint(result, i)`` every
-    ``checkpoint_s`` seconds of wall time (if > 0) so that a long run that dies still leaves
-    outputs; the result comes from the estimator's ``snapshot()`` (a cheaper result that must not
-    change the run). Ctrl-C (or a KeyboardInterrupt
-    raised by a callback) ends the loop cleanly after the current frame and the outcome is
-    marked interrupted.
+    ``on_progress(i, estimate)`` is called after every frame; ``on_checkpoint(result, i)`` after
+    ``first_checkpoint_s`` seconds of wall time (default ``checkpoint_s``) and then every
+    ``checkpoint_s`` seconds (if > 0), so that a run that dies still leaves outputs; the result
+    comes from the estimator's ``snapshot()`` (a cheaper result that must not change the run).
+    A stop signal (or a KeyboardInterrupt raised by a callback) ends the loop cleanly after the
+    current frame and the outcome is marked interrupted. With ``keep_on_error`` a
+    :class:`Slam2dError` from the estimator ends the loop too and is returned in the outcome.
     """
     t0 = time.perf_counter()
-    last_ckpt = t0
+    next_ckpt = t0 + (checkpoint_s if first_checkpoint_s is None else first_checkpoint_s)
     n = 0
     interrupted = False
-    try:
-        with _stop_on_sigint() as stop:
+    error: Slam2dError | None = None
+    with signals.deferred() as stop:
+        try:
             for frame in frames:
-                if stop[0]:
-                    interrupted = True
+                if stop or (max_frames is not None and n >= max_frames):
                     break
-                if max_frames is not None and n >= max_frames:
+                try:
+                    est = estimator.update(frame)
+                except Slam2dError as exc:
+                    if not keep_on_error:
+                        raise
+                    error = exc
                     break
-                est = estimator.update(frame)
                 n += 1
                 if on_progress is not None:
                     on_progress(n, est)
-                if on_checkpoint is not None and checkpoint_s > 0:
-                    now = time.perf_counter()
-                    if now - last_ckpt >= checkpoint_s:
-                        on_checkpoint(estimator.snapshot(), n)
-                        last_ckpt = now
-    except KeyboardInterrupt:
-        interrupted = True
-    wall = time.perf_counter() - t0
-    return RunOutcome(estimator.result(), n, wall, interrupted)
+                if on_checkpoint is not None and checkpoint_s > 0 and time.perf_counter() >= next_ckpt:
+                    on_checkpoint(estimator.snapshot(), n)
+                    next_ckpt = time.perf_counter() + checkpoint_s
+        except KeyboardInterrupt:
+            interrupted = True
+        interrupted = interrupted or bool(stop)
+        wall = time.perf_counter() - t0
+        result = _final_result(estimator, n, error)
+    return RunOutcome(result, n, wall, interrupted, stop.signum, error)
+
+
+def _final_result(estimator: Estimator, processed: int, error: Slam2dError | None) -> SlamResult | None:
+    """The estimator's result; after an error, the result of what was done (None if nothing)."""
+    if error is None:
+        return estimator.result()
+    if processed == 0:
+        return None
+    try:
+        return estimator.result()
+    except Slam2dError:
+        return None

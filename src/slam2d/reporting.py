@@ -7,25 +7,35 @@ with these functions, so a report has the same fields whichever way the run was 
 - :func:`score` / :func:`score_simulation`: the metrics against reference relations (Kümmerle
   et al. 2009), a ground-truth trajectory (ATE) or a simulated world, with raw odometry beside;
 - :func:`outcome_report`: completion, processed scans, wall time, scans per second;
-- :func:`checkpoint_report`: the report of a run still in progress.
+- :func:`checkpoint_report`: the report of a run still in progress;
+- :func:`failed_report`: the report of a run whose outputs are kept after a later step failed.
 """
 
 from __future__ import annotations
 
 import os
+from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from slam2d.types import Log, Trajectory
+from slam2d.types import Frame, Log, Trajectory
 
 if TYPE_CHECKING:
     from slam2d.analysis.metrics import Relations
     from slam2d.maps.world import World
     from slam2d.pipeline import RunOutcome
 
-__all__ = ["checkpoint_report", "outcome_report", "score", "score_simulation", "source_report"]
+__all__ = [
+    "check_references",
+    "checkpoint_report",
+    "failed_report",
+    "outcome_report",
+    "score",
+    "score_simulation",
+    "source_report",
+]
 
 
 def source_report(
@@ -47,19 +57,35 @@ def source_report(
 
 
 def checkpoint_report(source: dict[str, Any], processed: int) -> dict[str, Any]:
-    """report.json of a run still in progress after ``processed`` frames."""
-    return {**source, "complete": False, "processed_scans": processed}
+    """report.json of a run still in progress after ``processed`` frames (``status: running``)."""
+    return {**source, "status": "running", "complete": False, "processed_scans": processed}
 
 
 def outcome_report(outcome: RunOutcome) -> dict[str, Any]:
-    """Completion and timing of a finished (or interrupted) run."""
-    return {
-        "complete": not outcome.interrupted,
+    """Completion and timing of a finished run: ``status`` is ``complete``, ``interrupted``
+    (``stop_signal`` names the signal) or ``failed`` (``error`` says why)."""
+    from slam2d.signals import signal_name
+
+    out: dict[str, Any] = {
+        "status": outcome.status,
+        "complete": outcome.status == "complete",
         "interrupted": outcome.interrupted,
         "processed_scans": outcome.processed,
         "wall_time_s": outcome.wall_s,
         "scans_per_s": outcome.scans_per_s,
     }
+    if outcome.interrupted:
+        out["stop_signal"] = (
+            signal_name(outcome.signum) if outcome.signum is not None else "KeyboardInterrupt"
+        )
+    if outcome.error is not None:
+        out["error"] = str(outcome.error)
+    return out
+
+
+def failed_report(report: dict[str, Any], error: Exception) -> dict[str, Any]:
+    """``report`` of a run whose outputs are kept although a later step failed (``error``)."""
+    return {**report, "status": "failed", "complete": False, "error": str(error)}
 
 
 def score(
@@ -108,3 +134,40 @@ def score_simulation(
         "ate_ratio": est_ate["trans_rmse_m"] / odo_ate["trans_rmse_m"],
         "map_error": merr.as_dict(),
     }
+
+
+def check_references(
+    frames: Sequence[Frame],
+    relations: Relations | None,
+    relations_path: str | os.PathLike[str] | None,
+    truth: Trajectory | None,
+    truth_path: str | os.PathLike[str] | None,
+) -> None:
+    """Before the first scan: reference relations must have at least one relation inside the
+    frames' time span, and a truth trajectory a pose at every frame's stamp (within 0.1 ms);
+    otherwise :class:`InputError` names the reference file."""
+    from slam2d.errors import InputError
+
+    if not frames:
+        return
+    stamps = np.array([f.stamp for f in frames])
+    lo, hi = float(stamps.min()) - 1e-4, float(stamps.max()) + 1e-4
+    if relations is not None:
+        t1, t2 = np.asarray(relations.t1), np.asarray(relations.t2)
+        inside = (np.minimum(t1, t2) >= lo) & (np.maximum(t1, t2) <= hi)
+        if not inside.any():
+            raise InputError(
+                relations_path or "relations",
+                f"no relation lies within the log's time span [{lo:.3f}, {hi:.3f}] s: "
+                "not this log's relations?",
+            )
+    if truth is not None:
+        if len(truth) == 0:
+            raise InputError(truth_path or "truth", "the truth trajectory is empty")
+        try:
+            truth.at(stamps)
+        except KeyError as exc:
+            raise InputError(
+                truth_path or "truth",
+                f"has no pose for every scan of the log ({exc.args[0]}): not this log's truth?",
+            ) from None

@@ -151,9 +151,11 @@ def load_config(path: str | Path | None, overrides: list[str] | tuple[str, ...] 
     if path is not None:
         p = Path(path)
         try:
-            text = p.read_text()
+            text = p.read_text(encoding="utf-8")
         except OSError as exc:
             raise ConfigError(str(p), f"cannot read config file: {exc.strerror}") from None
+        except UnicodeDecodeError as exc:
+            raise ConfigError(str(p), f"not UTF-8 text (byte {exc.start}): a config file is YAML text") from None
         try:
             loaded = yaml.safe_load(text)
         except yaml.YAMLError as exc:

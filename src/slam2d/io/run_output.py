@@ -32,10 +32,16 @@ def write_run(
     """Write the run folder ``out_dir`` (created if needed); returns its path.
 
     ``report`` is merged with the estimator statistics and the library versions into report.json.
-    The trajectory holds the robot base pose at each processed scan's stamp.
+    The trajectory holds the robot base pose at each processed scan's stamp. report.json is
+    written first with ``status: writing`` and again last, so a folder whose writing was cut
+    short (a SIGKILL) says so; temporary files left by such a cut are removed first.
     """
     d = Path(out_dir)
     d.mkdir(parents=True, exist_ok=True)
+    remove_stale_temporaries(d)
+    full = {**report, "estimator_stats": result.stats, "versions": versions()}
+    status = full.get("status")
+    write_report(d / "report.json", {**full, "status": "writing", "status_after_writing": status})
     grid = result.grid
     prob = grid.probability_with_unknown()
     write_tum(d / "trajectory.tum", result.trajectory)
@@ -46,8 +52,41 @@ def write_run(
 
         write_tsdf_files(d, result.tsdf)
     atomic_write_text(d / "config.yaml", dump_config(cfg))
-    full = {**report, "estimator_stats": result.stats, "versions": versions()}
     write_report(d / "report.json", full)
+    return d
+
+
+def remove_stale_temporaries(out_dir: Path) -> int:
+    """Remove the temporary files (``.NAME.XXXX.tmp.EXT``) an interrupted atomic write left in
+    ``out_dir``; returns how many."""
+    n = 0
+    for tmp in out_dir.glob(".*.tmp*"):
+        if tmp.is_file():
+            try:
+                tmp.unlink()
+                n += 1
+            except OSError:
+                pass
+    return n
+
+
+def check_out_dir(out_dir: str | os.PathLike[str]) -> Path:
+    """The output folder, made and proven writable before any work: an empty name, an existing
+    file, a path under a file or a folder that cannot be written raise :class:`InputError`."""
+    if str(out_dir).strip() == "":
+        raise InputError("--out", "the output folder name is empty")
+    d = Path(out_dir)
+    if d.exists() and not d.is_dir():
+        raise InputError(d, "the output folder is an existing file")
+    for parent in d.parents:
+        if parent.exists() and not parent.is_dir():
+            raise InputError(d, f"the output folder is inside a file ({parent})")
+    try:
+        d.mkdir(parents=True, exist_ok=True)
+        atomic_write_text(d / ".slam2d-write-test", "ok\n")
+        (d / ".slam2d-write-test").unlink()
+    except OSError as exc:
+        raise InputError(d, f"the output folder is not writable: {exc.strerror or exc}") from None
     return d
 
 

@@ -1,0 +1,106 @@
+"""The signals that stop a run (SIGINT, SIGTERM, SIGHUP) and how a run meets them.
+
+Outside a run loop a stop signal raises :class:`Stopped` (a :class:`KeyboardInterrupt`), which
+the CLI turns into one line and exit code ``128 + signal`` (130, 143, 129). Inside
+:func:`deferred` (the run loop and the writing of its outputs) a signal is only recorded: the
+loop stops between frames, the outputs are written whole, and a second signal during that
+write changes nothing on disk. Handlers are only installed from the main thread; elsewhere
+these functions do nothing.
+"""
+
+from __future__ import annotations
+
+import signal
+import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+from typing import Any
+
+__all__ = ["STOP_SIGNALS", "StopFlag", "Stopped", "deferred", "exit_code", "ignore", "install", "signal_name"]
+
+STOP_SIGNALS: tuple[int, ...] = tuple(
+    int(s) for s in (signal.SIGINT, getattr(signal, "SIGTERM", None), getattr(signal, "SIGHUP", None)) if s
+)
+
+
+class Stopped(KeyboardInterrupt):
+    """A stop signal arrived outside a run loop."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signal_name(signum))
+        self.signum = signum
+
+
+@dataclass
+class StopFlag:
+    """The first stop signal received while deferred (None: none yet)."""
+
+    signum: int | None = None
+
+    def __bool__(self) -> bool:
+        return self.signum is not None
+
+
+_flags: list[StopFlag] = []
+
+
+def signal_name(signum: int) -> str:
+    """``SIGINT`` for 2, and so on."""
+    try:
+        return signal.Signals(signum).name
+    except ValueError:
+        return f"signal {signum}"
+
+
+def exit_code(signum: int) -> int:
+    """The shell's exit code of a process stopped by ``signum``: 128 + its number."""
+    return 128 + int(signum)
+
+
+def _handler(signum: int, _frame: Any) -> None:
+    if _flags:
+        for f in _flags:
+            if f.signum is None:
+                f.signum = signum
+        return
+    raise Stopped(signum)
+
+
+def _main_thread() -> bool:
+    return threading.current_thread() is threading.main_thread()
+
+
+def install() -> None:
+    """Make every stop signal raise :class:`Stopped` (or be recorded while :func:`deferred`)."""
+    if _main_thread():
+        for s in STOP_SIGNALS:
+            signal.signal(s, _handler)
+
+
+def ignore() -> None:
+    """Ignore every further stop signal (the outputs are written; the process is exiting)."""
+    if _main_thread():
+        for s in STOP_SIGNALS:
+            signal.signal(s, signal.SIG_IGN)
+
+
+@contextmanager
+def deferred() -> Iterator[StopFlag]:
+    """While active, stop signals are recorded in the yielded flag instead of raised. The
+    previous handlers are restored afterwards; a recorded signal is not re-raised (the caller
+    reads the flag and decides)."""
+    flag = StopFlag()
+    if not _main_thread():
+        yield flag
+        return
+    old = {s: signal.getsignal(s) for s in STOP_SIGNALS}
+    for s in STOP_SIGNALS:
+        signal.signal(s, _handler)
+    _flags.append(flag)
+    try:
+        yield flag
+    finally:
+        _flags.remove(flag)
+        for s, h in old.items():
+            signal.signal(s, h)

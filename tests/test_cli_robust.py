@@ -1,0 +1,122 @@
+"""Fail before work, keep work after failure: output folders, reference files, options and
+config values are checked before the first scan; an error midway keeps what was done."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+import pytest
+from typer.testing import CliRunner
+
+from slam2d import pipeline
+from slam2d.cli import app
+from slam2d.errors import EstimatorError
+from slam2d.io.trajectory import read_tum, write_tum
+from slam2d.types import Trajectory
+from tests.cli_helpers import one_line_error
+
+runner = CliRunner()
+
+
+@pytest.fixture(scope="module")
+def log(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    d = tmp_path_factory.mktemp("robust")
+    res = runner.invoke(app, ["simulate", "--out", str(d), "--set", "sim.steps=200"])
+    assert res.exit_code == 0, res.output
+    return d / "log.clf"
+
+
+def _run(*args: str) -> Any:
+    return runner.invoke(app, ["run", *args])
+
+
+def test_unusable_output_folders_fail_before_any_scan(log: Path, tmp_path: Path) -> None:
+    a_file = tmp_path / "file"
+    a_file.write_text("x")
+    assert "is an existing file" in one_line_error(_run(str(log), "--out", str(a_file)))
+    assert "inside a file" in one_line_error(_run(str(log), "--out", str(a_file / "sub")))
+    assert "name is empty" in one_line_error(_run(str(log), "--out", ""))
+    assert a_file.read_text() == "x"
+
+
+def test_reference_files_of_another_log_fail_before_any_scan(log: Path, tmp_path: Path) -> None:
+    rel = tmp_path / "other.relations"
+    rel.write_text("5000.0 5001.0 0.1 0 0 0 0 0.01\n")
+    line = one_line_error(_run(str(log), "--out", str(tmp_path / "o"), "--relations", str(rel)))
+    assert str(rel) in line and "time span" in line
+    truth = tmp_path / "one.tum"
+    write_tum(
+        truth,
+        Trajectory(
+            read_tum(log.parent / "truth.tum").stamps[:1], read_tum(log.parent / "truth.tum").poses[:1]
+        ),
+    )
+    line = one_line_error(_run(str(log), "--out", str(tmp_path / "o"), "--truth", str(truth)))
+    assert str(truth) in line
+    assert not (tmp_path / "o" / "report.json").exists()
+
+
+def test_an_error_midway_keeps_what_was_done(
+    log: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    real = pipeline.make_estimator
+
+    class Failing:
+        def __init__(self, cfg: Any) -> None:
+            self.inner = real(cfg)
+            self.n = 0
+
+        def update(self, frame: Any) -> Any:
+            if self.n == 80:
+                raise EstimatorError(f"scan {frame.index}: something broke")
+            self.n += 1
+            return self.inner.update(frame)
+
+        def snapshot(self) -> Any:
+            return self.inner.snapshot()
+
+        def result(self) -> Any:
+            return self.inner.result()
+
+    monkeypatch.setattr(pipeline, "make_estimator", Failing)
+    out = tmp_path / "out"
+    res = _run(str(log), "--out", str(out))
+    assert res.exit_code == 2, res.output
+    assert "something broke" in res.output and "Traceback" not in res.output
+    report = json.loads((out / "report.json").read_text())
+    assert report["status"] == "failed" and "something broke" in report["error"]
+    assert report["processed_scans"] == 80 and len(read_tum(out / "trajectory.tum")) == 80
+
+
+def test_config_values_are_strict(tmp_path: Path) -> None:
+    line = one_line_error(runner.invoke(app, ["config", "--set", "grid.resolution=true"]))
+    assert "grid.resolution" in line and "expected a number" in line
+    latin = tmp_path / "latin1.yaml"
+    latin.write_bytes("grid:\n  resolution: 0.05  # r\xe9solution\n".encode("latin-1"))
+    line = one_line_error(runner.invoke(app, ["config", "--config", str(latin)]))
+    assert str(latin) in line and "UTF-8" in line
+
+
+@pytest.mark.parametrize(
+    ("args", "needle"),
+    [
+        (["evaluate", "x.tum"], "exactly one of --relations"),
+        (["simulate", "--format", "xml"], "--format"),
+        (["run", "LOG", "--beams", "0"], "--beams"),
+        (["run", "LOG", "--max-scans", "0"], "--max-scans"),
+        (["run", "LOG", "--max-scans", "-3"], "--max-scans"),
+        (["run", "LOG", "--no-such-option"], "No such option"),
+    ],
+)
+def test_usage_errors_are_one_line(log: Path, args: list[str], needle: str) -> None:
+    argv = [str(log) if a == "LOG" else a for a in args]
+    proc = subprocess.run(
+        [sys.executable, "-m", "slam2d", *argv], capture_output=True, text=True, timeout=120
+    )
+    assert proc.returncode == 2, proc.stderr
+    lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1 and needle in lines[0] and lines[0].startswith("error:"), proc.stderr
