@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from slam2d.geometry import between
-from slam2d.matching.icp import (
+from slam2d.matching.icp_reference import (
     DistanceRejection,
     MedianRejection,
     NormalRejection,

@@ -1,6 +1,6 @@
-"""SE(2) algebra on ``(x, y, theta)`` arrays.
+"""SE(2) algebra on ``(x, y, theta)`` arrays, and the surface normals of 2D point clouds.
 
-Every function accepts a single pose of shape ``(3,)`` or a stack of poses ``(K, 3)`` and
+Every SE(2) function accepts a single pose of shape ``(3,)`` or a stack of poses ``(K, 3)`` and
 broadcasts like numpy. Units: metres and radians. ``T_a_b`` maps b-coordinates into frame a;
 ``compose(T_a_b, T_b_c) = T_a_c``.
 """
@@ -11,6 +11,7 @@ import math
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from scipy.spatial import cKDTree
 
 FloatArray = NDArray[np.float64]
 
@@ -166,3 +167,39 @@ def from_matrix(m: ArrayLike) -> FloatArray:
     """Pose(s) from homogeneous 3x3 matrices."""
     mm = np.asarray(m, dtype=np.float64)
     return np.stack([mm[..., 0, 2], mm[..., 1, 2], np.arctan2(mm[..., 1, 0], mm[..., 0, 0])], axis=-1)
+
+
+def estimate_normals(
+    points: ArrayLike,
+    k: int = 15,
+    tree: cKDTree | None = None,
+    viewpoint: ArrayLike = (0.0, 0.0),
+) -> FloatArray:
+    """Unit surface normals ``(N, 2)`` by PCA over the ``k`` nearest neighbours of each point.
+
+    The normal is the eigenvector of the smallest eigenvalue of the neighbourhood covariance,
+    flipped to point towards ``viewpoint`` (m, same frame as ``points``; the sensor at the
+    frame origin by default), since a laser only sees the side of a surface that faces it.
+
+    Args:
+        points: ``(N, 2)`` points (m).
+        k: neighbours per point, including the point itself (clipped to ``N``).
+        tree: a prebuilt 2D :class:`cKDTree` over ``points`` (built here when ``None``).
+        viewpoint: ``(2,)`` point the normals face (m).
+    """
+    pts = np.asarray(points, dtype=np.float64)
+    n = pts.shape[0]
+    if n < 2:
+        return np.tile(np.array([[1.0, 0.0]]), (n, 1))
+    kk = int(min(max(k, 2), n))
+    t = tree if tree is not None else cKDTree(pts)
+    _, idx = t.query(pts, k=kk)
+    nb = pts[idx]  # (N, k, 2)
+    centred = nb - nb.mean(axis=1, keepdims=True)
+    cov = np.einsum("nki,nkj->nij", centred, centred) / kk
+    _, vecs = np.linalg.eigh(cov)  # ascending eigenvalues
+    normals = vecs[:, :, 0]
+    to_view = np.asarray(viewpoint, dtype=np.float64) - pts
+    flip = np.einsum("ni,ni->n", normals, to_view) < 0.0
+    normals[flip] *= -1.0
+    return np.ascontiguousarray(normals)

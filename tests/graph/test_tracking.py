@@ -8,9 +8,10 @@ import numpy as np
 
 from slam2d import geometry
 from slam2d.config import build_config
+from slam2d.geometry import estimate_normals
 from slam2d.graph.loop_closure import Verdict
 from slam2d.graph.slam import GraphSlam, _Target
-from slam2d.matching.icp import IcpResult, estimate_normals, icp_point_to_line
+from slam2d.matching.icp import IcpResult, icp_point_to_line
 from slam2d.matching.nearest import PointGrid
 
 from .shapes import room

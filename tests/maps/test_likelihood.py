@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from slam2d.config import GridConfig
-from slam2d.maps.likelihood import TILE_SHIFT, kernel_weights, refresh_tiles, tiles_shape
+from slam2d.kernels import SCORE_TILE_SHIFT
+from slam2d.maps.likelihood import kernel_weights, refresh_tiles, tiles_shape
 from slam2d.maps.occupancy import OccupancyGrid
 from slam2d.maps.raycast import integrate_beams
 
@@ -55,7 +56,7 @@ def test_refresh_tiles_matches_brute_force_after_updates(radius: int, sigma: flo
         ey = np.clip(y0 + rng.integers(-span, span, m), -5, h + 5)
         ends = np.stack([ex, ey], axis=1).astype(np.int64)
         hits = rng.random(m) < 0.8
-        integrate_beams(lo, x0, y0, ends, hits, -0.4, 0.85, -2.0, l_max, dirty, TILE_SHIFT)
+        integrate_beams(lo, x0, y0, ends, hits, -0.4, 0.85, -2.0, l_max, dirty, SCORE_TILE_SHIFT)
         refresh_tiles(lo, score, dirty, weights, l_max)
         assert not dirty.any()
         np.testing.assert_allclose(score, brute_score(lo, weights, l_max), rtol=1e-6, atol=1e-7)

@@ -7,10 +7,11 @@ import pytest
 from numpy.typing import NDArray
 
 from slam2d.config import GridConfig
+from slam2d.kernels import COW_TILE as TILE
 from slam2d.maps.grid import GridSpec
 from slam2d.maps.occupancy import OccupancyGrid
 from slam2d.maps.raycast import bresenham_cells
-from slam2d.maps.tiled import TILE, TiledMaps
+from slam2d.maps.tiled import TiledMaps
 from slam2d.sim.lidar import cast_rays
 from slam2d.sim.worlds import World, office_world
 

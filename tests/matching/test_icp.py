@@ -1,4 +1,5 @@
-"""Tests for :mod:`slam2d.matching.icp` and the seed's registration environment."""
+"""Tests for :mod:`slam2d.matching.icp_reference`, the compiled :mod:`slam2d.matching.icp` and the
+seed's registration environment."""
 
 from __future__ import annotations
 
@@ -7,7 +8,7 @@ import pytest
 from scipy.spatial import cKDTree
 
 from slam2d.geometry import between, inverse, transform_points
-from slam2d.matching.icp import (
+from slam2d.matching.icp_reference import (
     DistanceRejection,
     MedianRejection,
     NormalRejection,
@@ -222,14 +223,8 @@ def test_compiled_point_to_line_equals_the_reference_icp() -> None:
     from scipy.spatial import cKDTree
 
     from slam2d import geometry
-    from slam2d.matching.icp import (
-        DistanceRejection,
-        MedianRejection,
-        NormalRejection,
-        estimate_normals,
-        icp,
-        icp_point_to_line,
-    )
+    from slam2d.geometry import estimate_normals
+    from slam2d.matching.icp import icp_point_to_line
     from slam2d.matching.nearest import PointGrid
 
     rng = np.random.default_rng(5)
@@ -262,12 +257,11 @@ def test_compiled_point_to_line_equals_the_reference_icp() -> None:
             tolerance=(1e-4, 1e-4),
             **kwargs,
         )
-        for index in (tree, PointGrid(tgt)):  # kd-tree queries, or the whole loop compiled
-            fast = icp_point_to_line(src, tgt, tn, index, np.zeros(3), 0.3, mad_k=rej[1].k, **kwargs)
-            np.testing.assert_allclose(fast.pose, ref.pose, atol=1e-10)
-            assert fast.iterations == ref.iterations and fast.inlier_ratio == ref.inlier_ratio
-            np.testing.assert_allclose(fast.covariance, ref.covariance, rtol=1e-9)
-            assert np.hypot(*(fast.pose[:2] - true[:2])) < 0.01
+        fast = icp_point_to_line(src, tgt, tn, PointGrid(tgt), np.zeros(3), 0.3, mad_k=rej[1].k, **kwargs)
+        np.testing.assert_allclose(fast.pose, ref.pose, atol=1e-10)
+        assert fast.iterations == ref.iterations and fast.inlier_ratio == ref.inlier_ratio
+        np.testing.assert_allclose(fast.covariance, ref.covariance, rtol=1e-9)
+        assert np.hypot(*(fast.pose[:2] - true[:2])) < 0.01
 
 
 def _corridor(rng: np.random.Generator, bumps: list[float]) -> np.ndarray:
@@ -285,7 +279,8 @@ def test_motion_prior_holds_a_corridor_axis_and_leaves_constrained_directions_al
     """With the prior limited to weak directions (prior_ratio), a corridor's axis stays at the
     prediction while the ICP still corrects across it; in a room the prior changes nothing."""
     from slam2d import geometry
-    from slam2d.matching.icp import estimate_normals, icp_point_to_line
+    from slam2d.geometry import estimate_normals
+    from slam2d.matching.icp import icp_point_to_line
     from slam2d.matching.nearest import PointGrid
 
     rng = np.random.default_rng(9)

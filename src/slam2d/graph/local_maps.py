@@ -21,8 +21,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial import cKDTree
 
-from slam2d.geometry import between, transform_points
-from slam2d.matching.icp import estimate_normals
+from slam2d.geometry import between, estimate_normals, transform_points
 from slam2d.matching.nearest import PointGrid
 
 FloatArray = NDArray[np.float64]

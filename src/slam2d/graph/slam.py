@@ -51,12 +51,13 @@ from slam2d import geometry
 from slam2d.config import SlamConfig
 from slam2d.errors import EstimatorError
 from slam2d.estimator import Estimate, SlamResult
+from slam2d.geometry import estimate_normals
 from slam2d.graph.local_maps import CellHash, LocalMap, LocalMapStore, fuse_cells
 from slam2d.graph.loop_closure import Verdict, correlative_search, loop_candidates, register_maps, verify
 from slam2d.graph.odometry_faults import OdometryMonitor, nearer_cv, prefer_cv
 from slam2d.graph.pose_graph import Edge, PoseGraph
 from slam2d.maps.occupancy import OccupancyGrid
-from slam2d.matching.icp import IcpResult, estimate_normals, icp_point_to_line
+from slam2d.matching.icp import IcpResult, icp_point_to_line
 from slam2d.matching.nearest import PointGrid
 from slam2d.motion.covariance import RelativePoseAccumulator, compound
 from slam2d.motion.odometry import odometry_pose_covariance

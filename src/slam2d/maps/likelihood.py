@@ -16,8 +16,7 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-TILE_SHIFT = 5
-TILE = 1 << TILE_SHIFT
+from slam2d.kernels import SCORE_TILE, SCORE_TILE_SHIFT, mark_tile
 
 
 def kernel_weights(radius: int, sigma_cells: float) -> NDArray[np.float32]:
@@ -57,10 +56,10 @@ def refresh_tiles(
             if not todo[ty, tx]:
                 continue
             count += 1
-            y0 = ty * TILE
-            x0 = tx * TILE
-            for y in range(y0, min(h, y0 + TILE)):
-                for x in range(x0, min(w, x0 + TILE)):
+            y0 = ty * SCORE_TILE
+            x0 = tx * SCORE_TILE
+            for y in range(y0, min(h, y0 + SCORE_TILE)):
+                for x in range(x0, min(w, x0 + SCORE_TILE)):
                     best = 0.0
                     for dy in range(-r, r + 1):
                         yy = y + dy
@@ -86,14 +85,10 @@ def refresh_tiles(
 @njit(cache=True)
 def mark_dirty_cells(cells: NDArray[np.int64], dirty: NDArray[np.bool_]) -> None:
     """Flag the tiles holding each ``(ix, iy)`` cell of ``cells`` ``(M, 2)`` (out-of-grid ignored)."""
-    th, tw = dirty.shape
     for k in range(cells.shape[0]):
-        tx = cells[k, 0] >> TILE_SHIFT
-        ty = cells[k, 1] >> TILE_SHIFT
-        if 0 <= tx < tw and 0 <= ty < th:
-            dirty[ty, tx] = True
+        mark_tile(dirty, cells[k, 0], cells[k, 1], SCORE_TILE_SHIFT)
 
 
 def tiles_shape(shape: tuple[int, int]) -> tuple[int, int]:
     """Tile-array shape covering a grid of ``shape`` cells."""
-    return (math.ceil(shape[0] / TILE), math.ceil(shape[1] / TILE))
+    return (math.ceil(shape[0] / SCORE_TILE), math.ceil(shape[1] / SCORE_TILE))

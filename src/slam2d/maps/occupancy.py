@@ -12,8 +12,9 @@ from numpy.typing import NDArray
 
 from slam2d import geometry
 from slam2d.config import GridConfig
+from slam2d.kernels import SCORE_TILE_SHIFT
 from slam2d.maps.grid import GridSpec
-from slam2d.maps.likelihood import TILE_SHIFT, kernel_weights, refresh_tiles, tiles_shape
+from slam2d.maps.likelihood import kernel_weights, refresh_tiles, tiles_shape
 from slam2d.maps.raycast import integrate_beams
 
 FloatArray = NDArray[np.float64]
@@ -94,7 +95,7 @@ class OccupancyGrid:
             c.l_min,
             c.l_max,
             self._dirty,
-            TILE_SHIFT,
+            SCORE_TILE_SHIFT,
         )
 
     def integrate_scan(

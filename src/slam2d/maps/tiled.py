@@ -8,8 +8,8 @@ copies the small tables, not the grids. Before a particle writes a scan, the til
 touches are made private to it (copied if shared). Tile reference counts are recomputed from the
 tables after every resampling, so tiles no particle uses any more return to the free list.
 
-Geometry: cell ``(ix, iy)`` of the common lattice lies in tile ``(ix >> 6, iy >> 6)`` at
-``(iy & 63, ix & 63)``; the lattice's cell (0, 0) has its lower-left corner at world
+Geometry (:mod:`slam2d.kernels`): cell ``(ix, iy)`` of the common lattice lies in tile
+``(ix >> 6, iy >> 6)`` at ``(iy & 63, ix & 63)``; the lattice's cell (0, 0) has its lower-left corner at world
 ``(origin_x, origin_y)`` metres. The table grows (all particles alike) when a scan reaches past it.
 """
 
@@ -20,43 +20,32 @@ from numba import njit
 from numpy.typing import NDArray
 
 from slam2d.config import GridConfig
+from slam2d.kernels import COW_TILE, COW_TILE_MASK, COW_TILE_SHIFT, mark_tile, tile_of
 from slam2d.maps.grid import GridSpec
 from slam2d.maps.raycast import line_into, max_line_length
-
-TILE_SHIFT = 6
-TILE = 1 << TILE_SHIFT
-TILE_MASK = TILE - 1
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
 
 @njit(cache=True)
-def _mark_ray_tiles(x0: int, y0: int, ends: NDArray[np.int64], touched: NDArray[np.bool_]) -> None:
+def mark_ray_tiles(x0: int, y0: int, ends: NDArray[np.int64], touched: NDArray[np.bool_]) -> None:
     """Flag every tile that the Bresenham lines from (x0, y0) to ``ends`` pass through."""
-    th, tw = touched.shape
     buf = np.empty((max_line_length(x0, y0, ends), 2), dtype=np.int64)
     for k in range(ends.shape[0]):
         n = line_into(x0, y0, ends[k, 0], ends[k, 1], buf)
         for j in range(n):
-            tx = buf[j, 0] >> TILE_SHIFT
-            ty = buf[j, 1] >> TILE_SHIFT
-            if 0 <= tx < tw and 0 <= ty < th:
-                touched[ty, tx] = True
+            mark_tile(touched, buf[j, 0], buf[j, 1], COW_TILE_SHIFT)
 
 
 @njit(cache=True, inline="always")
 def _add(
     pool: NDArray[np.float32], table: NDArray[np.int32], x: int, y: int, dl: float, lo: float, hi: float
 ) -> None:
-    th, tw = table.shape
-    tx = x >> TILE_SHIFT
-    ty = y >> TILE_SHIFT
-    if 0 <= tx < tw and 0 <= ty < th:
-        t = table[ty, tx]
-        if t > 0:
-            v = pool[t, y & TILE_MASK, x & TILE_MASK] + dl
-            pool[t, y & TILE_MASK, x & TILE_MASK] = min(max(v, lo), hi)
+    t = tile_of(table, x, y)
+    if t > 0:
+        v = pool[t, y & COW_TILE_MASK, x & COW_TILE_MASK] + dl
+        pool[t, y & COW_TILE_MASK, x & COW_TILE_MASK] = min(max(v, lo), hi)
 
 
 @njit(cache=True)
@@ -103,10 +92,10 @@ class TiledMaps:
     ):
         self.cfg = cfg
         r = cfg.resolution
-        self.origin_x = float(np.floor(center[0] / r) * r - tiles * TILE * r / 2)
-        self.origin_y = float(np.floor(center[1] / r) * r - tiles * TILE * r / 2)
+        self.origin_x = float(np.floor(center[0] / r) * r - tiles * COW_TILE * r / 2)
+        self.origin_y = float(np.floor(center[1] / r) * r - tiles * COW_TILE * r / 2)
         self.tables = np.zeros((n, tiles, tiles), dtype=np.int32)
-        self.pools = [np.zeros((64, TILE, TILE), dtype=np.float32) for _ in range(channels)]
+        self.pools = [np.zeros((64, COW_TILE, COW_TILE), dtype=np.float32) for _ in range(channels)]
         self.refcount = np.zeros(64, dtype=np.int64)
         self._free: list[int] = list(range(63, 0, -1))
 
@@ -124,7 +113,7 @@ class TiledMaps:
     def spec(self) -> GridSpec:
         """The common lattice covered by the tables."""
         th, tw = self.tables.shape[1:]
-        return GridSpec(self.cfg.resolution, self.origin_x, self.origin_y, tw * TILE, th * TILE)
+        return GridSpec(self.cfg.resolution, self.origin_x, self.origin_y, tw * COW_TILE, th * COW_TILE)
 
     def world_to_cell(self, pts: FloatArray) -> IntArray:
         r = self.cfg.resolution
@@ -134,8 +123,8 @@ class TiledMaps:
         """Grow every table (by whole tiles, with margin) so the world points ``(N, 2)`` are inside."""
         cells = self.world_to_cell(pts)
         th, tw = self.tables.shape[1:]
-        lo = cells.min(axis=0) >> TILE_SHIFT
-        hi = cells.max(axis=0) >> TILE_SHIFT
+        lo = cells.min(axis=0) >> COW_TILE_SHIFT
+        hi = cells.max(axis=0) >> COW_TILE_SHIFT
         left = max(0, -int(lo[0]))
         down = max(0, -int(lo[1]))
         right = max(0, int(hi[0]) - (tw - 1))
@@ -146,8 +135,8 @@ class TiledMaps:
         left, right, down, up = (v + pad if v else 0 for v in (left, right, down, up))
         self.tables = np.pad(self.tables, ((0, 0), (down, up), (left, right)))
         r = self.cfg.resolution
-        self.origin_x -= left * TILE * r
-        self.origin_y -= down * TILE * r
+        self.origin_x -= left * COW_TILE * r
+        self.origin_y -= down * COW_TILE * r
 
     # -- storage -----------------------------------------------------------------------
     def _alloc(self, count: int) -> NDArray[np.int64]:
@@ -181,7 +170,7 @@ class TiledMaps:
         o = self.world_to_cell(origin[None, :])[0]
         ends = self.world_to_cell(endpoints)
         touched = np.zeros(self.tables.shape[1:], dtype=np.bool_)
-        _mark_ray_tiles(int(o[0]), int(o[1]), ends, touched)
+        mark_ray_tiles(int(o[0]), int(o[1]), ends, touched)
         self.make_private(k, touched)
         c = self.cfg
         _integrate_tiled(
@@ -213,10 +202,10 @@ class TiledMaps:
         table = self.tables[k]
         th, tw = table.shape
         tiles = self.pools[channel][table]  # (th, tw, 64, 64)
-        dense = tiles.transpose(0, 2, 1, 3).reshape(th * TILE, tw * TILE)
+        dense = tiles.transpose(0, 2, 1, 3).reshape(th * COW_TILE, tw * COW_TILE)
         return np.ascontiguousarray(dense)
 
     def memory_bytes(self) -> int:
         """Bytes of tile storage in use (tiles referenced by some particle) plus the tables."""
         used = int(np.count_nonzero(self.refcount))
-        return used * TILE * TILE * 4 * len(self.pools) + int(self.tables.nbytes)
+        return used * COW_TILE * COW_TILE * 4 * len(self.pools) + int(self.tables.nbytes)

@@ -29,10 +29,11 @@ from numba import njit
 from numpy.typing import NDArray
 
 from slam2d.config import GridConfig, MapsConfig
+from slam2d.geometry import estimate_normals
+from slam2d.kernels import COW_TILE_MASK, COW_TILE_SHIFT, mark_tile, tile_of
 from slam2d.maps.raycast import line_into
-from slam2d.maps.tiled import TILE_MASK, TILE_SHIFT, TiledMaps, _mark_ray_tiles
+from slam2d.maps.tiled import TiledMaps, mark_ray_tiles
 from slam2d.maps.tsdf import TsdfGrid, band_sdf, beam_band, fuse
-from slam2d.matching.icp import estimate_normals
 
 FloatArray = NDArray[np.float64]
 
@@ -74,7 +75,6 @@ def _mark_band_tiles(
     touched: NDArray[np.bool_],
 ) -> None:
     """Flag every tile that a return's band ``r - t / cos .. r + t / cos`` passes through."""
-    th, tw = touched.shape
     buf = np.empty((int(2.0 * trunc / (MIN_COS * res)) + 4, 2), dtype=np.int64)
     for k in range(ends.shape[0]):
         if not hits[k]:
@@ -82,10 +82,7 @@ def _mark_band_tiles(
         half = trunc / cosines[k]
         n, _, _, _ = beam_band(ox, oy, res, sx, sy, ends[k, 0], ends[k, 1], half, buf)
         for j in range(n):
-            tx = buf[j, 0] >> TILE_SHIFT
-            ty = buf[j, 1] >> TILE_SHIFT
-            if 0 <= tx < tw and 0 <= ty < th:
-                touched[ty, tx] = True
+            mark_tile(touched, buf[j, 0], buf[j, 1], COW_TILE_SHIFT)
 
 
 @njit(cache=True)
@@ -107,7 +104,6 @@ def _integrate_tsdf_tiled(
     """:func:`slam2d.maps.tsdf.integrate_tsdf` on the tiles ``table`` of the pools ``values`` /
     ``weights`` ``(capacity, 64, 64)``, the distances along beam ``k`` scaled by ``cosines[k]`` (all
     1: exactly the dense kernel's update); cells in tile 0 (shared, unknown) or outside are skipped."""
-    th, tw = table.shape
     buf = np.empty((int(2.0 * trunc / (MIN_COS * res)) + 4, 2), dtype=np.int64)
     count = 0
     for k in range(ends.shape[0]):
@@ -118,20 +114,14 @@ def _integrate_tsdf_tiled(
         for j in range(n):
             ix = buf[j, 0]
             iy = buf[j, 1]
-            if ix < 0 or iy < 0:
-                continue
-            tx = ix >> TILE_SHIFT
-            ty = iy >> TILE_SHIFT
-            if tx >= tw or ty >= th:
-                continue
-            t = table[ty, tx]
-            if t == 0:
+            t = tile_of(table, ix, iy)
+            if t <= 0:  # outside, or the shared unknown tile
                 continue
             sdf = band_sdf(ox, oy, res, sx, sy, ix, iy, r, ux, uy) * ck
             if sdf > trunc or sdf < -trunc:
                 continue
-            cy = iy & TILE_MASK
-            cx = ix & TILE_MASK
+            cy = iy & COW_TILE_MASK
+            cx = ix & COW_TILE_MASK
             values[t, cy, cx], weights[t, cy, cx] = fuse(
                 values[t, cy, cx], weights[t, cy, cx], sdf / trunc, max_weight
             )
@@ -157,7 +147,6 @@ def _free_space_tiled(
 ) -> int:
     """Update every cell from the sensor cell up to (not including) the first cell of each
     return's band with the observation ``+1``; returns the number of cell updates."""
-    th, tw = table.shape
     x0 = int(math.floor((sx - ox) / res))
     y0 = int(math.floor((sy - oy) / res))
     m = ends.shape[0]
@@ -182,17 +171,11 @@ def _free_space_tiled(
         for j in range(n - 1):
             ix = buf[j, 0]
             iy = buf[j, 1]
-            if ix < 0 or iy < 0:
+            t = tile_of(table, ix, iy)
+            if t <= 0:  # outside, or the shared unknown tile
                 continue
-            tx = ix >> TILE_SHIFT
-            ty = iy >> TILE_SHIFT
-            if tx >= tw or ty >= th:
-                continue
-            t = table[ty, tx]
-            if t == 0:
-                continue
-            cy = iy & TILE_MASK
-            cx = ix & TILE_MASK
+            cy = iy & COW_TILE_MASK
+            cx = ix & COW_TILE_MASK
             values[t, cy, cx], weights[t, cy, cx] = fuse(
                 values[t, cy, cx], weights[t, cy, cx], 1.0, max_weight
             )
@@ -261,7 +244,7 @@ class TiledTsdf(TiledMaps):
         mw = float(self.maps_cfg.tsdf_max_weight)
         if self.free_space:
             o = self.world_to_cell(np.asarray(origin, dtype=np.float64)[None, :2])[0]
-            _mark_ray_tiles(int(o[0]), int(o[1]), self.world_to_cell(sel), touched)
+            mark_ray_tiles(int(o[0]), int(o[1]), self.world_to_cell(sel), touched)
             self.make_private(k, touched)
             _free_space_tiled(
                 self.values,

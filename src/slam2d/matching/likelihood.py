@@ -21,7 +21,8 @@ import numpy as np
 from numba import njit, prange
 from numpy.typing import NDArray
 
-from slam2d.maps.tiled import TILE_MASK, TILE_SHIFT
+from slam2d.kernels import COW_TILE_MASK as TILE_MASK
+from slam2d.kernels import COW_TILE_SHIFT as TILE_SHIFT
 
 FloatArray = NDArray[np.float64]
 

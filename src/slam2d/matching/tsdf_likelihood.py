@@ -23,7 +23,8 @@ import numpy as np
 from numba import njit, prange
 from numpy.typing import NDArray
 
-from slam2d.maps.tiled import TILE_MASK, TILE_SHIFT
+from slam2d.kernels import COW_TILE_MASK as TILE_MASK
+from slam2d.kernels import COW_TILE_SHIFT as TILE_SHIFT
 from slam2d.matching.likelihood import climb_move, fit_gaussian, motion_log_prior, proposal_pose
 
 FloatArray = NDArray[np.float64]
