@@ -8,7 +8,7 @@ from numpy.typing import NDArray
 
 from slam2d.config import GridConfig, RBPFConfig
 from slam2d.maps.tiled import TiledMaps
-from slam2d.matching.likelihood import hill_climb, proposal_kernel, propose, scan_likelihood
+from slam2d.matching.likelihood import LogOddsCells, hill_climb, proposal_kernel, propose, scan_likelihood
 from slam2d.sim.lidar import cast_rays
 from slam2d.sim.worlds import World, office_world
 
@@ -60,20 +60,12 @@ def hit_points(scan: Scan) -> FloatArray:
     return np.ascontiguousarray(scan[0][scan[1]])
 
 
+def cells(tm: TiledMaps) -> LogOddsCells:
+    return LogOddsCells(tm.pool, tm.origin_x, tm.origin_y, RES, RC.occ_threshold)
+
+
 def score(tm: TiledMaps, k: int, pts: FloatArray, pose: FloatArray) -> tuple[float, float, int]:
-    return scan_likelihood(
-        tm.pool,
-        tm.tables[k],
-        tm.origin_x,
-        tm.origin_y,
-        RES,
-        pts,
-        pose[0],
-        pose[1],
-        pose[2],
-        RC.sigma,
-        RC.occ_threshold,
-    )
+    return scan_likelihood(cells(tm), tm.tables[k], pts, pose[0], pose[1], pose[2], RC.sigma)
 
 
 def new_maps(n: int) -> TiledMaps:
@@ -121,18 +113,7 @@ def test_hill_climb_recovers_the_true_pose(world: World) -> None:
         d_xy = rng.uniform(-0.1, 0.1, 2)
         start = pose + np.array([d_xy[0], d_xy[1], np.deg2rad(rng.uniform(-3.0, 3.0))])
         got, sc = hill_climb(
-            tm.pool,
-            tm.tables[0],
-            tm.origin_x,
-            tm.origin_y,
-            RES,
-            pts,
-            start,
-            RC.sigma,
-            RC.occ_threshold,
-            RC.linear_step,
-            RC.angular_step,
-            RC.refinements,
+            cells(tm), tm.tables[0], pts, start, RC.sigma, RC.linear_step, RC.angular_step, RC.refinements
         )
         assert sc == pytest.approx(score(tm, 0, pts, got)[0], rel=1e-12)
         assert sc >= score(tm, 0, pts, start)[0]
@@ -153,16 +134,12 @@ def _propose(
     tm: TiledMaps, pts: FloatArray, predicted: FloatArray, std: list[float]
 ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
     return propose(
-        tm.pool,
+        cells(tm),
         tm.tables,
-        tm.origin_x,
-        tm.origin_y,
-        RES,
         pts,
         predicted,
         np.array(std),
         RC.sigma,
-        RC.occ_threshold,
         RC.linear_step,
         RC.angular_step,
         RC.refinements,

@@ -19,7 +19,8 @@ With ``maps.map_type: tsdf`` the particles' maps are TSDFs (:mod:`slam2d.maps.ti
 copy-on-write tiles), scans are scored and matched against them
 (:mod:`slam2d.matching.tsdf_likelihood`: the end point's distance read from the interpolated
 ``|TSDF|``), the final relocalisation searches the TSDF's evidence field ``1 - |TSDF|`` and the
-output map is the best particle's TSDF (its three-state reading as ``map.*``).
+output map is the best particle's TSDF (its three-state reading as ``map.*``). The filter reaches
+its maps only through a backend of :mod:`slam2d.filters.rbpf_maps`, one per map kind.
 
 The final trajectory comes from the best particle's ancestry (not the best particle of each
 step); scans between processed ones get the ancestor's pose composed with the odometry since.
@@ -37,13 +38,10 @@ from slam2d.config import SlamConfig
 from slam2d.errors import EstimatorError
 from slam2d.estimator import Estimate, SlamResult
 from slam2d.filters.particles import n_eff, normalize_log_weights, resample
+from slam2d.filters.rbpf_maps import MapBackend, make_backend
 from slam2d.maps.grid import GridSpec
-from slam2d.maps.occupancy import OccupancyGrid
 from slam2d.maps.tiled import TiledMaps
-from slam2d.maps.tiled_tsdf import TiledTsdf, incidence_cosines
-from slam2d.maps.tsdf import TsdfGrid
-from slam2d.matching.likelihood import proposal_kernel, propose, scan_likelihood
-from slam2d.matching.tsdf_likelihood import tsdf_propose, tsdf_scan_likelihood
+from slam2d.matching.likelihood import proposal_kernel
 from slam2d.motion.odometry import decompose, motion_stds, sample_motion_model_odometry
 from slam2d.sensors.preprocess import prepare_scan, subsample
 from slam2d.types import Frame, LaserScan, Trajectory
@@ -70,8 +68,7 @@ class RaoBlackwellizedPF:
         n = self.rc.n_particles
         self.poses = np.zeros((n, 3))
         self.logw = np.zeros(n)
-        self.maps: TiledMaps | None = None
-        self.use_tsdf = cfg.maps.map_type == "tsdf"
+        self.backend: MapBackend | None = None
         self._prev_odom: FloatArray | None = None
         self._last_odom: FloatArray | None = None  # odometry at the last processed scan
         self._var = np.zeros(3)  # motion variance (x, y, theta) accumulated since then
@@ -127,69 +124,22 @@ class RaoBlackwellizedPF:
         assert self._prev_odom is not None and frame.scan.time_offsets is not None
         return deskew_scan(frame.scan, self._prev_odom, frame.odom, self._dt, None)
 
-    def _integrate(self, pts_all: FloatArray, hit_mask: NDArray[np.bool_], T_rl: FloatArray) -> None:
-        assert self.maps is not None
-        if isinstance(self.maps, TiledTsdf):
-            cosines = self._cosines(pts_all, hit_mask)
-            for k in range(self.poses.shape[0]):
-                T_wl = geometry.compose(self.poses[k], T_rl)
-                ends = geometry.transform_points(T_wl, pts_all)
-                self.maps.integrate(k, T_wl[:2], ends, hit_mask, cosines)
-        else:
-            for k in range(self.poses.shape[0]):
-                T_wl = geometry.compose(self.poses[k], T_rl)
-                self.maps.integrate(k, T_wl[:2], geometry.transform_points(T_wl, pts_all), hit_mask)
-        self.peak_map_bytes = max(self.peak_map_bytes, self.maps.memory_bytes())
+    @property
+    def maps(self) -> TiledMaps | None:
+        """The particles' tiles (``None`` before the first scan)."""
+        return None if self.backend is None else self.backend.maps
 
-    def _cosines(self, pts_laser: FloatArray, hit_mask: NDArray[np.bool_]) -> FloatArray | None:
-        """Incidence cosines of a scan's returns for the TSDF's normal projection (or ``None``)."""
-        return incidence_cosines(pts_laser, hit_mask) if self.rc.tsdf_project_normals else None
+    def _integrate(self, pts_all: FloatArray, hit_mask: NDArray[np.bool_], T_rl: FloatArray) -> None:
+        assert self.backend is not None
+        self.backend.integrate(self.poses, range(self.poses.shape[0]), T_rl, pts_all, hit_mask)
+        self.peak_map_bytes = max(self.peak_map_bytes, self.backend.maps.memory_bytes())
 
     def _process(self, pts: FloatArray) -> None:
-        assert self.maps is not None
+        assert self.backend is not None
         rc = self.rc
-        mp = self.maps
         std = np.sqrt(self._var + np.array([rc.min_std_xy, rc.min_std_xy, rc.min_std_theta]) ** 2)
         predicted = self.poses.copy()
-        if isinstance(mp, TiledTsdf):
-            mc = self.cfg.maps
-            _, mean, cov, log_eta, frac = tsdf_propose(
-                mp.values,
-                mp.weights,
-                mp.tables,
-                mp.origin_x,
-                mp.origin_y,
-                mp.cfg.resolution,
-                pts,
-                predicted,
-                std,
-                rc.sigma,
-                mc.tsdf_truncation,
-                mc.tsdf_min_weight,
-                rc.linear_step,
-                rc.angular_step,
-                rc.refinements,
-                rc.gain,
-                self._kernel,
-            )
-        else:
-            _, mean, cov, log_eta, frac = propose(
-                mp.pool,
-                mp.tables,
-                mp.origin_x,
-                mp.origin_y,
-                mp.cfg.resolution,
-                pts,
-                predicted,
-                std,
-                rc.sigma,
-                rc.occ_threshold,
-                rc.linear_step,
-                rc.angular_step,
-                rc.refinements,
-                rc.gain,
-                self._kernel,
-            )
+        _, mean, cov, log_eta, frac = self.backend.propose(pts, predicted, std, self._kernel)
         ok = frac >= rc.min_match_fraction
         # The proposal means are the per-step estimates reported on the output trajectory; the
         # particles themselves move to samples drawn around them.
@@ -207,39 +157,7 @@ class RaoBlackwellizedPF:
         self.logw[ok] += wg * log_eta[ok]
         for k in np.flatnonzero(~ok):
             self.n_fallback += 1
-            p = self.poses[k]
-            if isinstance(mp, TiledTsdf):
-                mc = self.cfg.maps
-                _, ll, _ = tsdf_scan_likelihood(
-                    mp.values,
-                    mp.weights,
-                    mp.tables[k],
-                    mp.origin_x,
-                    mp.origin_y,
-                    mp.cfg.resolution,
-                    pts,
-                    p[0],
-                    p[1],
-                    p[2],
-                    rc.sigma,
-                    mc.tsdf_truncation,
-                    mc.tsdf_min_weight,
-                )
-                self.logw[k] += wg * rc.gain * ll
-                continue
-            _, ll, _ = scan_likelihood(
-                mp.pool,
-                mp.tables[k],
-                mp.origin_x,
-                mp.origin_y,
-                mp.cfg.resolution,
-                pts,
-                p[0],
-                p[1],
-                p[2],
-                rc.sigma,
-                rc.occ_threshold,
-            )
+            ll = self.backend.log_likelihood(int(k), pts, self.poses[k])
             self.logw[k] += wg * rc.gain * ll
         self.logw -= self.logw.max()
 
@@ -250,22 +168,13 @@ class RaoBlackwellizedPF:
         if self._prev_odom is None:
             self.poses[:] = odom
             center = (float(odom[0]), float(odom[1]))
-            if self.use_tsdf:
-                fs = self.rc.tsdf_free_space
-                self.maps = TiledTsdf(self.cfg.grid, self.cfg.maps, n, center=center, free_space=fs)
-            else:
-                self.maps = TiledMaps(self.cfg.grid, n, center=center)
+            self.backend = make_backend(self.cfg, n, center)
             first_pts, pts_all, hit_mask = self._points(frame)
             if pts_all.shape[0] == 0:
                 raise EstimatorError(f"scan {frame.index} at t={frame.stamp:.6f} has no usable beams")
-            # Write the first scan once and share its tiles among all particles.
-            T_wl = geometry.compose(odom, frame.scan.T_robot_laser)
-            ends = geometry.transform_points(T_wl, pts_all)
-            if isinstance(self.maps, TiledTsdf):
-                self.maps.integrate(0, T_wl[:2], ends, hit_mask, self._cosines(pts_all, hit_mask))
-            else:
-                self.maps.integrate(0, T_wl[:2], ends, hit_mask)
-            self.maps.resample(np.zeros(n, dtype=np.int64))
+            # Write the first scan once (particle 0, at the odometry) and share its tiles among all.
+            self.backend.integrate(self.poses, range(1), frame.scan.T_robot_laser, pts_all, hit_mask)
+            self.backend.maps.resample(np.zeros(n, dtype=np.int64))
             self._steps.append(_Step(self.poses.copy(), np.zeros(n, dtype=np.int64)))
             self._last_odom = odom.copy()
             self._prev_odom = odom.copy()
@@ -295,8 +204,8 @@ class RaoBlackwellizedPF:
                     idx = resample(self.rc.resampler, w, self.rng)
                     self.poses = self.poses[idx]
                     self.logw = np.zeros(n)
-                    assert self.maps is not None
-                    self.maps.resample(idx)
+                    assert self.backend is not None
+                    self.backend.maps.resample(idx)
                     self._pending = idx
                     self.n_resamples += 1
                     w = normalize_log_weights(self.logw)
@@ -319,14 +228,10 @@ class RaoBlackwellizedPF:
         self._frame_step.append(len(self._steps) - 1)
         self._frame_delta.append(geometry.between(self._last_odom, odom))
 
-    def _relocalize(self, grid: OccupancyGrid, poses: FloatArray) -> FloatArray:
-        """Polish every scan's pose against the final map (the best particle's), within a small
-        window around its ancestry pose and with a prior that keeps it there where the scan
-        says little; the map itself is not changed."""
-        return self._relocalize_on(grid.score, grid.spec, poses)
-
     def _relocalize_on(self, score: NDArray[np.float32], spec: GridSpec, poses: FloatArray) -> FloatArray:
-        """:meth:`_relocalize` on any score field ``score`` ``(H, W)`` on ``spec``."""
+        """Polish every scan's pose against the final map's score field ``score`` ``(H, W)`` on
+        ``spec`` (the best particle's), within a small window around its ancestry pose and with a
+        prior that keeps it there where the scan says little; the map itself is not changed."""
         from slam2d.matching.correlation import match_poses
 
         p = self.cfg.pf
@@ -342,7 +247,7 @@ class RaoBlackwellizedPF:
 
     def result(self) -> SlamResult:
         """Trajectory of the best particle's ancestry, and that particle's map."""
-        if self.maps is None:
+        if self.backend is None:
             raise EstimatorError("no scans were processed")
         w = normalize_log_weights(self.logw)
         best = int(np.argmax(w))
@@ -355,17 +260,10 @@ class RaoBlackwellizedPF:
         steps = np.array(self._frame_step, dtype=np.int64)
         deltas = np.array(self._frame_delta, dtype=np.float64).reshape(-1, 3)
         poses = geometry.compose(step_poses[steps], deltas)
-        spec = self.maps.spec
-        tsdf: TsdfGrid | None = None
-        if isinstance(self.maps, TiledTsdf):
-            tsdf = self.maps.tsdf(best)
-            grid = tsdf.as_occupancy(self.cfg.grid)
-            if self.rc.relocalize:
-                poses = self._relocalize_on(tsdf.evidence(), tsdf.spec, poses)
-        else:
-            grid = OccupancyGrid(self.cfg.grid, spec, self.maps.logodds(best))
-            if self.rc.relocalize:
-                poses = self._relocalize(grid, poses)
+        rendered = self.backend.render(best)
+        grid, tsdf = rendered
+        if self.rc.relocalize:
+            poses = self._relocalize_on(*self.backend.score_field(rendered), poses)
         stats = {
             "scans": len(self._stamps),
             "processed": self.n_processed,

@@ -1,87 +1,150 @@
-"""End-point (likelihood-field) scan scoring and GMapping-style matching on tiled maps (numba).
+"""GMapping's scan matching on per-particle tiled maps, written once over the per-cell score (numba).
 
-For a beam end point at continuous cell coordinates ``(u, v)`` the kernel looks for the nearest
-occupied cell (log-odds above ``occ_threshold``) among the 3 x 3 cells around it; with ``d`` the
-distance (m) to that cell's centre, the end point contributes ``exp(-d^2 / (2 sigma^2))`` to the
-*score* and ``-d^2 / (2 sigma^2)`` to the *log-likelihood*. An end point with no occupied cell
-within reach contributes ``-reach^2 / (2 sigma^2)`` (a capped penalty, robust to unmapped space).
-This is GMapping's scoring (``ScanMatcher::score`` / ``likelihoodAndScore``).
+A beam end point at continuous cell coordinates ``(u, v)`` of a particle's map either *matches*,
+at a squared distance ``d^2`` (m^2) from the surface, or does not. A matched point contributes
+``exp(-d^2 / (2 sigma^2))`` to the scan's *score* and ``-d^2 / (2 sigma^2)`` to its
+*log-likelihood*; an unmatched one contributes a capped penalty ``-r^2 / (2 sigma^2)`` to the
+log-likelihood (robust to unmapped space). This is GMapping's scoring (``ScanMatcher::score`` /
+``likelihoodAndScore``). How ``d`` and ``r`` are read from a map is the map's *cell model*, a
+small named tuple of the map's pools and parameters:
 
-:func:`propose` runs, for every particle, hill climbing from its predicted pose, then evaluates
-the likelihood times the motion prior at ``K = 27`` poses around the optimum (Grisetti et al.
-2007, the improved proposal) and returns the Gaussian (mean, covariance) fitted to them and the
-log of their sum (the particle's weight factor).
+* :class:`LogOddsCells` (here), copy-on-write log-odds tiles (:mod:`slam2d.maps.tiled`): ``d``
+  is the distance to the centre of the nearest occupied cell (log-odds above ``occ_threshold``)
+  among the 3 x 3 around the point, ``r = 1.5`` cells;
+* :class:`~slam2d.matching.tsdf_likelihood.TsdfCells`, TSDF tiles
+  (:mod:`slam2d.maps.tiled_tsdf`): ``d`` read from the interpolated ``|TSDF|``, ``r`` the
+  truncation.
+
+A cell model supplies :func:`endpoint_cost` and :func:`miss_cost` (numba overloads, chosen at
+compile time by the model's type, so each model gets its own compiled matcher with no run-time
+dispatch); :func:`scan_likelihood`, :func:`hill_climb` and :func:`propose` are written once
+over them. :func:`propose` runs, for every particle, hill climbing from its predicted pose, then
+evaluates the likelihood times the motion prior at ``K = 27`` poses around the optimum (Grisetti
+et al. 2007, the improved proposal) and returns the Gaussian (mean, covariance) fitted to them
+and the log of their sum (the particle's weight factor).
 """
 
 from __future__ import annotations
 
 import math
+from typing import Any, NamedTuple
 
 import numpy as np
 from numba import njit, prange
+from numba.core import types
+from numba.extending import overload
 from numpy.typing import NDArray
 
-from slam2d.kernels import COW_TILE_MASK as TILE_MASK
-from slam2d.kernels import COW_TILE_SHIFT as TILE_SHIFT
+from slam2d.kernels import COW_TILE_MASK, point_to_cell, tile_of
 
 FloatArray = NDArray[np.float64]
 
 
+class LogOddsCells(NamedTuple):
+    """The log-odds cell model: the tile pool ``(capacity, 64, 64)`` of a
+    :class:`~slam2d.maps.tiled.TiledMaps`, its lattice origin (m) and resolution (m per cell), and
+    the log-odds above which a cell counts as occupied."""
+
+    pool: NDArray[np.float32]
+    origin_x: float
+    origin_y: float
+    resolution: float
+    occ_threshold: float
+
+
+def endpoint_cost(
+    cells: Any, table: NDArray[np.int32], u: float, v: float, inv2s2: float
+) -> tuple[bool, float]:
+    """``(matched, d^2 / (2 sigma^2))`` of an end point at cell coordinates ``(u, v)`` of the map
+    ``table`` (``inv2s2 = 1 / (2 sigma^2)``); compiled code only, one overload per cell model."""
+    raise NotImplementedError("endpoint_cost runs in compiled code only")
+
+
+def miss_cost(cells: Any, inv2s2: float) -> float:
+    """``r^2 / (2 sigma^2)``, the cost of an unmatched end point; compiled code only."""
+    raise NotImplementedError("miss_cost runs in compiled code only")
+
+
+def is_cell_model(cells: Any, model: type) -> bool:
+    """Whether the numba type ``cells`` is the named tuple class ``model`` (for the overloads)."""
+    return isinstance(cells, types.BaseNamedTuple) and getattr(cells, "instance_class", None) is model
+
+
 @njit(cache=True, inline="always")
 def _logodds(pool: NDArray[np.float32], table: NDArray[np.int32], ix: int, iy: int) -> float:
-    th, tw = table.shape
-    tx = ix >> TILE_SHIFT
-    ty = iy >> TILE_SHIFT
-    if ix < 0 or iy < 0 or tx >= tw or ty >= th:
+    t = tile_of(table, ix, iy)
+    if t < 0:
         return 0.0
-    return float(pool[table[ty, tx], iy & TILE_MASK, ix & TILE_MASK])
+    return float(pool[t, iy & COW_TILE_MASK, ix & COW_TILE_MASK])
+
+
+@njit(cache=True, inline="always")
+def _logodds_cost(
+    cells: LogOddsCells, table: NDArray[np.int32], u: float, v: float, inv2s2: float
+) -> tuple[bool, float]:
+    """Nearest occupied cell centre among the 3 x 3 around ``(u, v)``."""
+    resolution = cells.resolution
+    ix = int(math.floor(u))
+    iy = int(math.floor(v))
+    best = 1e30
+    for dy in range(-1, 2):
+        for dx in range(-1, 2):
+            if _logodds(cells.pool, table, ix + dx, iy + dy) > cells.occ_threshold:
+                du = u - (ix + dx + 0.5)
+                dv = v - (iy + dy + 0.5)
+                d2 = (du * du + dv * dv) * resolution * resolution
+                if d2 < best:
+                    best = d2
+    if best < 1e29:
+        return True, best * inv2s2
+    return False, 0.0
+
+
+@overload(endpoint_cost, inline="always")
+def _endpoint_cost_logodds(cells: Any, table: Any, u: Any, v: Any, inv2s2: Any) -> Any:
+    if is_cell_model(cells, LogOddsCells):
+
+        def impl(cells: Any, table: Any, u: Any, v: Any, inv2s2: Any) -> Any:
+            return _logodds_cost(cells, table, u, v, inv2s2)
+
+        return impl
+    return None
+
+
+@overload(miss_cost, inline="always")
+def _miss_cost_logodds(cells: Any, inv2s2: Any) -> Any:
+    if is_cell_model(cells, LogOddsCells):
+
+        def impl(cells: Any, inv2s2: Any) -> Any:
+            return (1.5 * cells.resolution) ** 2 * inv2s2
+
+        return impl
+    return None
 
 
 @njit(cache=True)
 def scan_likelihood(
-    pool: NDArray[np.float32],
-    table: NDArray[np.int32],
-    origin_x: float,
-    origin_y: float,
-    resolution: float,
-    pts: FloatArray,
-    x: float,
-    y: float,
-    th: float,
-    sigma: float,
-    occ_threshold: float,
+    cells: Any, table: NDArray[np.int32], pts: FloatArray, x: float, y: float, th: float, sigma: float
 ) -> tuple[float, float, int]:
-    """``(score, loglik, matched)`` of robot-frame end points ``pts`` ``(M, 2)`` at pose (x, y, th)."""
-    inv_res = 1.0 / resolution
+    """``(score, loglik, matched)`` of robot-frame end points ``pts`` ``(M, 2)`` at pose (x, y, th)
+    against the map ``table`` of the cell model ``cells``."""
+    inv_res = 1.0 / cells.resolution
     c = math.cos(th)
     s = math.sin(th)
     inv2s2 = 1.0 / (2.0 * sigma * sigma)
-    reach2 = (1.5 * resolution) ** 2
+    miss = miss_cost(cells, inv2s2)
     score = 0.0
     loglik = 0.0
     matched = 0
     for i in range(pts.shape[0]):
-        wx = x + c * pts[i, 0] - s * pts[i, 1]
-        wy = y + s * pts[i, 0] + c * pts[i, 1]
-        u = (wx - origin_x) * inv_res
-        v = (wy - origin_y) * inv_res
-        ix = int(math.floor(u))
-        iy = int(math.floor(v))
-        best = 1e30
-        for dy in range(-1, 2):
-            for dx in range(-1, 2):
-                if _logodds(pool, table, ix + dx, iy + dy) > occ_threshold:
-                    du = u - (ix + dx + 0.5)
-                    dv = v - (iy + dy + 0.5)
-                    d2 = (du * du + dv * dv) * resolution * resolution
-                    if d2 < best:
-                        best = d2
-        if best < 1e29:
-            score += math.exp(-best * inv2s2)
-            loglik -= best * inv2s2
+        u, v = point_to_cell(x, y, c, s, pts[i, 0], pts[i, 1], cells.origin_x, cells.origin_y, inv_res)
+        ok, e = endpoint_cost(cells, table, u, v, inv2s2)
+        if ok:
+            score += math.exp(-e)
+            loglik -= e
             matched += 1
         else:
-            loglik -= reach2 * inv2s2
+            loglik -= miss
     return score, loglik, matched
 
 
@@ -109,15 +172,11 @@ def climb_move(best: FloatArray, move: int, ls: float, a_s: float) -> tuple[floa
 
 @njit(cache=True)
 def hill_climb(
-    pool: NDArray[np.float32],
+    cells: Any,
     table: NDArray[np.int32],
-    origin_x: float,
-    origin_y: float,
-    resolution: float,
     pts: FloatArray,
     pose: FloatArray,
     sigma: float,
-    occ_threshold: float,
     linear_step: float,
     angular_step: float,
     refinements: int,
@@ -125,9 +184,7 @@ def hill_climb(
     """GMapping's ``ScanMatcher::optimize``: try +-x, +-y, +-theta moves, keep the best, halve the
     steps when none improves, ``refinements`` times. Returns the pose ``(3,)`` and its score."""
     best = pose.copy()
-    best_score, _, _ = scan_likelihood(
-        pool, table, origin_x, origin_y, resolution, pts, best[0], best[1], best[2], sigma, occ_threshold
-    )
+    best_score, _, _ = scan_likelihood(cells, table, pts, best[0], best[1], best[2], sigma)
     ls = linear_step
     a_s = angular_step
     r = 0
@@ -136,9 +193,7 @@ def hill_climb(
         cand_score = best_score
         for move in range(6):
             x, y, t = climb_move(best, move, ls, a_s)
-            sc, _, _ = scan_likelihood(
-                pool, table, origin_x, origin_y, resolution, pts, x, y, t, sigma, occ_threshold
-            )
+            sc, _, _ = scan_likelihood(cells, table, pts, x, y, t, sigma)
             if sc > cand_score:
                 cand_score = sc
                 cand[0] = x
@@ -218,16 +273,12 @@ def fit_gaussian(cand: FloatArray, logw: FloatArray, theta0: float) -> tuple[Flo
 
 @njit(cache=True, parallel=True)
 def propose(
-    pool: NDArray[np.float32],
+    cells: Any,
     tables: NDArray[np.int32],
-    origin_x: float,
-    origin_y: float,
-    resolution: float,
     pts: FloatArray,
     predicted: FloatArray,
     motion_std: FloatArray,
     sigma: float,
-    occ_threshold: float,
     linear_step: float,
     angular_step: float,
     refinements: int,
@@ -253,33 +304,16 @@ def propose(
         logw = np.empty(kk)
         cand = np.empty((kk, 3))
         table = tables[k]
-        pose, _ = hill_climb(
-            pool,
-            table,
-            origin_x,
-            origin_y,
-            resolution,
-            pts,
-            predicted[k],
-            sigma,
-            occ_threshold,
-            linear_step,
-            angular_step,
-            refinements,
-        )
+        pose, _ = hill_climb(cells, table, pts, predicted[k], sigma, linear_step, angular_step, refinements)
         match[k] = pose
-        _, _, matched = scan_likelihood(
-            pool, table, origin_x, origin_y, resolution, pts, pose[0], pose[1], pose[2], sigma, occ_threshold
-        )
+        _, _, matched = scan_likelihood(cells, table, pts, pose[0], pose[1], pose[2], sigma)
         frac[k] = matched / max(m, 1)
         for j in range(kk):
-            cx, cy, ct = proposal_pose(pose, kernel, j, resolution, angular_step)
+            cx, cy, ct = proposal_pose(pose, kernel, j, cells.resolution, angular_step)
             cand[j, 0] = cx
             cand[j, 1] = cy
             cand[j, 2] = ct
-            _, ll, _ = scan_likelihood(
-                pool, table, origin_x, origin_y, resolution, pts, cx, cy, ct, sigma, occ_threshold
-            )
+            _, ll, _ = scan_likelihood(cells, table, pts, cx, cy, ct, sigma)
             logw[j] = gain * ll + motion_log_prior(cx, cy, ct, predicted[k], motion_std)
         mk, ck, ek = fit_gaussian(cand, logw, pose[2])
         mean[k] = mk
