@@ -18,6 +18,7 @@ import numpy as np
 from numba import njit, prange
 from numpy.typing import NDArray
 
+from slam2d.kernels import point_to_cell
 from slam2d.maps.grid import GridSpec
 
 FloatArray = NDArray[np.float64]
@@ -47,8 +48,20 @@ def _project_cells(
     c = math.cos(th)
     s = math.sin(th)
     for i in range(pts.shape[0]):
-        ix[i] = int(math.floor((x + c * pts[i, 0] - s * pts[i, 1] - origin_x) * inv_res))
-        iy[i] = int(math.floor((y + s * pts[i, 0] + c * pts[i, 1] - origin_y) * inv_res))
+        u, v = point_to_cell(x, y, c, s, pts[i, 0], pts[i, 1], origin_x, origin_y, inv_res)
+        ix[i] = int(math.floor(u))
+        iy[i] = int(math.floor(v))
+
+
+@njit(cache=True)
+def _shift_sum(
+    score: NDArray[np.float32], ix: NDArray[np.int64], iy: NDArray[np.int64], dx: int, dy: int
+) -> float:
+    """Correlation of the projected cells ``(ix, iy)`` shifted by ``(dx, dy)`` cells."""
+    acc = 0.0
+    for i in range(ix.shape[0]):
+        acc += _evidence(score, ix[i] + dx, iy[i] + dy)
+    return acc
 
 
 @njit(cache=True, parallel=True)
@@ -76,10 +89,7 @@ def score_volume(
         _project_cells(pts, pose[0], pose[1], pose[2] + yaw_offsets[a], origin_x, origin_y, inv_res, ix, iy)
         for jy in range(w):
             for jx in range(w):
-                acc = 0.0
-                for i in range(n):
-                    acc += _evidence(score, ix[i] + jx - half_cells, iy[i] + jy - half_cells)
-                out[a, jy, jx] = acc
+                out[a, jy, jx] = _shift_sum(score, ix, iy, jx - half_cells, jy - half_cells)
     return out
 
 
@@ -123,9 +133,7 @@ def window_search(
                 dy = jy - half_cells
                 for jx in range(w):
                     dx = jx - half_cells
-                    acc = 0.0
-                    for i in range(n):
-                        acc += _evidence(score, ix[i] + dx, iy[i] + dy)
+                    acc = _shift_sum(score, ix, iy, dx, dy)
                     d2 = (dx * dx + dy * dy) * resolution * resolution
                     obj = acc - penalty_xy * d2 - penalty_yaw * yaw_offsets[a] ** 2
                     if obj > best_obj:
@@ -173,8 +181,9 @@ def _correlate(
         s = math.sin(poses[k, 2])
         acc = 0.0
         for i in range(pts.shape[0]):
-            u = (poses[k, 0] + c * pts[i, 0] - s * pts[i, 1] - origin_x) * inv_res
-            v = (poses[k, 1] + s * pts[i, 0] + c * pts[i, 1] - origin_y) * inv_res
+            u, v = point_to_cell(
+                poses[k, 0], poses[k, 1], c, s, pts[i, 0], pts[i, 1], origin_x, origin_y, inv_res
+            )
             if smooth:
                 acc += _bilinear(score, u, v)[0]
             else:
@@ -254,9 +263,8 @@ def _weak_prior(
     b = 0.0
     d = 0.0
     for i in range(pts.shape[0]):
-        wx = x + c * pts[i, 0] - s * pts[i, 1]
-        wy = y + s * pts[i, 0] + c * pts[i, 1]
-        _, du, dv = _bilinear(score, (wx - origin_x) * inv_res, (wy - origin_y) * inv_res)
+        u, v = point_to_cell(x, y, c, s, pts[i, 0], pts[i, 1], origin_x, origin_y, inv_res)
+        _, du, dv = _bilinear(score, u, v)
         a += du * du
         b += du * dv
         d += dv * dv
@@ -290,6 +298,52 @@ def _weak_prior(
     return p00, p01, p11
 
 
+@njit(cache=True, inline="always")
+def _prior_objective(
+    corr: float, ex: float, ey: float, dth: float, p00: float, p01: float, p11: float, penalty_yaw: float
+) -> float:
+    """``corr - e^T P e - penalty_yaw dth^2`` with ``P = [[p00, p01], [p01, p11]]``."""
+    return corr - (p00 * ex * ex + 2.0 * p01 * ex * ey + p11 * ey * ey) - penalty_yaw * dth * dth
+
+
+@njit(cache=True)
+def _gauss_newton_system(
+    score: NDArray[np.float32],
+    origin_x: float,
+    origin_y: float,
+    inv_res: float,
+    pts: FloatArray,
+    x: float,
+    y: float,
+    th: float,
+) -> tuple[float, float, float, float, float, float, float, float, float]:
+    """``(h00, h01, h02, h11, h12, h22, b0, b1, b2)`` of :func:`_refine`'s Gauss-Newton system for
+    the residuals ``1 - M(T(pose) p_i)`` at ``(x, y, th)``."""
+    c = math.cos(th)
+    s = math.sin(th)
+    h00 = h01 = h02 = h11 = h12 = h22 = 0.0
+    b0 = b1 = b2 = 0.0
+    for i in range(pts.shape[0]):
+        px = pts[i, 0]
+        py = pts[i, 1]
+        u, v = point_to_cell(x, y, c, s, px, py, origin_x, origin_y, inv_res)
+        val, du, dv = _bilinear(score, u, v)
+        gx = du * inv_res
+        gy = dv * inv_res
+        jt = gx * (-s * px - c * py) + gy * (c * px - s * py)
+        r = 1.0 - val
+        h00 += gx * gx
+        h01 += gx * gy
+        h02 += gx * jt
+        h11 += gy * gy
+        h12 += gy * jt
+        h22 += jt * jt
+        b0 += gx * r
+        b1 += gy * r
+        b2 += jt * r
+    return h00, h01, h02, h11, h12, h22, b0, b1, b2
+
+
 @njit(cache=True)
 def _refine(
     score: NDArray[np.float32],
@@ -314,90 +368,97 @@ def _refine(
     corridor's axis) and leaves the scan free along the others. ``weak_ratio >= 1`` puts the prior
     on every direction (``P = penalty_xy * I``).
     """
-    inv_res = 1.0 / resolution
     out = poses.copy()
     scores = np.zeros(poses.shape[0])
-    n = pts.shape[0]
     for k in range(poses.shape[0]):
-        x = poses[k, 0]
-        y = poses[k, 1]
-        th = poses[k, 2]
-        px0 = prior[k, 0]
-        py0 = prior[k, 1]
-        pt0 = prior[k, 2]
-        cur = smooth_correlation(score, origin_x, origin_y, resolution, pts, poses[k : k + 1])[0]
-        p00 = penalty_xy
-        p01 = 0.0
-        p11 = penalty_xy
-        if penalty_xy > 0.0 and weak_ratio < 1.0:
-            p00, p01, p11 = _weak_prior(
-                score, origin_x, origin_y, inv_res, pts, x, y, th, penalty_xy, weak_ratio
-            )
-        dth0 = math.atan2(math.sin(th - pt0), math.cos(th - pt0))
-        ex = x - px0
-        ey = y - py0
-        cur_obj = cur - (p00 * ex * ex + 2.0 * p01 * ex * ey + p11 * ey * ey) - penalty_yaw * dth0 * dth0
-        for _ in range(iterations):
-            c = math.cos(th)
-            s = math.sin(th)
-            h00 = h01 = h02 = h11 = h12 = h22 = 0.0
-            b0 = b1 = b2 = 0.0
-            for i in range(n):
-                px = pts[i, 0]
-                py = pts[i, 1]
-                wx = x + c * px - s * py
-                wy = y + s * px + c * py
-                val, du, dv = _bilinear(score, (wx - origin_x) * inv_res, (wy - origin_y) * inv_res)
-                gx = du * inv_res
-                gy = dv * inv_res
-                jt = gx * (-s * px - c * py) + gy * (c * px - s * py)
-                r = 1.0 - val
-                h00 += gx * gx
-                h01 += gx * gy
-                h02 += gx * jt
-                h11 += gy * gy
-                h12 += gy * jt
-                h22 += jt * jt
-                b0 += gx * r
-                b1 += gy * r
-                b2 += jt * r
-            if penalty_xy > 0.0 or penalty_yaw > 0.0:
-                # The prior as extra residuals; the acceptance test below is on the exact objective.
-                dth = math.atan2(math.sin(th - pt0), math.cos(th - pt0))
-                h00 += p00
-                h01 += p01
-                h11 += p11
-                h22 += penalty_yaw
-                b0 -= p00 * (x - px0) + p01 * (y - py0)
-                b1 -= p01 * (x - px0) + p11 * (y - py0)
-                b2 -= penalty_yaw * dth
-            hm = np.array([[h00, h01, h02], [h01, h11, h12], [h02, h12, h22]])
-            tr = h00 + h11 + h22
-            if tr <= 1e-12:
-                break
-            hm += np.eye(3) * (1e-3 * tr)
-            step = np.linalg.solve(hm, np.array([b0, b1, b2]))
-            nx = x + step[0]
-            ny = y + step[1]
-            nth = th + step[2]
-            if math.hypot(nx - poses[k, 0], ny - poses[k, 1]) > max_step or abs(nth - poses[k, 2]) > max_step:
-                break
-            cand = np.array([[nx, ny, nth]])
-            sc = smooth_correlation(score, origin_x, origin_y, resolution, pts, cand)[0]
-            ndth = math.atan2(math.sin(nth - pt0), math.cos(nth - pt0))
-            ex = nx - px0
-            ey = ny - py0
-            obj = sc - (p00 * ex * ex + 2.0 * p01 * ex * ey + p11 * ey * ey) - penalty_yaw * ndth * ndth
-            if obj <= cur_obj:
-                break
-            x, y, th, cur, cur_obj = nx, ny, nth, sc, obj
-            if abs(step[0]) + abs(step[1]) < 1e-4 and abs(step[2]) < 1e-4:
-                break
+        x, y, th, cur = _refine_one(
+            score,
+            origin_x,
+            origin_y,
+            resolution,
+            pts,
+            poses[k : k + 1],
+            iterations,
+            max_step,
+            prior[k],
+            penalty_xy,
+            penalty_yaw,
+            weak_ratio,
+        )
         out[k, 0] = x
         out[k, 1] = y
         out[k, 2] = math.atan2(math.sin(th), math.cos(th))
         scores[k] = cur
     return out, scores
+
+
+@njit(cache=True)
+def _refine_one(
+    score: NDArray[np.float32],
+    origin_x: float,
+    origin_y: float,
+    resolution: float,
+    pts: FloatArray,
+    start: FloatArray,
+    iterations: int,
+    max_step: float,
+    prior: FloatArray,
+    penalty_xy: float,
+    penalty_yaw: float,
+    weak_ratio: float,
+) -> tuple[float, float, float, float]:
+    """:func:`_refine` of one pose ``start`` ``(1, 3)`` with its ``prior`` ``(3,)``: the refined
+    ``(x, y, theta)`` (yaw not wrapped) and its smooth correlation."""
+    inv_res = 1.0 / resolution
+    x = start[0, 0]
+    y = start[0, 1]
+    th = start[0, 2]
+    px0 = prior[0]
+    py0 = prior[1]
+    pt0 = prior[2]
+    cur = smooth_correlation(score, origin_x, origin_y, resolution, pts, start)[0]
+    p00 = penalty_xy
+    p01 = 0.0
+    p11 = penalty_xy
+    if penalty_xy > 0.0 and weak_ratio < 1.0:
+        p00, p01, p11 = _weak_prior(score, origin_x, origin_y, inv_res, pts, x, y, th, penalty_xy, weak_ratio)
+    dth0 = math.atan2(math.sin(th - pt0), math.cos(th - pt0))
+    cur_obj = _prior_objective(cur, x - px0, y - py0, dth0, p00, p01, p11, penalty_yaw)
+    for _ in range(iterations):
+        h00, h01, h02, h11, h12, h22, b0, b1, b2 = _gauss_newton_system(
+            score, origin_x, origin_y, inv_res, pts, x, y, th
+        )
+        if penalty_xy > 0.0 or penalty_yaw > 0.0:
+            # The prior as extra residuals; the acceptance test below is on the exact objective.
+            dth = math.atan2(math.sin(th - pt0), math.cos(th - pt0))
+            h00 += p00
+            h01 += p01
+            h11 += p11
+            h22 += penalty_yaw
+            b0 -= p00 * (x - px0) + p01 * (y - py0)
+            b1 -= p01 * (x - px0) + p11 * (y - py0)
+            b2 -= penalty_yaw * dth
+        hm = np.array([[h00, h01, h02], [h01, h11, h12], [h02, h12, h22]])
+        tr = h00 + h11 + h22
+        if tr <= 1e-12:
+            break
+        hm += np.eye(3) * (1e-3 * tr)
+        step = np.linalg.solve(hm, np.array([b0, b1, b2]))
+        nx = x + step[0]
+        ny = y + step[1]
+        nth = th + step[2]
+        if math.hypot(nx - start[0, 0], ny - start[0, 1]) > max_step or abs(nth - start[0, 2]) > max_step:
+            break
+        cand = np.array([[nx, ny, nth]])
+        sc = smooth_correlation(score, origin_x, origin_y, resolution, pts, cand)[0]
+        ndth = math.atan2(math.sin(nth - pt0), math.cos(nth - pt0))
+        obj = _prior_objective(sc, nx - px0, ny - py0, ndth, p00, p01, p11, penalty_yaw)
+        if obj <= cur_obj:
+            break
+        x, y, th, cur, cur_obj = nx, ny, nth, sc, obj
+        if abs(step[0]) + abs(step[1]) < 1e-4 and abs(step[2]) < 1e-4:
+            break
+    return x, y, th, cur
 
 
 def match_poses(
@@ -470,16 +531,6 @@ def _block_max(score: NDArray[np.float32], b: int) -> NDArray[np.float32]:
                     m = horiz[yy, x]
             out[y + pad, x] = m
     return out
-
-
-@njit(cache=True)
-def _shift_sum(
-    score: NDArray[np.float32], ix: NDArray[np.int64], iy: NDArray[np.int64], dx: int, dy: int
-) -> float:
-    acc = 0.0
-    for i in range(ix.shape[0]):
-        acc += _evidence(score, ix[i] + dx, iy[i] + dy)
-    return acc
 
 
 @njit(cache=True, parallel=True)
