@@ -58,7 +58,8 @@ def machine() -> dict[str, str]:
                 break
     except OSError:
         pass
-    return {"cpu": cpu, "numpy": numpy.__version__, "numba": numba.__version__, "python": platform.python_version()}
+    versions = {"numpy": numpy.__version__, "numba": numba.__version__, "python": platform.python_version()}
+    return {"cpu": cpu, **versions}
 
 
 def run_case(log: Path, args: list[str], max_scans: int | None, out: Path) -> dict[str, str]:
@@ -87,7 +88,8 @@ def main() -> None:
     work.mkdir(parents=True, exist_ok=True)
     office = work / "office"
     if not (office / "log.clf").exists():
-        subprocess.run([sys.executable, "-m", "slam2d.cli", "simulate", "--out", str(office)], check=True, capture_output=True)
+        sim = [sys.executable, "-m", "slam2d.cli", "simulate", "--out", str(office)]
+        subprocess.run(sim, check=True, capture_output=True)
     d = data_dir()
     logs = {"office": office / "log.clf", "intel": d / "intel.bag", "mit": d / "mit-csail.clf"}
     for name, path in logs.items():
