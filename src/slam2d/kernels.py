@@ -39,13 +39,11 @@ def tile_of(table: NDArray[np.int32], ix: int, iy: int) -> int:
     """Pool index of the copy-on-write tile holding cell ``(ix, iy)`` in a particle's ``table``
     ``(tiles_y, tiles_x)``; -1 for a cell outside the table (0 is the shared unknown tile)."""
     th, tw = table.shape
-    if ix < 0 or iy < 0:
-        return -1
     tx = ix >> COW_TILE_SHIFT
     ty = iy >> COW_TILE_SHIFT
-    if tx >= tw or ty >= th:
+    if ix < 0 or iy < 0 or tx >= tw or ty >= th:
         return -1
-    return int(table[ty, tx])
+    return table[ty, tx]
 
 
 @njit(cache=True, inline="always")
