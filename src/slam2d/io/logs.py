@@ -8,7 +8,11 @@ folder with ``meta.yaml``); every log is checked by :func:`validate_log`.
 
 from __future__ import annotations
 
+import contextlib
 import os
+import shutil
+import tempfile
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -101,15 +105,47 @@ def read_log(
     odom_topic: str | None = None,
     laser: str = "front",
 ) -> Log:
-    """Read any supported log (see module docstring) and validate it."""
-    fmt = detect_format(path)
-    if fmt == "rosbag":
-        log = read_rosbag(path, scan_topic=scan_topic, odom_topic=odom_topic)
-    elif fmt == "carmen":
-        log = read_carmen(path, laser=laser)
-    elif fmt == "tabular":
-        log = read_tabular(path)
+    """Read any supported log (see module docstring) and validate it. A pipe or FIFO (``<(cat
+    log)``, ``/dev/stdin``) is read to its end first (every format, gzip included), so nothing
+    is lost to a reader that looks at the head and starts again."""
+    p = Path(path)
+    if p.exists() and not p.is_dir() and not p.is_file():
+        with _spooled(p) as (copy, size):
+            log = _read(copy, scan_topic, odom_topic, laser)
+        log.path = str(p)
+        log.notes.append(f"read from a stream ({p}): {size} bytes, then parsed whole")
     else:
-        log = read_rover(path)
+        log = _read(p, scan_topic, odom_topic, laser)
     validate_log(log)
     return log
+
+
+def _read(path: Path, scan_topic: str | None, odom_topic: str | None, laser: str) -> Log:
+    fmt = detect_format(path)
+    if fmt == "rosbag":
+        return read_rosbag(path, scan_topic=scan_topic, odom_topic=odom_topic)
+    if fmt == "carmen":
+        return read_carmen(path, laser=laser)
+    if fmt == "tabular":
+        return read_tabular(path)
+    return read_rover(path)
+
+
+@contextlib.contextmanager
+def _spooled(stream: Path) -> Iterator[tuple[Path, int]]:
+    """A temporary regular-file copy of everything ``stream`` delivers, named with a suffix the
+    format detection recognises from the content (gzip, bag, CARMEN text)."""
+    with tempfile.TemporaryDirectory(prefix="slam2d-stream-") as d:
+        raw = Path(d) / "stream"
+        with stream.open("rb") as src, raw.open("wb") as dst:
+            shutil.copyfileobj(src, dst, length=1 << 20)
+        size = raw.stat().st_size
+        if size == 0:
+            raise InputError(stream, "empty stream: nothing was read")
+        with raw.open("rb") as fh:
+            head = fh.read(16)
+        suffix = ".gz" if head.startswith(GZIP_MAGIC) else ".bag" if head.startswith(b"#ROSBAG") else ""
+        suffix = ".mcap" if head.startswith(b"\x89MCAP") else suffix
+        named = raw.with_name("stream" + (suffix or stream.suffix))
+        raw.rename(named)
+        yield named, size
