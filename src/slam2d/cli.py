@@ -235,7 +235,6 @@ def run(
 ) -> None:
     """Run SLAM on a log and write map.png, map.pgm/yaml, trajectory.tum, config.yaml, report.json."""
     from slam2d.errors import InputError
-    from slam2d.io.logs import read_log
     from slam2d.io.run_output import check_out_dir, write_run
     from slam2d.reporting import check_references, failed_report, outcome_report, score, source_report
 
@@ -244,21 +243,9 @@ def run(
     cfg = _config(config, set_, extra)
     rel = _load_relations(relations) if relations else None
     tru = _load_truth(truth) if truth else None
-    data = read_log(log, scan_topic=scan_topic, odom_topic=odom_topic, laser=laser)
-    from slam2d.sensors.perturb import perturb_frames
-
-    frames = perturb_frames(data.frames, cfg.perturb, cfg.seed)
-    frames = frames if max_scans is None else frames[:max_scans]
-    if beams is not None:
-        from slam2d.sensors.beams import subsample_frames
-
-        frames = subsample_frames(frames, beams)
-    check_references(frames, rel, relations, tru, truth)
-    for note in data.notes:
-        console.print(f"[yellow]note:[/yellow] {note}", highlight=False)
-    if data.unknown:
-        console.print(f"[yellow]note:[/yellow] skipped unknown messages: {data.unknown}", highlight=False)
     reader = {"laser": laser, "scan_topic": scan_topic, "odom_topic": odom_topic}
+    data, frames = _read_frames(log, reader, cfg, max_scans, beams)
+    check_references(frames, rel, relations, tru, truth)
     report = source_report(data, log, reader)
     if texture and not data.camera_frames:
         raise InputError(str(log), "no camera frames in the log: --texture needs RGB-D or stereo images")
@@ -283,6 +270,28 @@ def run(
     rows += _metric_rows(metrics)
     _print_table(f"slam2d run {log.name}", rows)
     _finish(outcome, out_dir)
+
+
+def _read_frames(
+    log: Path, reader: dict[str, Any], cfg: SlamConfig, max_scans: int | None, beams: int | None
+) -> tuple[Any, list[Any]]:
+    """The log and the frames the run will use (perturbed, cut to ``max_scans``, thinned to
+    ``beams``); prints the reader's notes."""
+    from slam2d.io.logs import read_log
+    from slam2d.sensors.perturb import perturb_frames
+
+    data = read_log(log, **reader)
+    frames = perturb_frames(data.frames, cfg.perturb, cfg.seed)
+    frames = frames if max_scans is None else frames[:max_scans]
+    if beams is not None:
+        from slam2d.sensors.beams import subsample_frames
+
+        frames = subsample_frames(frames, beams)
+    for note in data.notes:
+        console.print(f"[yellow]note:[/yellow] {note}", highlight=False)
+    if data.unknown:
+        console.print(f"[yellow]note:[/yellow] skipped unknown messages: {data.unknown}", highlight=False)
+    return data, frames
 
 
 def _write_texture(out_dir: Path, data: Any, trajectory: Any, cfg: SlamConfig) -> dict[str, Any]:

@@ -155,7 +155,8 @@ def load_config(path: str | Path | None, overrides: list[str] | tuple[str, ...] 
         except OSError as exc:
             raise ConfigError(str(p), f"cannot read config file: {exc.strerror}") from None
         except UnicodeDecodeError as exc:
-            raise ConfigError(str(p), f"not UTF-8 text (byte {exc.start}): a config file is YAML text") from None
+            reason = f"not UTF-8 text (byte {exc.start}): a config file is YAML text"
+            raise ConfigError(str(p), reason) from None
         try:
             loaded = yaml.safe_load(text)
         except yaml.YAMLError as exc:
