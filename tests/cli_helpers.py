@@ -12,3 +12,27 @@ def one_line_error(res: Any) -> str:
     lines = [ln for ln in res.output.strip().splitlines() if ln.strip()]
     assert len(lines) == 1, res.output
     return lines[0]
+
+
+def failing_after(real: Any, n: int, error: BaseException) -> Any:
+    """An estimator factory (stand-in for ``pipeline.make_estimator``) whose estimators raise
+    ``error`` at their ``n``-th frame, after ``n`` good ones."""
+
+    class Failing:
+        def __init__(self, cfg: Any) -> None:
+            self.inner = real(cfg)
+            self.n = 0
+
+        def update(self, frame: Any) -> Any:
+            if self.n == n:
+                raise error
+            self.n += 1
+            return self.inner.update(frame)
+
+        def snapshot(self) -> Any:
+            return self.inner.snapshot()
+
+        def result(self) -> Any:
+            return self.inner.result()
+
+    return Failing

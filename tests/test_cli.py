@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import pytest
@@ -15,7 +14,7 @@ from slam2d import pipeline
 from slam2d.cli import app
 from slam2d.io.maps import read_ros_map
 from slam2d.io.trajectory import read_tum
-from tests.cli_helpers import one_line_error
+from tests.cli_helpers import failing_after, one_line_error
 
 runner = CliRunner()
 
@@ -75,26 +74,8 @@ def test_run_writes_valid_outputs_and_evaluate_reads_them(sim_dir: Path, tmp_pat
 def test_interrupt_keeps_what_was_done(
     sim_dir: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    real = pipeline.make_estimator
-
-    class Stopping:
-        def __init__(self, cfg: Any) -> None:
-            self.inner = real(cfg)
-            self.n = 0
-
-        def update(self, frame: Any) -> Any:
-            if self.n == 120:
-                raise KeyboardInterrupt
-            self.n += 1
-            return self.inner.update(frame)
-
-        def snapshot(self) -> Any:
-            return self.inner.snapshot()
-
-        def result(self) -> Any:
-            return self.inner.result()
-
-    monkeypatch.setattr(pipeline, "make_estimator", Stopping)
+    stopping = failing_after(pipeline.make_estimator, 120, KeyboardInterrupt())
+    monkeypatch.setattr(pipeline, "make_estimator", stopping)
     out = tmp_path / "out"
     res = runner.invoke(app, ["run", str(sim_dir / "log.clf"), "--out", str(out)])
     assert res.exit_code == 130

@@ -17,7 +17,7 @@ from slam2d.cli import app
 from slam2d.errors import EstimatorError
 from slam2d.io.trajectory import read_tum, write_tum
 from slam2d.types import Trajectory
-from tests.cli_helpers import one_line_error
+from tests.cli_helpers import failing_after, one_line_error
 
 runner = CliRunner()
 
@@ -63,26 +63,8 @@ def test_reference_files_of_another_log_fail_before_any_scan(log: Path, tmp_path
 def test_an_error_midway_keeps_what_was_done(
     log: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    real = pipeline.make_estimator
-
-    class Failing:
-        def __init__(self, cfg: Any) -> None:
-            self.inner = real(cfg)
-            self.n = 0
-
-        def update(self, frame: Any) -> Any:
-            if self.n == 80:
-                raise EstimatorError(f"scan {frame.index}: something broke")
-            self.n += 1
-            return self.inner.update(frame)
-
-        def snapshot(self) -> Any:
-            return self.inner.snapshot()
-
-        def result(self) -> Any:
-            return self.inner.result()
-
-    monkeypatch.setattr(pipeline, "make_estimator", Failing)
+    broken = EstimatorError("scan 80: something broke")
+    monkeypatch.setattr(pipeline, "make_estimator", failing_after(pipeline.make_estimator, 80, broken))
     out = tmp_path / "out"
     res = _run(str(log), "--out", str(out))
     assert res.exit_code == 2, res.output

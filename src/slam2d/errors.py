@@ -31,5 +31,9 @@ class EstimatorError(Slam2dError):
     """An estimator could not proceed (for example, a scan with no valid beams at start-up)."""
 
 
+class MapError(Slam2dError):
+    """A map cannot be built as asked (for example, it would exceed ``grid.max_cells``)."""
+
+
 class SimulationError(Slam2dError):
     """The simulator was asked for something it cannot produce."""

@@ -18,6 +18,12 @@ class GridConfig(Section):
     l_min: float = Field(-5.0, lt=0.0, description="lower clamp of the log-odds")
     l_max: float = Field(5.0, gt=0.0, description="upper clamp of the log-odds")
     chunk_cells: int = Field(64, ge=8, le=4096, description="the grid grows in blocks of this many cells")
+    max_cells: int = Field(
+        100_000_000,
+        ge=10_000,
+        description="a map may hold at most this many cells (400 MB of float32); beyond it the run "
+        "stops with an error naming the extent",
+    )
     score_radius_cells: int = Field(
         2, ge=0, le=8, description="reach of the smoothed evidence used for scan scoring, in cells"
     )

@@ -23,6 +23,7 @@ the two streams cannot be matched.
 from __future__ import annotations
 
 import gzip
+import math
 import os
 import zlib
 from collections.abc import Sequence
@@ -38,6 +39,9 @@ from slam2d.sensors import sync
 from slam2d.types import FloatArray, Frame, LaserScan, Log, OdometryTrack
 
 RANGE_MIN = 0.01
+MAX_OFFSET_M = 100.0
+"""A PARAM laser offset beyond this (m) is refused as corrupt."""
+
 DEFAULT_RANGE_MAX = 80.0
 GZIP_MAGIC = b"\x1f\x8b"
 LASER_MESSAGES = ("FLASER", "RLASER", "ROBOTLASER1", "RAWLASER1", "RAWLASER2", "RAWLASER3", "RAWLASER4")
@@ -174,6 +178,11 @@ def _parse_raw_common(path: object, line: int, tokens: list[str]) -> tuple[_Reco
         ) from None
     m = _parse_int(path, line, tokens[9 + n], "num_remissions")
     start, fov, res = float(head[1]), float(head[2]), float(head[3])
+    for value, field in ((start, "start_angle"), (fov, "field_of_view"), (res, "angular_resolution")):
+        if not (math.isfinite(value) and abs(value) <= 4 * math.pi):
+            raise InputError(path, f"{name}: {field} {value!r} is not an angle in radians", line=line)
+    if not (math.isfinite(float(head[4])) and float(head[4]) > 0):
+        raise InputError(path, f"{name}: maximum_range {float(head[4])!r} is not a positive range", line=line)
     if n > 1:
         steps = fov / res if res > 0 else -1.0
         if not (res > 0 and abs(steps - round(steps)) < 1e-3 and n - 1 <= round(steps) <= n):
@@ -240,11 +249,20 @@ def _parse_odom(path: object, line: int, tokens: list[str]) -> tuple[float, Floa
     return float(vals[6]), vals[0:3].copy()
 
 
-def _param_float(path: object, params: dict[str, tuple[int, str]], name: str) -> float | None:
+def _param_float(
+    path: object, params: dict[str, tuple[int, str]], name: str, lo: float = -math.inf, hi: float = math.inf
+) -> float | None:
+    """The ``PARAM name`` value (None when absent); a value outside ``[lo, hi]`` or not finite is
+    an :class:`InputError` naming the PARAM line."""
     if name not in params:
         return None
     line, value = params[name]
-    return float(parse_numbers(path, line, [value], (name,))[0])
+    v = float(parse_numbers(path, line, [value], (name,))[0])
+    if not (math.isfinite(v) and lo <= v <= hi):
+        raise InputError(
+            path, f"PARAM {name} {value!r} is not plausible (expected {lo:g} .. {hi:g})", line=line
+        )
+    return v
 
 
 def _group_lines(
@@ -285,10 +303,10 @@ def _group_lines(
 def _laser_params(spath: str, params: dict[str, tuple[int, str]], side: str) -> tuple[float | None, float]:
     """``(x offset, range_max)`` of the ``side`` laser from the ``PARAM`` lines (offset None and
     :data:`DEFAULT_RANGE_MAX` when absent)."""
-    offset = _param_float(spath, params, f"robot_{side}laser_offset")
+    offset = _param_float(spath, params, f"robot_{side}laser_offset", -MAX_OFFSET_M, MAX_OFFSET_M)
     range_max = DEFAULT_RANGE_MAX
     for pname in _RANGE_MAX_PARAMS[side]:
-        v = _param_float(spath, params, pname)
+        v = _param_float(spath, params, pname, 1e-3, 1e4)
         if v is not None:
             range_max = v
             break

@@ -22,7 +22,11 @@ from slam2d.io.carmen import GZIP_MAGIC, KNOWN_MESSAGES, read_carmen
 from slam2d.io.rosbag import read_rosbag
 from slam2d.io.rover import N_BEAMS, N_HEADER, read_rover
 from slam2d.io.tabular import CSV_META, read_tabular
+from slam2d.sensors.odometry_jumps import hold_jumps
 from slam2d.types import Log
+
+MAX_ODOMETRY_M = 1e7
+"""An odometry coordinate beyond this (m, 10,000 km) is refused as corrupt."""
 
 _BAG_SUFFIXES = {".bag", ".db3", ".mcap"}
 _CARMEN_SUFFIXES = {".clf", ".log", ".gz"}
@@ -90,6 +94,10 @@ def validate_log(log: Log) -> None:
             raise InputError(log.path, f"{where}: non-finite stamp")
         if f.odom.shape != (3,) or not np.all(np.isfinite(f.odom)):
             raise InputError(log.path, f"{where}: odometry pose is not a finite (3,) vector")
+        if np.any(np.abs(f.odom[:2]) > MAX_ODOMETRY_M):
+            raise InputError(
+                log.path, f"{where}: odometry position {f.odom[:2].tolist()} m is beyond any building"
+            )
         for name, arr in (("time_offsets", s.time_offsets), ("intensities", s.intensities)):
             if arr is not None and arr.shape != s.ranges.shape:
                 raise InputError(log.path, f"{where}: {name} has {arr.shape[0]} values for {len(s)} beams")
@@ -117,6 +125,12 @@ def read_log(
     else:
         log = _read(p, scan_topic, odom_topic, laser)
     validate_log(log)
+    log.frames, jumps = hold_jumps(log.frames)
+    for k, length in jumps:
+        log.notes.append(
+            f"odometry jumps {length:.3g} m at scan {k} (t={log.frames[k].stamp:.3f}), further than the "
+            "robot could drive: held there, the scans carry the motion"
+        )
     return log
 
 

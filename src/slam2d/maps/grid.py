@@ -12,8 +12,30 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from slam2d.errors import MapError
+
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
+
+MAX_CELLS = 100_000_000
+"""Default bound on the cells of one grid (``grid.max_cells``): 400 MB of float32 log-odds."""
+
+
+def check_extent(
+    xmin: float, xmax: float, ymin: float, ymax: float, resolution: float, max_cells: int
+) -> None:
+    """Raise :class:`MapError` when a grid of ``resolution`` m over the box (m, world frame)
+    would hold more than ``max_cells`` cells, naming the size and the likely causes."""
+    span = np.array([xmax - xmin, ymax - ymin], dtype=np.float64)
+    if not np.all(np.isfinite(span)):
+        raise MapError(f"the map would cover a non-finite extent ({xmin}..{xmax}, {ymin}..{ymax} m)")
+    cells = float(np.prod(span / resolution + 1.0))
+    if cells > max_cells:
+        raise MapError(
+            f"the map would be {span[0]:.0f} x {span[1]:.0f} m at {resolution} m cells ({cells:.3g} cells, "
+            f"more than grid.max_cells = {max_cells}): grid.resolution too fine, or poses or ranges far "
+            "apart (an odometry jump?)"
+        )
 
 
 @dataclass(frozen=True)
@@ -66,13 +88,24 @@ class GridSpec:
         c = np.asarray(cells)
         return (c[..., 0] >= 0) & (c[..., 0] < self.width) & (c[..., 1] >= 0) & (c[..., 1] < self.height)
 
-    def covering(self, xmin: float, xmax: float, ymin: float, ymax: float, chunk: int = 1) -> GridSpec:
+    def covering(
+        self, xmin: float, xmax: float, ymin: float, ymax: float, chunk: int = 1, max_cells: int = MAX_CELLS
+    ) -> GridSpec:
         """The smallest grid on the same lattice that covers this one and the given box.
 
         The lattice (resolution and cell boundaries) is kept, so existing cells map onto whole
-        cells of the new grid; the size grows in multiples of ``chunk`` cells on each side.
+        cells of the new grid; the size grows in multiples of ``chunk`` cells on each side. A grid
+        of more than ``max_cells`` cells raises :class:`MapError` (``grid.max_cells``).
         """
         r = self.resolution
+        check_extent(
+            min(xmin, self.origin_x),
+            max(xmax, self.origin_x + self.width * r),
+            min(ymin, self.origin_y),
+            max(ymax, self.origin_y + self.height * r),
+            r,
+            max_cells,
+        )
         lo = self.world_to_cell(np.array([xmin, ymin]))
         hi = self.world_to_cell(np.array([xmax, ymax]))
         need_left = max(0, -int(lo[0]))
@@ -108,11 +141,17 @@ def grid_around(points: ArrayLike, resolution: float, margin: float = 0.0) -> Gr
     lo = np.floor((p.min(axis=0) - margin) / resolution).astype(np.int64)
     hi = np.floor((p.max(axis=0) + margin) / resolution).astype(np.int64)
     w, h = (hi - lo + 1).tolist()
+    check_extent(0.0, (w - 1) * resolution, 0.0, (h - 1) * resolution, resolution, MAX_CELLS)
     return GridSpec(resolution, float(lo[0] * resolution), float(lo[1] * resolution), int(w), int(h))
 
 
 def grow_to_cover(
-    spec: GridSpec, layers: list[NDArray[np.generic]], points: ArrayLike, margin: float, chunk: int
+    spec: GridSpec,
+    layers: list[NDArray[np.generic]],
+    points: ArrayLike,
+    margin: float,
+    chunk: int,
+    max_cells: int = MAX_CELLS,
 ) -> tuple[GridSpec, list[NDArray[np.generic]]]:
     """Grow ``spec`` (in blocks of ``chunk`` cells) and the ``(H, W)`` arrays ``layers`` on it so that
     ``(N, 2)`` world points (m) plus ``margin`` lie inside; new cells are zero. Returns the (possibly
@@ -125,7 +164,7 @@ def grow_to_cover(
     corners = np.array([[xmin, ymin], [xmax, ymax]])
     if bool(np.all(spec.contains(spec.world_to_cell(corners)))):
         return spec, layers
-    new = spec.covering(float(xmin), float(xmax), float(ymin), float(ymax), chunk)
+    new = spec.covering(float(xmin), float(xmax), float(ymin), float(ymax), chunk, max_cells)
     dx, dy = spec.offset_in(new)
     out = []
     for a in layers:

@@ -64,7 +64,9 @@ class OccupancyGrid:
         corners = np.array([[xmin, ymin], [xmax, ymax]])
         if bool(np.all(self.spec.contains(self.spec.world_to_cell(corners)))):
             return False
-        new = self.spec.covering(float(xmin), float(xmax), float(ymin), float(ymax), self.cfg.chunk_cells)
+        new = self.spec.covering(
+            float(xmin), float(xmax), float(ymin), float(ymax), self.cfg.chunk_cells, self.cfg.max_cells
+        )
         grown = np.zeros(new.shape, dtype=np.float32)
         dx, dy = self.spec.offset_in(new)
         grown[dy : dy + self.spec.height, dx : dx + self.spec.width] = self.logodds

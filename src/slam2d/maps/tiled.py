@@ -21,7 +21,7 @@ from numpy.typing import NDArray
 
 from slam2d.config import GridConfig
 from slam2d.kernels import COW_TILE, COW_TILE_MASK, COW_TILE_SHIFT, mark_tile, tile_of
-from slam2d.maps.grid import GridSpec
+from slam2d.maps.grid import GridSpec, check_extent
 from slam2d.maps.raycast import line_into, max_line_length
 
 FloatArray = NDArray[np.float64]
@@ -122,6 +122,16 @@ class TiledMaps:
     def ensure_covers(self, pts: FloatArray) -> None:
         """Grow every table (by whole tiles, with margin) so the world points ``(N, 2)`` are inside."""
         cells = self.world_to_cell(pts)
+        r = self.cfg.resolution
+        lo_xy, hi_xy = pts.min(axis=0), pts.max(axis=0)
+        check_extent(
+            min(float(lo_xy[0]), self.origin_x),
+            max(float(hi_xy[0]), self.origin_x + self.tables.shape[2] * (1 << COW_TILE_SHIFT) * r),
+            min(float(lo_xy[1]), self.origin_y),
+            max(float(hi_xy[1]), self.origin_y + self.tables.shape[1] * (1 << COW_TILE_SHIFT) * r),
+            r,
+            self.cfg.max_cells,
+        )
         th, tw = self.tables.shape[1:]
         lo = cells.min(axis=0) >> COW_TILE_SHIFT
         hi = cells.max(axis=0) >> COW_TILE_SHIFT
