@@ -102,3 +102,39 @@ def test_usage_errors_are_one_line(log: Path, args: list[str], needle: str) -> N
     assert proc.returncode == 2, proc.stderr
     lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
     assert len(lines) == 1 and needle in lines[0] and lines[0].startswith("error:"), proc.stderr
+
+
+@pytest.mark.parametrize("estimator", ["graph", "rbpf", "pf", "multiscan"])
+def test_scans_without_beams_are_skipped_and_a_log_of_them_refused(estimator: str, tmp_path: Path) -> None:
+    import numpy as np
+
+    from slam2d.config import build_config
+    from slam2d.io.carmen import write_carmen
+    from slam2d.sim.simulate import simulate
+    from slam2d.types import Frame, LaserScan
+
+    sim = simulate(build_config(None, ["sim.steps=60"]).sim)
+
+    def blind(f: Frame) -> Frame:
+        s = f.scan
+        nan = LaserScan(
+            s.stamp, np.full_like(s.ranges, np.nan), s.angles, s.range_min, s.range_max, s.T_robot_laser
+        )
+        return Frame(f.index, nan, f.odom)
+
+    late = tmp_path / "late.clf"
+    write_carmen(late, [blind(f) if i < 5 else f for i, f in enumerate(sim.frames)])
+    out = tmp_path / "out"
+    extra = ["--beams", "5"] if estimator == "multiscan" else []
+    res = _run(str(late), "--out", str(out), "--estimator", estimator, *extra)
+    assert res.exit_code == 0, res.output
+    report = json.loads((out / "report.json").read_text())
+    if estimator != "multiscan":
+        assert report["estimator_stats"]["skipped_scans"] == 5
+        assert len(read_tum(out / "trajectory.tum")) == 55
+    dark = tmp_path / "dark.clf"
+    write_carmen(dark, [blind(f) for f in sim.frames])
+    res = _run(str(dark), "--out", str(tmp_path / "o2"), "--estimator", estimator, *extra)
+    assert res.exit_code == 2 and "Traceback" not in res.output, res.output
+    lines = [ln for ln in res.output.splitlines() if ln.strip() and "━" not in ln]
+    assert len(lines) == 1 and "no scan had a usable beam" in lines[0], res.output

@@ -70,11 +70,20 @@ class Estimator(Protocol):
         ...
 
 
-def check_first_scan(frame: Frame, usable: int) -> None:
-    """Raise :class:`EstimatorError` when the first scan has no usable beam (``usable`` counts the
-    returns, and for estimators that map free space the max-range rays): no map can start from it."""
-    if usable == 0:
-        raise EstimatorError(f"scan {frame.index} at t={frame.stamp:.6f} has no usable beams")
+NO_USABLE_SCAN = (
+    "no scan had a usable beam, so there is nothing to map (are the ranges all NaN, 0 or max range?)"
+)
+
+
+def skipped_scan(frame: Frame) -> Estimate:
+    """The estimate for a scan skipped before the map starts (it had no usable beam): the frame's
+    odometry pose, not matched. Such scans get no trajectory pose; ``skipped_scans`` counts them."""
+    return Estimate(frame.stamp, np.asarray(frame.odom, dtype=np.float64).copy(), float("nan"), False)
+
+
+def no_scans_error(skipped: int) -> EstimatorError:
+    """The error of a result asked for before any scan was processed."""
+    return EstimatorError(f"{NO_USABLE_SCAN} ({skipped} skipped)" if skipped else "no scans were processed")
 
 
 class ScanLog:

@@ -44,7 +44,7 @@ from numpy.typing import NDArray
 from slam2d import geometry
 from slam2d.config import MultiscanConfig, SlamConfig
 from slam2d.errors import EstimatorError
-from slam2d.estimator import Estimate, ScanLog, SlamResult
+from slam2d.estimator import NO_USABLE_SCAN, Estimate, ScanLog, SlamResult
 from slam2d.filters.constraints import rectilinear_step
 from slam2d.filters.fixed_lag import (
     LagMultiscan,
@@ -493,6 +493,8 @@ class MultiscanSlam:
         return self.result()
 
     def result(self) -> SlamResult:
+        if not any(bool(hits.any()) for _, hits, _ in self._scans.beams):
+            raise EstimatorError(NO_USABLE_SCAN)
         poses = self.best_path()
         grid = self._scans.render(self.cfg.grid, poses, skip_empty=False)
         best = int(np.argmax(self.logw))

@@ -23,7 +23,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from slam2d.config import SlamConfig
-from slam2d.estimator import Estimate, SlamResult, check_first_scan
+from slam2d.estimator import Estimate, SlamResult, no_scans_error, skipped_scan
 from slam2d.filters.particles import n_eff, normalize_log_weights, resample
 from slam2d.geometry import transform_points
 from slam2d.maps.occupancy import OccupancyGrid
@@ -49,6 +49,7 @@ class ParticleFilterSlam:
         self._stamps: list[float] = []
         self._traj: list[FloatArray] = []
         self._count = 0
+        self.n_skipped = 0
         self.n_resamples = 0
         self.n_matched = 0
         self.n_unmatched = 0
@@ -134,6 +135,9 @@ class ParticleFilterSlam:
         T_rl = frame.scan.T_robot_laser
         pts_all, hit_mask = prepared.all_points()
         first = self._prev_odom is None
+        if first and prepared.hits.shape[0] + prepared.free.shape[0] == 0:
+            self.n_skipped += 1  # no map can start from this scan: wait for one with beams
+            return skipped_scan(frame)
         matched = False
         score = float("nan")
         step_std = (0.0, 0.0)
@@ -173,8 +177,6 @@ class ParticleFilterSlam:
         ne = n_eff(w)
 
         if accepted:
-            if first:
-                check_first_scan(frame, hits_robot.shape[0] + prepared.free.shape[0])
             self.grid.integrate_scan(pose, T_rl, pts_all, hit_mask)
 
         if matched and ne < p.neff_threshold * p.n_particles:
@@ -193,6 +195,8 @@ class ParticleFilterSlam:
         return self.result()
 
     def result(self) -> SlamResult:
+        if not self._stamps:
+            raise no_scans_error(self.n_skipped)
         stamps = np.array(self._stamps, dtype=np.float64)
         poses = np.array(self._traj, dtype=np.float64).reshape(-1, 3)
         stats = {
@@ -203,5 +207,6 @@ class ParticleFilterSlam:
             "recoveries": self.n_recovered,
             "rejected": self.n_rejected,
             "particles": self.cfg.pf.n_particles,
+            "skipped_scans": self.n_skipped,
         }
         return SlamResult(Trajectory(stamps, poses), self.grid, stats)

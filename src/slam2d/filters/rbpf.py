@@ -35,8 +35,7 @@ from numpy.typing import NDArray
 
 from slam2d import geometry
 from slam2d.config import SlamConfig
-from slam2d.errors import EstimatorError
-from slam2d.estimator import Estimate, SlamResult
+from slam2d.estimator import Estimate, SlamResult, no_scans_error, skipped_scan
 from slam2d.filters.particles import n_eff, normalize_log_weights, resample
 from slam2d.filters.rbpf_maps import MapBackend, make_backend
 from slam2d.maps.grid import GridSpec
@@ -82,6 +81,7 @@ class RaoBlackwellizedPF:
         self.n_processed = 0
         self.n_resamples = 0
         self.n_fallback = 0
+        self.n_skipped = 0
         self.peak_map_bytes = 0
 
     # -- pieces ---------------------------------------------------------------------------
@@ -165,12 +165,13 @@ class RaoBlackwellizedPF:
         odom = np.asarray(frame.odom, dtype=np.float64)
         n = self.rc.n_particles
         if self._prev_odom is None:
+            first_pts, pts_all, hit_mask = self._points(frame)
+            if pts_all.shape[0] == 0:  # no map can start from this scan: wait for one with beams
+                self.n_skipped += 1
+                return skipped_scan(frame)
             self.poses[:] = odom
             center = (float(odom[0]), float(odom[1]))
             self.backend = make_backend(self.cfg, n, center)
-            first_pts, pts_all, hit_mask = self._points(frame)
-            if pts_all.shape[0] == 0:
-                raise EstimatorError(f"scan {frame.index} at t={frame.stamp:.6f} has no usable beams")
             # Write the first scan once (particle 0, at the odometry) and share its tiles among all.
             self.backend.integrate(self.poses, range(1), frame.scan.T_robot_laser, pts_all, hit_mask)
             self.backend.maps.resample(np.zeros(n, dtype=np.int64))
@@ -242,7 +243,7 @@ class RaoBlackwellizedPF:
     def result(self) -> SlamResult:
         """Trajectory of the best particle's ancestry, and that particle's map."""
         if self.backend is None:
-            raise EstimatorError("no scans were processed")
+            raise no_scans_error(self.n_skipped)
         w = normalize_log_weights(self.logw)
         best = int(np.argmax(w))
         # Walk the ancestry back through the processed steps.
@@ -263,6 +264,7 @@ class RaoBlackwellizedPF:
             "processed": self.n_processed,
             "resamples": self.n_resamples,
             "fallbacks": self.n_fallback,
+            "skipped_scans": self.n_skipped,
             "particles": self.rc.n_particles,
             "peak_map_bytes": self.peak_map_bytes,
         }

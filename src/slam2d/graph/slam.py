@@ -49,8 +49,7 @@ from numpy.typing import NDArray
 
 from slam2d import geometry
 from slam2d.config import SlamConfig
-from slam2d.errors import EstimatorError
-from slam2d.estimator import Estimate, ScanLog, SlamResult, check_first_scan
+from slam2d.estimator import Estimate, ScanLog, SlamResult, no_scans_error, skipped_scan
 from slam2d.geometry import estimate_normals
 from slam2d.graph.local_maps import CellHash, LocalMap, LocalMapStore, fuse_cells
 from slam2d.graph.loop_closure import Verdict, correlative_search, loop_candidates, register_maps, verify
@@ -203,6 +202,7 @@ class GraphSlam:
         self._scan_node: list[int] = []
         self._scan_rel: list[FloatArray] = []
         self._scans = ScanLog()
+        self.n_skipped = 0
         self._scan_match: list[FloatArray] = []
         self.n_track_fail = 0
         self.n_track_edges = 0
@@ -752,7 +752,10 @@ class GraphSlam:
         src = src[np.einsum("ij,ij->i", src, src) <= self.gc.map_radius**2]
         k_scan = len(self._scans.stamps)
         if self._prev_odom is None:
-            check_first_scan(frame, hits.shape[0])
+            if hits.shape[0] == 0:  # no map can start from this scan: wait for one with returns
+                self._scans.beams.pop()
+                self.n_skipped += 1
+                return skipped_scan(frame)
             self._start_active(k_scan, odom)
         else:
             self._advance(k_scan, self._predict_and_track(frame, odom, src, k_scan))
@@ -953,14 +956,14 @@ class GraphSlam:
     def result(self) -> SlamResult:
         """Every scan's pose from the optimised graph, and the map rendered at those poses."""
         if self._active is None:
-            raise EstimatorError("no scans were processed")
+            raise no_scans_error(self.n_skipped)
         return self._result(final=True)
 
     def snapshot(self) -> SlamResult:
         """The result so far for a checkpoint: the incremental estimate, without the final batch
         passes (which :meth:`result` runs on a copy, so neither call changes the run)."""
         if self._active is None:
-            raise EstimatorError("no scans were processed")
+            raise no_scans_error(self.n_skipped)
         return self._result(final=False)
 
     def _result(self, final: bool) -> SlamResult:
@@ -990,6 +993,7 @@ class GraphSlam:
             poses = self._relocalize(grid, poses)
         stats = {
             "scans": len(self._scans.stamps),
+            "skipped_scans": self.n_skipped,
             "local_maps": len(self.store) + 1,
             "local_edges": self.n_local_edges,
             "local_rejected": self.n_local_rejected,
