@@ -16,7 +16,7 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-from slam2d.kernels import SCORE_TILE, SCORE_TILE_SHIFT, mark_tile
+from slam2d.kernels import SCORE_TILE
 
 
 def kernel_weights(radius: int, sigma_cells: float) -> NDArray[np.float32]:
@@ -80,13 +80,6 @@ def refresh_tiles(
                     score[y, x] = best
     dirty[:, :] = False
     return count
-
-
-@njit(cache=True)
-def mark_dirty_cells(cells: NDArray[np.int64], dirty: NDArray[np.bool_]) -> None:
-    """Flag the tiles holding each ``(ix, iy)`` cell of ``cells`` ``(M, 2)`` (out-of-grid ignored)."""
-    for k in range(cells.shape[0]):
-        mark_tile(dirty, cells[k, 0], cells[k, 1], SCORE_TILE_SHIFT)
 
 
 def tiles_shape(shape: tuple[int, int]) -> tuple[int, int]:
