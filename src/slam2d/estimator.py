@@ -70,6 +70,10 @@ class Estimator(Protocol):
         ...
 
 
+MIN_MATCH_POINTS = 10
+"""Fewest scan points a scan match (ICP, hill climbing, a correlative search) is run with: fewer
+constrain a 2D pose too weakly, and the pose is predicted instead."""
+
 NO_USABLE_SCAN = (
     "no scan had a usable beam, so there is nothing to map (are the ranges all NaN, 0 or max range?)"
 )

@@ -35,7 +35,7 @@ from numpy.typing import NDArray
 
 from slam2d import geometry
 from slam2d.config import SlamConfig
-from slam2d.estimator import Estimate, SlamResult, no_scans_error, skipped_scan
+from slam2d.estimator import MIN_MATCH_POINTS, Estimate, SlamResult, no_scans_error, skipped_scan
 from slam2d.filters.particles import n_eff, normalize_log_weights, resample
 from slam2d.filters.rbpf_maps import MapBackend, make_backend
 from slam2d.maps.grid import GridSpec
@@ -193,7 +193,7 @@ class RaoBlackwellizedPF:
         w = normalize_log_weights(self.logw)
         if moved >= self.rc.linear_update or turned >= self.rc.angular_update:
             pts, pts_all, hit_mask = self._points(frame)
-            if pts.shape[0] >= 10:
+            if pts.shape[0] >= MIN_MATCH_POINTS:
                 self._process(pts)
                 processed = True
                 self.n_processed += 1

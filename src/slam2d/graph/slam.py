@@ -49,7 +49,7 @@ from numpy.typing import NDArray
 
 from slam2d import geometry
 from slam2d.config import SlamConfig
-from slam2d.estimator import Estimate, ScanLog, SlamResult, no_scans_error, skipped_scan
+from slam2d.estimator import MIN_MATCH_POINTS, Estimate, ScanLog, SlamResult, no_scans_error, skipped_scan
 from slam2d.geometry import estimate_normals
 from slam2d.graph.local_maps import CellHash, LocalMap, LocalMapStore, fuse_cells
 from slam2d.graph.loop_closure import Verdict, correlative_search, loop_candidates, register_maps, verify
@@ -256,7 +256,7 @@ class GraphSlam:
         t = self._target
         g = self.gc
         self._track_ok = False
-        if t is None or t.points.shape[0] < 10 or src.shape[0] < 10:
+        if t is None or t.points.shape[0] < MIN_MATCH_POINTS or src.shape[0] < MIN_MATCH_POINTS:
             self.n_track_fail += 1
             return predicted
         prior = None
@@ -522,7 +522,7 @@ class GraphSlam:
             if idx.shape[0] < 2:
                 continue
             target = self.store.submap(j, idx)
-            if len(target) < 10:
+            if len(target) < MIN_MATCH_POINTS:
                 continue
             r = register_maps(source, target, res.pose, g.track_distance, g.icp_iterations, 2 * g.max_points)
             if not np.isfinite(r.residual) or r.inlier_ratio < 0.5 * g.loop_min_inlier_ratio:
@@ -670,7 +670,7 @@ class GraphSlam:
         self._since_loop += float(np.hypot(a.from_prev[0], a.from_prev[1])) if a.index else 0.0
         pose = self._active_world.copy()
         reg_cov = np.zeros((3, 3))
-        if a.index == 0 or len(lm) < 10:
+        if a.index == 0 or len(lm) < MIN_MATCH_POINTS:
             accepted: list[tuple[int, IcpResult]] = []
         else:
             pose, accepted, reg_cov = self._register_local(lm, pose)
@@ -707,7 +707,7 @@ class GraphSlam:
             self._chain_pose, self._chain_cov = compound(
                 self._chain_pose, self._chain_cov, geometry.between(prev, pose), step_cov
             )
-        try_loops = k > 0 and k % g.loop_every == 0 and len(lm) >= 10 and g.loop_candidates > 0
+        try_loops = k > 0 and k % g.loop_every == 0 and len(lm) >= MIN_MATCH_POINTS and g.loop_candidates > 0
         loops = self._close_loops(lm, pose) if try_loops else 0
         # Between loop-closure attempts only the recent maps' poses are read (tracking and
         # local registration look no further back); every pose is read afresh after a closure
@@ -911,14 +911,14 @@ class GraphSlam:
                 if not near:
                     continue
                 pts, nrm = self.store.cloud(np.array(near))
-                if pts.shape[0] < 10:
+                if pts.shape[0] < MIN_MATCH_POINTS:
                     continue
                 tree = PointGrid(pts)
                 for i in scans.tolist():
                     pts_all, mask, T_rl = self._scans.beams[i]
                     src, _ = fuse_cells(geometry.transform_points(T_rl, pts_all[mask]), g.track_cell)
                     src = src[np.einsum("ij,ij->i", src, src) <= g.map_radius**2]
-                    if src.shape[0] < 10:
+                    if src.shape[0] < MIN_MATCH_POINTS:
                         continue
                     res = icp_point_to_line(
                         src,
