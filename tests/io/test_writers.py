@@ -188,3 +188,18 @@ def test_report_converts_numpy_and_records_versions(tmp_path: Path) -> None:
     assert back["c"] == {"d": 7, "e": [True, None]}
     assert back["p"] == str(tmp_path)
     assert {"python", "numpy", "scipy", "numba", "slam2d", "platform"} <= set(back["versions"])
+
+
+def test_a_full_disk_names_the_file_being_written(tmp_path: Path) -> None:
+    import errno
+    from unittest import mock
+
+    def full(*_a: object, **_k: object) -> None:
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    target = tmp_path / "report.json"
+    target.write_text("old")
+    with mock.patch("os.fsync", full), pytest.raises(OSError) as exc:
+        atomic_write_text(target, "new")
+    assert exc.value.errno == errno.ENOSPC and exc.value.filename == str(target)
+    assert target.read_text() == "old" and not list(tmp_path.glob(".*.tmp*"))

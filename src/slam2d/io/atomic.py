@@ -48,17 +48,29 @@ def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
     file is removed and ``path`` keeps its previous content. The parent directory must exist.
     """
     target = Path(path)
-    tmp = _temp_in(target)
+    try:
+        tmp = _temp_in(target)
+    except OSError as exc:
+        raise _naming(exc, target) from None
     try:
         yield tmp
         with open(tmp, "rb+") as f:
             os.fsync(f.fileno())
         os.replace(tmp, target)
-    except BaseException:
+    except BaseException as exc:
         with contextlib.suppress(OSError):
             tmp.unlink()
+        if isinstance(exc, OSError):
+            raise _naming(exc, target) from None
         raise
     _fsync_dir(target.parent)
+
+
+def _naming(exc: OSError, target: Path) -> OSError:
+    """``exc`` with the file being written as its file name (a full disk names no file itself)."""
+    if exc.filename is not None and str(exc.filename) != "":
+        return exc
+    return OSError(exc.errno, exc.strerror or str(exc), str(target))
 
 
 def atomic_write_bytes(path: str | os.PathLike[str], data: bytes) -> None:
