@@ -134,8 +134,8 @@ def read_ros_map(yaml_path: str | os.PathLike[str]) -> tuple[NDArray[np.int8], G
     yp = Path(yaml_path)
     try:
         meta = yaml.safe_load(yp.read_text(encoding="utf-8"))
-    except (OSError, yaml.YAMLError) as exc:
-        raise InputError(yp, f"cannot read map YAML: {exc}") from exc
+    except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
+        raise InputError(yp, f"cannot read map YAML: {' '.join(str(exc).split())}") from None
     if not isinstance(meta, dict):
         raise InputError(yp, "map YAML is not a mapping")
     try:
@@ -146,8 +146,8 @@ def read_ros_map(yaml_path: str | os.PathLike[str]) -> tuple[NDArray[np.int8], G
         free_t = float(meta.get("free_thresh", 0.196))
         negate = bool(int(meta.get("negate", 0)))
         mode = str(meta.get("mode", "trinary"))
-    except (KeyError, TypeError, ValueError) as exc:
-        raise InputError(yp, f"bad or missing map YAML field: {exc}") from exc
+    except (KeyError, TypeError, ValueError, OverflowError) as exc:
+        raise InputError(yp, f"bad or missing map YAML field: {' '.join(str(exc).split())}") from None
     if len(origin) != 3:
         raise InputError(yp, f"origin must have 3 values, got {len(origin)}")
     if abs(math.remainder(origin[2], 2.0 * math.pi)) > 1e-9:
@@ -160,8 +160,8 @@ def read_ros_map(yaml_path: str | os.PathLike[str]) -> tuple[NDArray[np.int8], G
     try:
         with Image.open(img_path) as im:
             v = np.asarray(im if im.mode == "L" else im.convert("L"), dtype=np.float64)
-    except OSError as exc:
-        raise InputError(img_path, f"cannot read map image: {exc}") from exc
+    except (OSError, ValueError, Image.DecompressionBombError) as exc:
+        raise InputError(img_path, f"cannot read map image: {' '.join(str(exc).split())}") from None
     p = v / 255.0 if negate else (255.0 - v) / 255.0
     state: NDArray[np.int8] = np.full(p.shape, -1, dtype=np.int8)
     state[p > occ_t] = 1

@@ -43,6 +43,7 @@ from __future__ import annotations
 
 import os
 import zipfile
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -262,7 +263,15 @@ def _npz_fields(p: Path) -> dict[str, NDArray[Any]]:
     try:
         with np.load(p, allow_pickle=False) as z:
             return {k: np.asarray(z[k]) for k in z.files}
-    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
+    except (
+        OSError,
+        ValueError,
+        KeyError,
+        zipfile.BadZipFile,
+        EOFError,
+        zlib.error,
+        NotImplementedError,
+    ) as exc:
         raise InputError(p, f"not a readable .npz file: {' '.join(str(exc).split())}") from None
 
 
