@@ -102,7 +102,7 @@ class _Progress:
 
 
 def _run_frames(cfg: SlamConfig, frames: list[Any], out_dir: Path, report: dict[str, Any], label: str) -> Any:
-    """Run the configured estimator with progress and checkpoints (after 3 s, then every 30 s)
+    """Run the configured estimator with progress and checkpoints (after 1 s, then every 30 s)
     into ``out_dir``. An estimator error before any scan is kept is raised; one later ends the
     run with what was done (``outcome.error``)."""
     from slam2d.io.run_output import write_run
@@ -121,7 +121,7 @@ def _run_frames(cfg: SlamConfig, frames: list[Any], out_dir: Path, report: dict[
             on_progress=prog,
             on_checkpoint=checkpoint,
             checkpoint_s=30.0,
-            first_checkpoint_s=3.0,
+            first_checkpoint_s=1.0,
             keep_on_error=True,
         )
     if outcome.result is None:

@@ -5,7 +5,8 @@ Each reader starts from a small valid file of its format (a simulated CARMEN log
 a ROS 1 bag; a ROS 2 bag; the rover log's first lines; a tabular ``.npz``; relations; TUM; a
 config YAML; a ROS map YAML) and hypothesis mutates it: bytes flipped, cut short, lines dropped,
 duplicated or swapped, numbers replaced by NaN, inf, huge, negative or non-numeric tokens. Every
-case runs under a 10 s alarm. About 2,500 cases in all.
+case runs under a 10 s alarm. About 2,500 cases in all, plus 100 whole `slam2d run` commands on
+mutated CARMEN logs (25 per estimator).
 """
 
 from __future__ import annotations
@@ -222,3 +223,37 @@ def test_a_mutated_ros_map_is_read_or_refused_in_one_line(
         _check(read_ros_map, tmp / "map.yaml")
 
     given(mutated(seeds["map_yaml"]), st.just(seeds["map_pgm"]) | mutated(seeds["map_pgm"]))(FUZZ(case))()
+
+
+@pytest.mark.parametrize("estimator", ["graph", "pf", "rbpf", "multiscan"])
+def test_slam2d_run_on_a_mutated_log_exits_cleanly(
+    seeds: dict[str, bytes], tmp_path_factory: pytest.TempPathFactory, estimator: str
+) -> None:
+    """The whole command on a mutated CARMEN log: exit 0 with a complete run folder, or exit 2
+    with one line; never a traceback."""
+    import json
+
+    from typer.testing import CliRunner
+
+    from slam2d.cli import app
+
+    runner = CliRunner()
+    tmp = tmp_path_factory.mktemp(f"fuzz-run-{estimator}")
+
+    def case(data: bytes) -> None:
+        log = tmp / "log.clf"
+        log.write_bytes(data)
+        out = tmp / "out"
+        args = ["run", str(log), "--out", str(out), "--estimator", estimator]
+        with _alarm(60):
+            res = runner.invoke(app, [*args, *(["--beams", "5"] if estimator == "multiscan" else [])])
+        assert "Traceback" not in res.output, res.output
+        if res.exit_code == 0:
+            report = json.loads((out / "report.json").read_text())
+            assert report["status"] == "complete" and (out / "trajectory.tum").is_file()
+        else:
+            assert res.exit_code == 2, res.output
+            lines = [ln for ln in res.output.splitlines() if ln.strip() and "━" not in ln]
+            assert len(lines) == 1 and lines[0].startswith("error:"), res.output
+
+    given(mutated(seeds["carmen"]))(settings(FUZZ, max_examples=25)(case))()
