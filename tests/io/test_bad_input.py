@@ -104,3 +104,21 @@ def test_a_pipe_is_read_whole(clean: tuple[Path, list[Frame]], tmp_path: Path) -
         assert proc.returncode == 0, proc.stderr
         n, note = proc.stdout.splitlines()[:2]
         assert int(n) == len(frames) and "read from a stream" in note
+
+
+def test_a_laser_pose_far_from_the_robot_names_its_line(
+    clean: tuple[Path, list[Frame]], tmp_path: Path
+) -> None:
+    path, _ = clean
+    lines = path.read_text().splitlines()
+    k = next(i for i, ln in enumerate(lines) if ln.startswith("ROBOTLASER1"))
+    tok = lines[k].split()
+    n = int(tok[8])
+    m = int(tok[9 + n])
+    tok[10 + n + m] = "1e9"  # laser_pose_x
+    lines[k] = " ".join(tok)
+    bad = tmp_path / "far_laser.clf"
+    bad.write_text("\n".join(lines) + "\n")
+    with pytest.raises(InputError, match="laser pose") as exc:
+        read_log(bad)
+    assert exc.value.line == k + 1

@@ -235,6 +235,14 @@ def _parse_robotlaser(path: object, line: int, tokens: list[str]) -> _Record:
     vals = parse_numbers(path, line, tokens[k : k + 12], names)
     rec.odom = vals[3:6].copy()
     rec.mount = geometry.between(vals[3:6], vals[0:3])
+    offset = float(np.hypot(rec.mount[0], rec.mount[1]))
+    if not (np.all(np.isfinite(rec.mount)) and offset <= MAX_OFFSET_M):
+        raise InputError(
+            path,
+            f"{tokens[0]}: the laser pose is {offset:.3g} m from the robot pose (more than "
+            f"{MAX_OFFSET_M:g} m is no laser mounting)",
+            line=line,
+        )
     rec.stamp = float(vals[11])
     return rec
 
