@@ -35,6 +35,8 @@ from slam2d.maps.grid import GridSpec
 from slam2d.sim.simulate import simulate
 from slam2d.types import Log
 
+pytestmark = pytest.mark.filterwarnings("error::RuntimeWarning")  # a numeric fault is a failure too
+
 DATA = Path(__file__).resolve().parents[2].parent / "shared" / "data"
 TOKENS = [
     "nan",

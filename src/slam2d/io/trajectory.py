@@ -87,6 +87,11 @@ def read_tum(path: str | os.PathLike[str]) -> Trajectory:
     if np.any(bad):
         raise InputError(p, "non-finite value", line=int(lines[bad][0]))
     q = table[:, 4:8]
+    huge = np.abs(q).max(axis=1) > 1e3  # a rotation's quaternion is (near) unit length
+    if np.any(huge):
+        raise InputError(
+            p, "the quaternion is not a rotation (a component beyond 1e3)", line=int(lines[huge][0])
+        )
     norm = np.linalg.norm(q, axis=1)
     bad = norm < 1e-12
     if np.any(bad):
