@@ -138,3 +138,29 @@ def test_scans_without_beams_are_skipped_and_a_log_of_them_refused(estimator: st
     assert res.exit_code == 2 and "Traceback" not in res.output, res.output
     lines = [ln for ln in res.output.splitlines() if ln.strip() and "━" not in ln]
     assert len(lines) == 1 and "no scan had a usable beam" in lines[0], res.output
+
+
+@pytest.mark.parametrize("fill", [-1.0, "max"])
+def test_multiscan_refuses_logs_of_negative_or_max_range_readings(fill: float | str, tmp_path: Path) -> None:
+    import numpy as np
+
+    from slam2d.config import build_config
+    from slam2d.io.carmen import write_carmen
+    from slam2d.sim.simulate import simulate
+    from slam2d.types import Frame, LaserScan
+
+    sim = simulate(build_config(None, ["sim.steps=40"]).sim)
+    frames = []
+    for f in sim.frames:
+        s = f.scan
+        value = s.range_max if fill == "max" else float(fill)
+        scan = LaserScan(
+            s.stamp, np.full_like(s.ranges, value), s.angles, s.range_min, s.range_max, s.T_robot_laser
+        )
+        frames.append(Frame(f.index, scan, f.odom))
+    log = tmp_path / "blind.clf"
+    write_carmen(log, frames)
+    res = _run(str(log), "--out", str(tmp_path / "o"), "--estimator", "multiscan", "--beams", "5")
+    assert res.exit_code == 2 and "Traceback" not in res.output, res.output
+    lines = [ln for ln in res.output.splitlines() if ln.strip() and "━" not in ln]
+    assert len(lines) == 1 and "no scan had a usable beam" in lines[0], res.output

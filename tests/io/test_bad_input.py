@@ -69,6 +69,21 @@ def test_an_odometry_coordinate_beyond_any_building_is_refused(
         ("PARAM robot_frontlaser_offset 0.0", "PARAM robot_frontlaser_offset nan", "robot_frontlaser_offset"),
         ("PARAM robot_frontlaser_offset 0.0", "PARAM robot_frontlaser_offset 1e9", "robot_frontlaser_offset"),
         ("ROBOTLASER1 0 -1.5707963267948966 3.14", "ROBOTLASER1 0 -1.5707963267948966 nan", "field_of_view"),
+        (
+            "PARAM robot_frontlaser_offset 0.0",
+            "PARAM robot_front_laser_max 0\nPARAM robot_frontlaser_offset 0.0",
+            "robot_front_laser_max",
+        ),
+        (
+            "PARAM robot_frontlaser_offset 0.0",
+            "PARAM robot_front_laser_max -5\nPARAM robot_frontlaser_offset 0.0",
+            "robot_front_laser_max",
+        ),
+        (
+            "PARAM robot_frontlaser_offset 0.0",
+            "PARAM robot_front_laser_max nan\nPARAM robot_frontlaser_offset 0.0",
+            "robot_front_laser_max",
+        ),
     ],
 )
 def test_implausible_laser_fields_name_their_line(
