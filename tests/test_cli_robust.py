@@ -3,20 +3,25 @@ config values are checked before the first scan; an error midway keeps what was 
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import subprocess
 import sys
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 from typer.testing import CliRunner
 
 from slam2d import pipeline
 from slam2d.cli import app
+from slam2d.config import build_config
 from slam2d.errors import EstimatorError
+from slam2d.io.carmen import write_carmen
 from slam2d.io.trajectory import read_tum, write_tum
-from slam2d.types import Trajectory
+from slam2d.sim.simulate import simulate
+from slam2d.types import Frame, Trajectory
 from tests.cli_helpers import failing_after, one_line_error
 
 runner = CliRunner()
@@ -104,26 +109,27 @@ def test_usage_errors_are_one_line(log: Path, args: list[str], needle: str) -> N
     assert len(lines) == 1 and needle in lines[0] and lines[0].startswith("error:"), proc.stderr
 
 
+def _filled(frame: Frame, value: float) -> Frame:
+    """``frame`` with every range set to ``value`` (NaN, negative, max range: no usable beam)."""
+    return Frame(
+        frame.index,
+        dataclasses.replace(frame.scan, ranges=np.full_like(frame.scan.ranges, value)),
+        frame.odom,
+    )
+
+
+def _refused_after_progress(res: Any, needle: str) -> None:
+    """Exit 2 with one line (besides the progress bar) that contains ``needle``."""
+    assert res.exit_code == 2 and "Traceback" not in res.output, res.output
+    lines = [ln for ln in res.output.splitlines() if ln.strip() and "━" not in ln]
+    assert len(lines) == 1 and needle in lines[0], res.output
+
+
 @pytest.mark.parametrize("estimator", ["graph", "rbpf", "pf", "multiscan"])
 def test_scans_without_beams_are_skipped_and_a_log_of_them_refused(estimator: str, tmp_path: Path) -> None:
-    import numpy as np
-
-    from slam2d.config import build_config
-    from slam2d.io.carmen import write_carmen
-    from slam2d.sim.simulate import simulate
-    from slam2d.types import Frame, LaserScan
-
     sim = simulate(build_config(None, ["sim.steps=60"]).sim)
-
-    def blind(f: Frame) -> Frame:
-        s = f.scan
-        nan = LaserScan(
-            s.stamp, np.full_like(s.ranges, np.nan), s.angles, s.range_min, s.range_max, s.T_robot_laser
-        )
-        return Frame(f.index, nan, f.odom)
-
     late = tmp_path / "late.clf"
-    write_carmen(late, [blind(f) if i < 5 else f for i, f in enumerate(sim.frames)])
+    write_carmen(late, [_filled(f, np.nan) if i < 5 else f for i, f in enumerate(sim.frames)])
     out = tmp_path / "out"
     extra = ["--beams", "5"] if estimator == "multiscan" else []
     res = _run(str(late), "--out", str(out), "--estimator", estimator, *extra)
@@ -133,34 +139,16 @@ def test_scans_without_beams_are_skipped_and_a_log_of_them_refused(estimator: st
         assert report["estimator_stats"]["skipped_scans"] == 5
         assert len(read_tum(out / "trajectory.tum")) == 55
     dark = tmp_path / "dark.clf"
-    write_carmen(dark, [blind(f) for f in sim.frames])
+    write_carmen(dark, [_filled(f, np.nan) for f in sim.frames])
     res = _run(str(dark), "--out", str(tmp_path / "o2"), "--estimator", estimator, *extra)
-    assert res.exit_code == 2 and "Traceback" not in res.output, res.output
-    lines = [ln for ln in res.output.splitlines() if ln.strip() and "━" not in ln]
-    assert len(lines) == 1 and "no scan had a usable beam" in lines[0], res.output
+    _refused_after_progress(res, "no scan had a usable beam")
 
 
 @pytest.mark.parametrize("fill", [-1.0, "max"])
 def test_multiscan_refuses_logs_of_negative_or_max_range_readings(fill: float | str, tmp_path: Path) -> None:
-    import numpy as np
-
-    from slam2d.config import build_config
-    from slam2d.io.carmen import write_carmen
-    from slam2d.sim.simulate import simulate
-    from slam2d.types import Frame, LaserScan
-
     sim = simulate(build_config(None, ["sim.steps=40"]).sim)
-    frames = []
-    for f in sim.frames:
-        s = f.scan
-        value = s.range_max if fill == "max" else float(fill)
-        scan = LaserScan(
-            s.stamp, np.full_like(s.ranges, value), s.angles, s.range_min, s.range_max, s.T_robot_laser
-        )
-        frames.append(Frame(f.index, scan, f.odom))
+    frames = [_filled(f, f.scan.range_max if fill == "max" else float(fill)) for f in sim.frames]
     log = tmp_path / "blind.clf"
     write_carmen(log, frames)
     res = _run(str(log), "--out", str(tmp_path / "o"), "--estimator", "multiscan", "--beams", "5")
-    assert res.exit_code == 2 and "Traceback" not in res.output, res.output
-    lines = [ln for ln in res.output.splitlines() if ln.strip() and "━" not in ln]
-    assert len(lines) == 1 and "no scan had a usable beam" in lines[0], res.output
+    _refused_after_progress(res, "no scan had a usable beam")

@@ -168,8 +168,7 @@ def run(
     rel = _relations(relations)
     tru = _truth(truth)
     if rel is not None or tru is not None:
-        stamps = np.array([f.stamp for f in frames])
-        odom = Trajectory(stamps, np.array([f.odom for f in frames]).reshape(-1, 3))
+        odom = (data if isinstance(data, Log) else Log("frames", frames)).odometry_trajectory()
         report["metrics"] = score(outcome.result.trajectory, odom, rel, tru)
     if out_dir is not None:
         from slam2d.io.run_output import write_run
