@@ -262,6 +262,8 @@ def run(
             report = failed_report(report, exc)
             outcome.error = outcome.error or exc
         write_run(out_dir, outcome.result, cfg, report)
+        if outcome.interrupted or outcome.error is not None:
+            signals.ignore()  # the outputs are final: a late signal must not turn the exit into a kill
     rows = [
         ("scans", f"{outcome.processed} / {len(data.frames)}"),
         ("wall time", f"{outcome.wall_s:.1f} s"),
@@ -421,6 +423,8 @@ def demo(
         m = score_simulation(res.trajectory, log.odometry_trajectory(), truth, res.grid, sim.world)
         report.update(outcome_report(outcome), metrics=m)
         write_run(out_dir, res, cfg, report)
+        if outcome.interrupted:
+            signals.ignore()  # the outputs are final: a late signal must not turn the exit into a kill
     est_ate, odo_ate, ratio = m["ate"], m["ate_odometry"], m["ate_ratio"]
     _print_table(
         f"slam2d demo (simulated {cfg.sim.world} world)",

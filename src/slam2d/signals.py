@@ -43,6 +43,7 @@ class StopFlag:
 
 
 _flags: list[StopFlag] = []
+_ignoring = [False]
 
 
 def signal_name(signum: int) -> str:
@@ -79,8 +80,10 @@ def install() -> None:
 
 
 def ignore() -> None:
-    """Ignore every further stop signal (the outputs are written; the process is exiting)."""
+    """Ignore every further stop signal (the outputs are written; the process is exiting). Called
+    inside :func:`deferred`, it stays in force when that block ends."""
     if _main_thread():
+        _ignoring[0] = True
         for s in STOP_SIGNALS:
             signal.signal(s, signal.SIG_IGN)
 
@@ -102,5 +105,6 @@ def deferred() -> Iterator[StopFlag]:
         yield flag
     finally:
         _flags.remove(flag)
-        for s, h in old.items():
-            signal.signal(s, h)
+        if not _ignoring[0]:
+            for s, h in old.items():
+                signal.signal(s, h)
