@@ -225,6 +225,10 @@ def run(
     ] = None,
     laser: Annotated[str, typer.Option(help="CARMEN: front or rear laser")] = "front",
     max_scans: Annotated[int | None, typer.Option(min=1, help="stop after this many scans")] = None,
+    scans: Annotated[
+        str | None,
+        typer.Option(help="only these scans of the log, by index in Python slice syntax: A:B, :B, A:"),
+    ] = None,
     texture: Annotated[
         bool, typer.Option(help="also write texture.png from the log's RGB-D or stereo frames (texture.*)")
     ] = False,
@@ -244,7 +248,7 @@ def run(
     rel = _load_relations(relations) if relations else None
     tru = _load_truth(truth) if truth else None
     reader = {"laser": laser, "scan_topic": scan_topic, "odom_topic": odom_topic}
-    data, frames = _read_frames(log, reader, cfg, max_scans, beams)
+    data, frames = _read_frames(log, reader, cfg, max_scans, beams, scans)
     check_references(frames, rel, relations, tru, truth)
     report = source_report(data, log, reader)
     if texture and not data.camera_frames:
@@ -275,15 +279,24 @@ def run(
 
 
 def _read_frames(
-    log: Path, reader: dict[str, Any], cfg: SlamConfig, max_scans: int | None, beams: int | None
+    log: Path,
+    reader: dict[str, Any],
+    cfg: SlamConfig,
+    max_scans: int | None,
+    beams: int | None,
+    scans: str | None = None,
 ) -> tuple[Any, list[Any]]:
-    """The log and the frames the run will use (perturbed, cut to ``max_scans``, thinned to
-    ``beams``); prints the reader's notes."""
+    """The log and the frames the run will use (the ``scans`` slice ``A:B`` of the log, perturbed,
+    cut to ``max_scans``, thinned to ``beams``); prints the reader's notes."""
     from slam2d.io.logs import read_log
     from slam2d.sensors.perturb import perturb_frames
+    from slam2d.sensors.scan_slice import parse_scan_slice, take_scans
 
+    chosen = parse_scan_slice(scans) if scans is not None else None
     data = read_log(log, **reader)
     frames = perturb_frames(data.frames, cfg.perturb, cfg.seed)
+    if chosen is not None:
+        frames = take_scans(frames, chosen, str(log))
     frames = frames if max_scans is None else frames[:max_scans]
     if beams is not None:
         from slam2d.sensors.beams import subsample_frames
