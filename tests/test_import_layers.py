@@ -28,7 +28,7 @@ LAYERS: list[list[str]] = [
     ["sim"],
     ["analysis"],
     ["reporting", "pipeline"],
-    ["remap", "api"],
+    ["remap", "api", "resume"],
     ["cli"],
     ["entry"],
 ]

@@ -101,24 +101,52 @@ class _Progress:
             self.progress.update(self.task, completed=n, rate=n / dt if dt > 0 else 0.0)
 
 
-def _run_frames(cfg: SlamConfig, frames: list[Any], out_dir: Path, report: dict[str, Any], label: str) -> Any:
-    """Run the configured estimator with progress and checkpoints (after 1 s, then every 30 s)
-    into ``out_dir``. An estimator error before any scan is kept is raised; one later ends the
-    run with what was done (``outcome.error``)."""
+class _StateSaver:
+    """Writes ``out_dir/state.npz`` for a run over ``frames`` of the log ``log`` chosen by
+    ``selection``: ``saver(estimator, consumed, status)``."""
+
+    def __init__(
+        self, out_dir: Path, cfg: SlamConfig, log: Path, frames: list[Any], selection: dict[str, Any]
+    ):
+        self.out_dir, self.cfg, self.log, self.frames, self.selection = out_dir, cfg, log, frames, selection
+
+    def __call__(self, estimator: Any, consumed: int, status: str) -> None:
+        from slam2d.resume import save_state
+
+        save_state(self.out_dir, estimator, self.cfg, self.log, self.frames, consumed, self.selection, status)
+
+
+def _run_frames(
+    cfg: SlamConfig,
+    frames: list[Any],
+    out_dir: Path,
+    report: dict[str, Any],
+    label: str,
+    saver: _StateSaver | None = None,
+    estimator: Any = None,
+    start: int = 0,
+) -> Any:
+    """Run the configured estimator (or the resumed ``estimator``, from frame ``start``) with
+    progress and checkpoints (after 1 s, then every 30 s; with ``saver`` also the estimator's
+    state) into ``out_dir``. An estimator error before any scan is kept is raised; one later
+    ends the run with what was done (``outcome.error``). Returns the outcome and the estimator."""
     from slam2d.io.run_output import write_run
     from slam2d.pipeline import make_estimator, run_estimator
     from slam2d.reporting import checkpoint_report
 
-    estimator = make_estimator(cfg)
+    est = estimator if estimator is not None else make_estimator(cfg)
 
     def checkpoint(result: Any, n: int) -> None:
-        write_run(out_dir, result, cfg, checkpoint_report(report, n))
+        if saver is not None:
+            saver(est, start + n, "running")
+        write_run(out_dir, result, cfg, checkpoint_report(report, start + n))
 
     with _Progress(len(frames), label) as prog:
+        prog(start, None)
         outcome = run_estimator(
-            estimator,
-            frames,
-            on_progress=prog,
+            est,
+            frames[start:],
+            on_progress=lambda n, e: prog(start + n, e),
             on_checkpoint=checkpoint,
             checkpoint_s=30.0,
             first_checkpoint_s=1.0,
@@ -127,7 +155,7 @@ def _run_frames(cfg: SlamConfig, frames: list[Any], out_dir: Path, report: dict[
     if outcome.result is None:
         assert outcome.error is not None
         raise outcome.error
-    return outcome
+    return outcome, est
 
 
 def _finish(outcome: Any, out_dir: Path) -> None:
@@ -236,26 +264,56 @@ def run(
         int | None,
         typer.Option(min=1, help="use only this many evenly spread beams of each scan (sparse sensing)"),
     ] = None,
+    resume: Annotated[
+        bool,
+        typer.Option(
+            help="continue the stopped run in --out from its saved state (state.npz), with its "
+            "configuration and scan selection"
+        ),
+    ] = False,
 ) -> None:
-    """Run SLAM on a log and write map.png, map.pgm/yaml, trajectory.tum, config.yaml, report.json."""
+    """Run SLAM on a log and write map.png, map.pgm/yaml, trajectory.tum, config.yaml, report.json
+    and state.npz (the estimator's state, to resume or continue from)."""
     from slam2d.errors import InputError
     from slam2d.io.run_output import check_out_dir, write_run
     from slam2d.reporting import check_references, failed_report, outcome_report, score, source_report
 
     out_dir = check_out_dir(out_arg)
-    extra = [f"estimator={estimator}"] if estimator else []
-    cfg = _config(config, set_, extra)
+    reader = {"laser": laser, "scan_topic": scan_topic, "odom_topic": odom_topic}
+    selection: dict[str, Any] = {"reader": reader, "scans": scans, "max_scans": max_scans, "beams": beams}
+    saved = None
+    if resume:
+        saved, cfg, selection = _resume_options(out_dir, selection, config, set_, estimator)
+        reader = selection["reader"]
+    else:
+        cfg = _config(config, set_, [f"estimator={estimator}"] if estimator else [])
     rel = _load_relations(relations) if relations else None
     tru = _load_truth(truth) if truth else None
-    reader = {"laser": laser, "scan_topic": scan_topic, "odom_topic": odom_topic}
-    data, frames = _read_frames(log, reader, cfg, max_scans, beams, scans)
+    data, frames = _read_frames(
+        log, reader, cfg, selection["max_scans"], selection["beams"], selection["scans"]
+    )
+    start = _resume_start(saved, frames, out_dir)
     check_references(frames, rel, relations, tru, truth)
     report = source_report(data, log, reader)
     if texture and not data.camera_frames:
         raise InputError(str(log), "no camera frames in the log: --texture needs RGB-D or stereo images")
-    outcome = _run_frames(cfg, frames, out_dir, report, f"{cfg.estimator} {log.name}")
+    saver = _StateSaver(out_dir, cfg, log, frames, selection)
+    outcome, est = _run_frames(
+        cfg,
+        frames,
+        out_dir,
+        report,
+        f"{cfg.estimator} {log.name}",
+        saver,
+        None if saved is None else saved.estimator,
+        start,
+    )
     with signals.deferred():  # a second signal must not cut the final write short
+        saver(est, start + outcome.processed, outcome.status)
         report.update(outcome_report(outcome))
+        report["processed_scans"] = start + outcome.processed
+        if saved is not None:
+            report["resumed_at_scan"] = start
         metrics: dict[str, Any] = {}
         try:
             if texture:
@@ -269,13 +327,47 @@ def run(
         if outcome.interrupted or outcome.error is not None:
             signals.ignore()  # the outputs are final: a late signal must not turn the exit into a kill
     rows = [
-        ("scans", f"{outcome.processed} / {len(data.frames)}"),
+        ("scans", f"{start + outcome.processed} / {len(data.frames)}"),
         ("wall time", f"{outcome.wall_s:.1f} s"),
         ("scans/s", f"{outcome.scans_per_s:.1f}"),
     ]
     rows += _metric_rows(metrics)
     _print_table(f"slam2d run {log.name}", rows)
     _finish(outcome, out_dir)
+
+
+def _resume_options(
+    out_dir: Path,
+    selection: dict[str, Any],
+    config: Path | None,
+    sets: list[str] | None,
+    estimator: str | None,
+) -> tuple[Any, SlamConfig, dict[str, Any]]:
+    """The saved state of ``out_dir``, its configuration and its scan selection for ``--resume``;
+    a :class:`ConfigError` when the command line asks for other settings than the saved run's."""
+    from slam2d.errors import ConfigError
+    from slam2d.resume import load_resume
+
+    if config is not None or sets or estimator:
+        raise ConfigError(
+            "--resume", "continues with the saved run's configuration: leave out --config, --set, --estimator"
+        )
+    saved, cfg = load_resume(out_dir)
+    stored = saved.meta.get("selection") or {}
+    merged = {"reader": stored.get("reader") or selection["reader"]}
+    for key, flag in (("scans", "--scans"), ("max_scans", "--max-scans"), ("beams", "--beams")):
+        given, kept = selection[key], stored.get(key)
+        if given is not None and given != kept:
+            raise ConfigError(flag, f"the saved run used {kept if kept is not None else 'none'}, not {given}")
+        merged[key] = kept
+    return saved, cfg, merged
+
+
+def _resume_start(saved: Any, frames: list[Any], out_dir: Path) -> int:
+    """How many frames the resumed run has done (0 for a new run)."""
+    from slam2d.resume import STATE_FILE, check_frames
+
+    return 0 if saved is None else check_frames(saved, frames, out_dir / STATE_FILE)
 
 
 def _read_frames(
@@ -430,9 +522,13 @@ def demo(
     log = read_carmen(paths["log"])
     truth = read_tum(paths["truth"])
     report = source_report(log, paths["log"], demo=True)
-    outcome = _run_frames(cfg, log.frames, out_dir, report, f"{cfg.estimator} simulated {cfg.sim.world}")
+    saver = _StateSaver(out_dir, cfg, paths["log"], log.frames, {"reader": {}})
+    outcome, est = _run_frames(
+        cfg, log.frames, out_dir, report, f"{cfg.estimator} simulated {cfg.sim.world}", saver
+    )
     res = outcome.result
     with signals.deferred():  # a second signal must not cut the final write short
+        saver(est, outcome.processed, outcome.status)
         m = score_simulation(res.trajectory, log.odometry_trajectory(), truth, res.grid, sim.world)
         report.update(outcome_report(outcome), metrics=m)
         write_run(out_dir, res, cfg, report)

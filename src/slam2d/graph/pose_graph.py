@@ -7,14 +7,19 @@ slipped through verification pulls with a bounded force. Optimisation is increme
 (:meth:`PoseGraph.update`, iSAM2 with the new nodes and edges) or batch
 (:meth:`PoseGraph.optimize`, Levenberg-Marquardt on the whole graph).
 
+A graph is saved (:meth:`PoseGraph.state_dict`) as the journal of the calls that built it and
+rebuilt (:meth:`PoseGraph.from_state_dict`) by replaying them, so the rebuilt iSAM2 state, and
+everything computed from it afterwards, is the same as the original's to the last bit.
+
 GTSAM orders a ``Pose2`` tangent vector ``(x, y, theta)`` like this module, so covariances pass
 through unchanged.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Literal
+from typing import Any, Literal
 
 import gtsam
 import numpy as np
@@ -74,6 +79,32 @@ class PoseGraph:
         self._new_factors = gtsam.NonlinearFactorGraph()
         self._new_values = gtsam.Values()
         self.n_fallbacks = 0
+        # the calls that changed the graph, in order: (name, arguments); replayed by from_state_dict
+        self._journal: list[tuple[str, tuple[object, ...]]] = []
+
+    def state_dict(self) -> dict[str, Any]:
+        """What rebuilds this graph exactly: the constructor's arguments and the journal of calls."""
+        return {
+            "kernel": self.kernel,
+            "kernel_k": self.kernel_k,
+            "prior_sigma": self.prior_sigma,
+            "journal": list(self._journal),
+        }
+
+    @classmethod
+    def from_state_dict(cls, state: dict[str, Any]) -> PoseGraph:
+        """The graph of :meth:`state_dict`, rebuilt by replaying its journal."""
+        g = cls(kernel=state["kernel"], kernel_k=state["kernel_k"], prior_sigma=state["prior_sigma"])
+        calls: dict[str, Callable[..., Any]] = {
+            "node": g.add_node,
+            "edge": g.add_edge,
+            "remove": g.remove_edges,
+            "update": g.update,
+            "optimize": g.optimize,
+        }
+        for name, args in state["journal"]:
+            calls[name](*args)
+        return g
 
     def _new_isam(self) -> gtsam.ISAM2:
         params = gtsam.ISAM2Params()
@@ -95,6 +126,7 @@ class PoseGraph:
         """Append a node with initial estimate ``pose`` (3,); the first node gets the prior."""
         k = self.n_nodes
         p = np.asarray(pose, dtype=np.float64).reshape(1, 3)
+        self._journal.append(("node", (p[0].copy(),)))
         self._poses = np.vstack([self._poses, p])
         self._new_values.insert(k, _pose2(p[0]))
         if k == 0:
@@ -134,6 +166,7 @@ class PoseGraph:
             raise EstimatorError(f"edge ({i}, {j}) does not join two different nodes of {self.n_nodes}")
         z = np.asarray(measurement, dtype=np.float64)
         cov = np.asarray(covariance, dtype=np.float64)
+        self._journal.append(("edge", (i, j, z.copy(), cov.copy(), kind, robust)))
         self.edges.append(Edge(i, j, z.copy(), cov.copy(), kind, robust))
         self._edge_factor.append(-1)
         self._pending.append(len(self.edges) - 1)
@@ -142,6 +175,7 @@ class PoseGraph:
     def remove_edges(self, indices: list[int]) -> None:
         """Take the edges ``self.edges[k]`` for ``k`` in ``indices`` out of the graph (the
         optimiser forgets them; :attr:`removed` remembers them). Call after an :meth:`update`."""
+        self._journal.append(("remove", ([int(k) for k in indices],)))
         todo = [k for k in indices if k not in self.removed]
         factors = [self._edge_factor[k] for k in todo if self._edge_factor[k] >= 0]
         self.removed.update(todo)
@@ -157,6 +191,7 @@ class PoseGraph:
         in proportion to the graph's size at every call, and a caller that only looks at the
         newest nodes between full reads need not pay it.
         """
+        self._journal.append(("update", (iterations, recent)))
         try:
             result = self._isam.update(self._new_factors, self._new_values)
             for e, f in zip(self._pending, result.getNewFactorsIndices(), strict=True):
@@ -170,7 +205,7 @@ class PoseGraph:
             # and go on with the slower, more robust QR factorisation.
             self.n_fallbacks += 1
             self._factorization = "QR"
-            return self.optimize()
+            return self._optimize()
         self._new_factors = gtsam.NonlinearFactorGraph()
         self._new_values = gtsam.Values()
         n = self.n_nodes
@@ -214,6 +249,10 @@ class PoseGraph:
 
         The incremental state is rebuilt from the result, so :meth:`update` can go on after it.
         """
+        self._journal.append(("optimize", (max_iterations,)))
+        return self._optimize(max_iterations)
+
+    def _optimize(self, max_iterations: int = 100) -> FloatArray:
         values = gtsam.Values()
         for k, p in enumerate(self._poses):
             values.insert(k, _pose2(p))

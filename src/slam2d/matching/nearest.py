@@ -16,6 +16,7 @@ Units: metres; points ``(N, 2)`` float64 in whatever frame the caller uses.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 from numba import njit
@@ -128,6 +129,19 @@ class PointGrid:
             nx = ny = 1
         sorted_pts, order, start = _bucket_sort(pts, xmin, ymin, nx, ny, float(bucket))
         self.arrays = (sorted_pts, order, start, xmin, ymin, nx, ny, float(bucket))
+
+    def state_dict(self) -> dict[str, Any]:
+        """What rebuilds this grid (for a saved state): the points in their given order and the
+        bucket size; the bucket index is rebuilt, not saved (it can be far larger)."""
+        sorted_pts, order = self.arrays[0], self.arrays[1]
+        pts = np.empty_like(sorted_pts)
+        pts[order] = sorted_pts
+        return {"points": pts, "bucket": self.arrays[7]}
+
+    @classmethod
+    def from_state_dict(cls, state: dict[str, Any]) -> PointGrid:
+        """The grid of :meth:`state_dict`."""
+        return cls(state["points"], float(state["bucket"]))
 
     def query(self, points: ArrayLike, distance_upper_bound: float = np.inf) -> tuple[FloatArray, IntArray]:
         """Nearest grid point to each of ``points`` ``(M, 2)`` strictly within the bound (m):
