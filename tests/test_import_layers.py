@@ -28,7 +28,7 @@ LAYERS: list[list[str]] = [
     ["sim"],
     ["analysis"],
     ["reporting", "pipeline"],
-    ["remap", "api", "resume"],
+    ["remap", "api", "resume", "lifelong"],
     ["cli"],
     ["entry"],
 ]

@@ -11,6 +11,7 @@ import signal
 import sys
 import time
 from collections.abc import Callable
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Annotated, Any, TypeVar
 
@@ -22,7 +23,7 @@ from rich.table import Table
 
 from slam2d import signals
 from slam2d.config import SlamConfig, dump_config, load_config
-from slam2d.errors import Slam2dError
+from slam2d.errors import ConfigError, InputError, Slam2dError
 from slam2d.estimators import estimator_help
 
 app = typer.Typer(
@@ -103,17 +104,26 @@ class _Progress:
 
 class _StateSaver:
     """Writes ``out_dir/state.npz`` for a run over ``frames`` of the log ``log`` chosen by
-    ``selection``: ``saver(estimator, consumed, status)``."""
+    ``selection`` (``extra``: more run fields, such as the sessions of a continued map):
+    ``saver(estimator, consumed, status)``."""
 
     def __init__(
-        self, out_dir: Path, cfg: SlamConfig, log: Path, frames: list[Any], selection: dict[str, Any]
-    ):
+        self,
+        out_dir: Path,
+        cfg: SlamConfig,
+        log: Path,
+        frames: list[Any],
+        selection: dict[str, Any],
+        extra: dict[str, Any] | None = None,
+    ) -> None:
         self.out_dir, self.cfg, self.log, self.frames, self.selection = out_dir, cfg, log, frames, selection
+        self.extra = extra or {}
 
     def __call__(self, estimator: Any, consumed: int, status: str) -> None:
         from slam2d.resume import save_state
 
-        save_state(self.out_dir, estimator, self.cfg, self.log, self.frames, consumed, self.selection, status)
+        args = (self.cfg, self.log, self.frames, consumed, self.selection, status, self.extra)
+        save_state(self.out_dir, estimator, *args)
 
 
 def _run_frames(
@@ -271,54 +281,117 @@ def run(
             "configuration and scan selection"
         ),
     ] = False,
+    continue_: Annotated[
+        Path | None,
+        typer.Option(
+            "--continue",
+            help="extend the map of this run folder with LOG as a new session (graph estimator): "
+            "LOG is placed in the old map by global localization, then mapped into the same graph",
+        ),
+    ] = None,
+    initial_pose: Annotated[
+        str | None,
+        typer.Option(help="with --continue: where LOG's first scan lies in the old map, x,y,yaw (m, m, rad)"),
+    ] = None,
 ) -> None:
     """Run SLAM on a log and write map.png, map.pgm/yaml, trajectory.tum, config.yaml, report.json
     and state.npz (the estimator's state, to resume or continue from)."""
-    from slam2d.errors import InputError
-    from slam2d.io.run_output import check_out_dir, write_run
-    from slam2d.reporting import check_references, failed_report, outcome_report, score, source_report
-
-    out_dir = check_out_dir(out_arg)
     reader = {"laser": laser, "scan_topic": scan_topic, "odom_topic": odom_topic}
     selection: dict[str, Any] = {"reader": reader, "scans": scans, "max_scans": max_scans, "beams": beams}
+    plan = _plan_run(
+        log,
+        out_arg,
+        (config, set_, estimator),
+        selection,
+        (resume, continue_, initial_pose),
+        (relations, truth),
+    )
+    if texture and not plan.data.camera_frames:
+        raise InputError(str(log), "no camera frames in the log: --texture needs RGB-D or stereo images")
+    _execute_run(plan, texture)
+
+
+@dataclass
+class _RunPlan:
+    """A run's inputs, checked before the first scan: the log, its chosen frames, the settings,
+    the estimator to start from (a resumed or continued one, or None) and the frame to start at."""
+
+    log: Path
+    out_dir: Path
+    cfg: SlamConfig
+    selection: dict[str, Any]
+    data: Any
+    frames: list[Any]
+    references: tuple[Any, Any]
+    estimator: Any = None
+    start: int = 0
+    report: dict[str, Any] = field(default_factory=dict)
+    state_extra: dict[str, Any] = field(default_factory=dict)
+
+
+def _plan_run(
+    log: Path,
+    out_arg: str,
+    settings: tuple[Path | None, list[str] | None, str | None],
+    selection: dict[str, Any],
+    mode: tuple[bool, Path | None, str | None],
+    references: tuple[Path | None, Path | None],
+) -> _RunPlan:
+    """Everything ``slam2d run`` checks before its first scan (the out folder, the settings, a
+    saved state to resume or continue, the log, the references)."""
+    from slam2d.io.run_output import check_out_dir
+    from slam2d.reporting import check_references, source_report
+
+    config, sets, estimator = settings
+    resume, continued, initial_pose = mode
+    if resume and continued is not None:
+        raise ConfigError(
+            "--continue", "cannot be combined with --resume (resume the continued run's own folder)"
+        )
+    out_dir = check_out_dir(out_arg)
     saved = None
     if resume:
-        saved, cfg, selection = _resume_options(out_dir, selection, config, set_, estimator)
-        reader = selection["reader"]
+        saved, cfg, selection = _resume_options(out_dir, selection, config, sets, estimator)
+    elif continued is not None:
+        saved, cfg = _continue_options(continued, config, sets, estimator)
     else:
-        cfg = _config(config, set_, [f"estimator={estimator}"] if estimator else [])
+        cfg = _config(config, sets, [f"estimator={estimator}"] if estimator else [])
+    relations, truth = references
     rel = _load_relations(relations) if relations else None
     tru = _load_truth(truth) if truth else None
-    data, frames = _read_frames(
-        log, reader, cfg, selection["max_scans"], selection["beams"], selection["scans"]
-    )
-    start = _resume_start(saved, frames, out_dir)
+    r = selection
+    data, frames = _read_frames(log, r["reader"], cfg, r["max_scans"], r["beams"], r["scans"])
+    plan = _RunPlan(log, out_dir, cfg, selection, data, frames, (rel, tru))
+    plan.report = source_report(data, log, r["reader"])
+    if resume:
+        assert saved is not None
+        plan.estimator, plan.start = saved.estimator, _resume_start(saved, frames, out_dir)
+        plan.report["resumed_at_scan"] = plan.start
+        plan.state_extra = {k: saved.meta[k] for k in ("sessions",) if k in saved.meta}
+    elif continued is not None:
+        _place_session(plan, saved, continued, initial_pose)
     check_references(frames, rel, relations, tru, truth)
-    report = source_report(data, log, reader)
-    if texture and not data.camera_frames:
-        raise InputError(str(log), "no camera frames in the log: --texture needs RGB-D or stereo images")
-    saver = _StateSaver(out_dir, cfg, log, frames, selection)
-    outcome, est = _run_frames(
-        cfg,
-        frames,
-        out_dir,
-        report,
-        f"{cfg.estimator} {log.name}",
-        saver,
-        None if saved is None else saved.estimator,
-        start,
-    )
+    return plan
+
+
+def _execute_run(plan: _RunPlan, texture: bool) -> None:
+    """Run the plan's estimator over its frames and write the final outputs."""
+    from slam2d.io.run_output import write_run
+    from slam2d.reporting import failed_report, outcome_report, score
+
+    cfg, out_dir, start, report = plan.cfg, plan.out_dir, plan.start, plan.report
+    saver = _StateSaver(out_dir, cfg, plan.log, plan.frames, plan.selection, plan.state_extra)
+    label = f"{cfg.estimator} {plan.log.name}"
+    outcome, est = _run_frames(cfg, plan.frames, out_dir, report, label, saver, plan.estimator, start)
     with signals.deferred():  # a second signal must not cut the final write short
         saver(est, start + outcome.processed, outcome.status)
         report.update(outcome_report(outcome))
         report["processed_scans"] = start + outcome.processed
-        if saved is not None:
-            report["resumed_at_scan"] = start
         metrics: dict[str, Any] = {}
         try:
             if texture:
-                report["texture"] = _write_texture(out_dir, data, outcome.result.trajectory, cfg)
-            metrics = score(outcome.result.trajectory, data.odometry_trajectory(), rel, tru)
+                report["texture"] = _write_texture(out_dir, plan.data, outcome.result.trajectory, cfg)
+            metrics = score(outcome.result.trajectory, plan.data.odometry_trajectory(), *plan.references)
             report["metrics"] = metrics
         except Slam2dError as exc:
             report = failed_report(report, exc)
@@ -327,13 +400,54 @@ def run(
         if outcome.interrupted or outcome.error is not None:
             signals.ignore()  # the outputs are final: a late signal must not turn the exit into a kill
     rows = [
-        ("scans", f"{start + outcome.processed} / {len(data.frames)}"),
+        ("scans", f"{start + outcome.processed} / {len(plan.data.frames)}"),
         ("wall time", f"{outcome.wall_s:.1f} s"),
         ("scans/s", f"{outcome.scans_per_s:.1f}"),
     ]
     rows += _metric_rows(metrics)
-    _print_table(f"slam2d run {log.name}", rows)
+    _print_table(f"slam2d run {plan.log.name}", rows)
     _finish(outcome, out_dir)
+
+
+def _continue_options(
+    folder: Path, config: Path | None, sets: list[str] | None, estimator: str | None
+) -> tuple[Any, SlamConfig]:
+    """The saved state of the run folder ``folder`` to continue and its configuration."""
+    from slam2d.resume import load_resume
+
+    if config is not None or sets or estimator:
+        raise ConfigError(
+            "--continue", "maps on with the saved run's configuration: leave out --config, --set, --estimator"
+        )
+    if not folder.is_dir():
+        raise InputError(folder, "no such run folder")
+    return load_resume(folder)
+
+
+def _place_session(plan: _RunPlan, saved: Any, folder: Path, initial_pose: str | None) -> None:
+    """Open a new session of the saved graph for the plan's frames, at ``initial_pose`` or where
+    global localization puts the first frames in the old map."""
+    from slam2d.lifelong import continue_session
+
+    placed = continue_session(saved, folder, plan.frames, plan.cfg, _parse_pose(initial_pose))
+    plan.estimator = placed.estimator
+    plan.report["continued_from"] = str(folder.resolve())
+    plan.report["session_start"] = placed.report()
+    plan.state_extra = {"sessions": placed.sessions(plan.log, len(plan.frames))}
+
+
+def _parse_pose(text: str | None) -> Any:
+    """``x,y,yaw`` (m, m, rad) as ``(3,)``; :class:`ConfigError` naming ``--initial-pose``."""
+    if text is None:
+        return None
+    parts = text.replace(" ", "").split(",")
+    try:
+        vals = [float(p) for p in parts]
+    except ValueError:
+        vals = []
+    if len(vals) != 3 or not all(np.isfinite(vals)):
+        raise ConfigError("--initial-pose", f"'{text}' is not x,y,yaw (three finite numbers: m, m, rad)")
+    return np.array(vals)
 
 
 def _resume_options(
@@ -345,7 +459,6 @@ def _resume_options(
 ) -> tuple[Any, SlamConfig, dict[str, Any]]:
     """The saved state of ``out_dir``, its configuration and its scan selection for ``--resume``;
     a :class:`ConfigError` when the command line asks for other settings than the saved run's."""
-    from slam2d.errors import ConfigError
     from slam2d.resume import load_resume
 
     if config is not None or sets or estimator:

@@ -39,8 +39,9 @@ def state_meta(
     consumed: int,
     selection: Selection,
     status: str,
+    extra: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
-    """The run fields of a state file after ``consumed`` of ``frames``."""
+    """The run fields of a state file after ``consumed`` of ``frames`` (plus ``extra``)."""
     p = Path(log_path)
     size = p.stat().st_size if p.is_file() else None
     return {
@@ -53,6 +54,7 @@ def state_meta(
         "log": {"name": p.name, "path": str(p.resolve()), "bytes": size},
         "selection": dict(selection),
         "config": dump_config(cfg),
+        **(extra or {}),
     }
 
 
@@ -75,10 +77,11 @@ def save_state(
     consumed: int,
     selection: Selection,
     status: str,
+    extra: dict[str, Any] | None = None,
 ) -> Path:
     """Write ``out_dir/state.npz`` atomically; returns its path."""
     path = Path(out_dir) / STATE_FILE
-    write_state(path, estimator, state_meta(cfg, log_path, frames, consumed, selection, status))
+    write_state(path, estimator, state_meta(cfg, log_path, frames, consumed, selection, status, extra))
     return path
 
 

@@ -45,10 +45,11 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from slam2d import geometry
 from slam2d.config import SlamConfig
+from slam2d.errors import EstimatorError
 from slam2d.estimator import MIN_MATCH_POINTS, Estimate, ScanLog, SlamResult, no_scans_error, skipped_scan
 from slam2d.geometry import estimate_normals
 from slam2d.graph.local_maps import CellHash, LocalMap, LocalMapStore, fuse_cells
@@ -79,6 +80,7 @@ class _ActiveMap:
     odom_pose: FloatArray = field(default_factory=lambda: np.zeros(3))
     odom_cov: FloatArray = field(default_factory=lambda: np.zeros((3, 3)))
     track_cov: FloatArray | None = None  # covariance of from_prev (frame of the previous node)
+    session_start: bool = False  # the first map of a session: no odometry joins it to the previous
 
 
 def _rotate_cov(cov: FloatArray, theta: float) -> FloatArray:
@@ -180,7 +182,17 @@ class _TrackProblem:
 
 
 class GraphSlam:
-    """Local-map graph SLAM with Kd-ICP registration and GTSAM relaxation (see the module doc)."""
+    """Local-map graph SLAM with Kd-ICP registration and GTSAM relaxation (see the module doc).
+
+    Sessions (``slam2d run --continue``): :meth:`end_session` closes the open local map and
+    :meth:`start_session` places the next frame, from a new log, at a pose in the same map; the
+    maps of earlier sessions then count as recent for tracking and local registration wherever
+    the robot is near them (they are relaxed already), and loop closure joins the sessions.
+    """
+
+    _session_first = 0  # index of the first local map of the current session
+    _session_pose: FloatArray | None = None  # world pose of the next session's first frame
+    _session_sigma = (0.5, float(np.deg2rad(10.0)))  # its std (m, rad), for a joining edge
 
     def __init__(self, cfg: SlamConfig) -> None:
         self.cfg = cfg
@@ -374,7 +386,15 @@ class GraphSlam:
         # Only recent maps: older ones near the robot may not be aligned with it before the
         # loop is closed, and a target with doubled walls pulls the scan half-way.
         newest = len(self.store) - 1
-        idx = np.array([j for j in self.store.near(position, g.track_radius) if newest - j < g.track_gap])
+        first = self._session_first
+        idx = np.array(
+            [
+                j
+                for j in self.store.near(position, g.track_radius)
+                if newest - j < g.track_gap or (j < first and newest - j >= 0)
+            ],
+            dtype=np.int64,
+        )
         idx = idx[: g.track_maps]
         if idx.shape[0] == 0 and len(self.store):
             idx = np.array([len(self.store) - 1])
@@ -398,8 +418,13 @@ class GraphSlam:
         (world frame; zeros when none was accepted)."""
         g = self.gc
         i = lm.index
-        near = [int(j) for j in self.store.near(pose, g.register_radius) if i - int(j) < g.loop_gap]
-        if i - 1 not in near:
+        first = self._session_first
+        near = [
+            int(j)
+            for j in self.store.near(pose, g.register_radius)
+            if i - int(j) < g.loop_gap or int(j) < first
+        ]
+        if i - 1 not in near and i - 1 >= first:
             near.insert(0, i - 1)
         accepted: list[tuple[int, IcpResult]] = []
         for j in near[: g.max_neighbours]:
@@ -680,7 +705,10 @@ class GraphSlam:
         # Odometry joins a map to its predecessor only where registration failed (or always, with
         # graph.odometry_edges): wheel odometry's error is systematic (Intel: about 0.7 deg of
         # yaw per map), and even a weak edge that is biased bends every corridor a little.
-        if k > 0 and not accepted and a.track_cov is not None and g.track_edges and not g.odometry_edges:
+        if a.session_start:
+            if not accepted:
+                self._join_session(k, pose)
+        elif k > 0 and not accepted and a.track_cov is not None and g.track_edges and not g.odometry_edges:
             # No registration of the whole map, but its first scan was tracked against the
             # recent maps: that offset is a measurement (keyframe logs, a metre between scans,
             # where a one-scan map rarely registers within the tight local limits).
@@ -693,7 +721,7 @@ class GraphSlam:
         for j, res in accepted:
             self.graph.add_edge(j, k, res.pose, self._edge_cov(res), kind="local", robust=g.robust_all)
         self.n_local_edges += len(accepted)
-        if k > 0:
+        if k > 0 and not a.session_start:
             # the uncertainty since the last closure grows by this map's (error propagation along
             # the chain: Pomerleau 2009, appendix B): the registrations' combined covariance, else the
             # tracking edge's, else the odometry edge's, in the previous map's frame
@@ -722,10 +750,21 @@ class GraphSlam:
             self._last_check = k
         self.store.set_poses(poses)
 
-    def _start_active(self, scan_index: int, from_prev: FloatArray, tracked: bool = False) -> None:
+    def _join_session(self, k: int, pose: FloatArray) -> None:
+        """The first map ``k`` of a session that registered on no stored map: an edge from the
+        nearest map of an earlier session, with the session start's uncertainty."""
+        near = self._old_near(pose[:2], np.inf)
+        j = near[0] if near else k - 1
+        sx, sth = self._session_sigma
+        cov = np.diag([sx**2, sx**2, sth**2])
+        self.graph.add_edge(j, k, geometry.between(self.store.poses[j], pose), cov, kind="session")
+
+    def _start_active(
+        self, scan_index: int, from_prev: FloatArray, tracked: bool = False, session_start: bool = False
+    ) -> None:
         n = len(self.store)
         track_cov = None
-        if tracked and n:
+        if tracked and n and not session_start:
             # the ICP covariance (world frame) turned into the previous node's frame, floored
             turned = _rotate_cov(self._track_cov, -float(self.store.poses[-1][2]))
             cov = self.gc.edge_cov_scale * turned + self._edge_floor
@@ -738,10 +777,55 @@ class GraphSlam:
             self._odom.pose.copy(),
             self._odom.cov.copy(),
             track_cov,
+            session_start,
         )
         self._odom.reset()
         self._active_world = geometry.compose(self.store.poses[-1], from_prev) if n else from_prev.copy()
         self._rel = np.zeros(3)
+
+    # -- sessions -----------------------------------------------------------------------
+    def end_session(self) -> None:
+        """Close the open local map (its scans join the graph as a node) and forget the odometry,
+        so that frames of another log can follow after :meth:`start_session`."""
+        if self._active is None:
+            return
+        self._close_active()
+        self._active = None
+        self._prev_odom = None
+        self._target = None
+
+    def start_session(
+        self, pose: ArrayLike, sigma: tuple[float, float] = (0.5, float(np.deg2rad(10.0)))
+    ) -> None:
+        """The next frame starts a new session at world pose ``pose`` (3,) (where the new log's
+        first scan lies in this map, found by global localization), known to ``sigma`` (m, rad).
+        Call after :meth:`end_session`."""
+        if self._active is not None:
+            raise EstimatorError("a session is open: end_session() first")
+        if not len(self.store):
+            raise EstimatorError("there is no map to continue")
+        self._session_pose = np.asarray(pose, dtype=np.float64).reshape(3).copy()
+        self._session_sigma = (float(sigma[0]), float(sigma[1]))
+        self._session_first = len(self.store)
+        self._track_ok = True
+        self._pred_cov = np.zeros((3, 3))
+        self._last_corr = np.zeros(3)
+        self._monitor = OdometryMonitor(self.gc) if self.gc.odometry_check else None
+        self._since_loop = 0.0
+        self._chain_pose = np.zeros(3)
+        self._chain_cov = np.diag([sigma[0] ** 2, sigma[0] ** 2, sigma[1] ** 2])
+
+    @property
+    def n_sessions_maps(self) -> int:
+        """Index of the first local map of the current session (0 for a single session)."""
+        return self._session_first
+
+    def _old_near(self, position: ArrayLike, radius: float) -> list[int]:
+        """Maps of earlier sessions within ``radius`` m of ``position`` (2,), nearest first."""
+        first = self._session_first
+        if not first:
+            return []
+        return [int(j) for j in self.store.near(position, radius, exclude_after=first - 1)]
 
     # -- the estimator face -------------------------------------------------------------
     def update(self, frame: Frame) -> Estimate:
@@ -756,7 +840,13 @@ class GraphSlam:
                 self._scans.beams.pop()
                 self.n_skipped += 1
                 return skipped_scan(frame)
-            self._start_active(k_scan, odom)
+            if self._session_pose is not None:
+                start = geometry.between(self.store.poses[-1], self._session_pose)
+                self._start_active(k_scan, start, session_start=True)
+                self._session_pose = None
+                self._build_target(self._active_world[:2])
+            else:
+                self._start_active(k_scan, odom)
         else:
             self._advance(k_scan, self._predict_and_track(frame, odom, src, k_scan))
         assert self._active is not None
@@ -876,8 +966,10 @@ class GraphSlam:
             self._build_target(self._active_world[:2])
 
     def _node_poses(self, poses: FloatArray) -> FloatArray:
-        """World poses of every node, the active one included ``(K + 1, 3)``."""
-        assert self._active is not None
+        """World poses of every node, the active one included ``(K + 1, 3)`` (``(K, 3)`` between
+        sessions, when no map is open)."""
+        if self._active is None:
+            return poses
         active = geometry.compose(poses[-1], self._active.from_prev) if poses.shape[0] else self._active_world
         return np.vstack([poses, active[None, :]])
 
@@ -955,14 +1047,14 @@ class GraphSlam:
 
     def result(self) -> SlamResult:
         """Every scan's pose from the optimised graph, and the map rendered at those poses."""
-        if self._active is None:
+        if not self._scans.stamps:
             raise no_scans_error(self.n_skipped)
         return self._result(final=True)
 
     def snapshot(self) -> SlamResult:
         """The result so far for a checkpoint: the incremental estimate, without the final batch
         passes (which :meth:`result` runs on a copy, so neither call changes the run)."""
-        if self._active is None:
+        if not self._scans.stamps:
             raise no_scans_error(self.n_skipped)
         return self._result(final=False)
 

@@ -1,0 +1,172 @@
+"""Life after the first map: a new session of a saved graph (``slam2d run LOG --continue DIR``).
+
+The saved run's graph estimator (its ``state.npz``) is loaded, its open local map closed, and the
+new log's frames are mapped into the same graph as a second session: new local maps, local
+registrations on the old maps where the robot is near them, loop closures across the sessions,
+one relaxation over all of it (:meth:`GraphSlam.start_session`).
+
+Where the new log starts in the old map is given (``--initial-pose``) or found by global
+localization: the new log's first metres are mapped on their own (a probe), and that cloud is
+matched against the old map's local maps over the whole map and every heading
+(:func:`slam2d.matching.global_search.global_match`, a multi-resolution correlative search as in
+Olson 2009 and Hess et al. 2016); an ambiguous or poorly supported match maps more of the log
+and tries again.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from slam2d import geometry
+from slam2d.config import SlamConfig
+from slam2d.errors import EstimatorError
+from slam2d.graph.slam import GraphSlam
+from slam2d.io.state import SavedState
+from slam2d.types import Frame
+
+FloatArray = NDArray[np.float64]
+
+PROBE_METRES = (6.0, 12.0, 24.0, 48.0)
+"""Distances (m) the probe maps of the new log, in turn, until global localization is sure."""
+
+MAX_AMBIGUITY = 0.9
+"""Global localization is accepted when the best distinct other placement scores at most this
+fraction of the best one."""
+
+MIN_INLIERS = 0.5
+"""... and when at least this fraction of the probe's points has a partner in the old map."""
+
+
+@dataclass
+class PlacedSession:
+    """A saved graph with a new session opened for another log's frames.
+
+    Attributes:
+        estimator: the estimator to feed the new frames (the saved one, session opened).
+        start: ``(3,)`` world pose of the new log's first frame in the old map (m, rad).
+        how: ``"initial pose"`` or ``"global localization"``.
+        details: the global localization's figures (probe scans, score, ambiguity, inliers).
+        previous: the sessions of the saved run.
+    """
+
+    estimator: Any
+    start: FloatArray
+    how: str
+    details: dict[str, Any] = field(default_factory=dict)
+    previous: list[dict[str, Any]] = field(default_factory=list)
+
+    def report(self) -> dict[str, Any]:
+        """The session start for report.json."""
+        return {"pose": [float(v) for v in self.start], "found_by": self.how, **self.details}
+
+    def sessions(self, log: str | os.PathLike[str], n_frames: int) -> list[dict[str, Any]]:
+        """Every session of the continued map, this one last."""
+        return [*self.previous, {"log": Path(log).name, "scans": int(n_frames), "start": self.report()}]
+
+
+def graph_of(estimator: Any, where: str | os.PathLike[str]) -> GraphSlam:
+    """The :class:`GraphSlam` inside a saved estimator (unwrapping the TSDF wrapper);
+    :class:`EstimatorError` naming ``where`` for any other estimator."""
+    inner = getattr(estimator, "inner", estimator)
+    if not isinstance(inner, GraphSlam):
+        raise EstimatorError(
+            f"{where}: holds a {type(inner).__name__} state; "
+            "only graph maps (--estimator graph) can be continued"
+        )
+    return inner
+
+
+def continue_session(
+    saved: SavedState,
+    folder: str | os.PathLike[str],
+    frames: list[Frame],
+    cfg: SlamConfig,
+    initial_pose: FloatArray | None,
+) -> PlacedSession:
+    """Open a new session of the saved graph of ``folder`` for ``frames``, at ``initial_pose``
+    (world frame of the old map) or where global localization places them."""
+    graph = graph_of(saved.estimator, Path(folder) / "state.npz")
+    stamps = graph._scans.stamps
+    if stamps and frames and not frames[0].stamp > stamps[-1]:
+        raise EstimatorError(
+            f"the new log starts at t={frames[0].stamp:.3f} s, not after the saved map's last scan "
+            f"(t={stamps[-1]:.3f} s): a later session must come later in time"
+        )
+    previous = list(saved.meta.get("sessions") or [])
+    if not previous:
+        log = (saved.meta.get("log") or {}).get("name")
+        previous = [{"log": log, "scans": int(saved.meta.get("frames_consumed", 0))}]
+    graph.end_session()
+    if initial_pose is not None:
+        start, how = np.asarray(initial_pose, dtype=np.float64), "initial pose"
+        details: dict[str, Any] = {}
+    else:
+        start, details = locate(graph, frames, cfg)
+        how = "global localization"
+    graph.start_session(start)
+    return PlacedSession(saved.estimator, start, how, details, previous)
+
+
+def map_cloud(graph: GraphSlam) -> FloatArray:
+    """Every stored local map's points in the world frame ``(P, 2)`` (m)."""
+    idx = np.arange(len(graph.store), dtype=np.int64)
+    pts, _ = graph.store.cloud(idx)
+    return pts
+
+
+def _probe(frames: list[Frame], cfg: SlamConfig, metres: float) -> tuple[FloatArray, FloatArray, int]:
+    """The first ``metres`` of ``frames`` mapped on their own: the cloud ``(P, 2)`` and the
+    first frame's pose ``(3,)``, both in the probe's frame, and the number of frames used."""
+    probe = GraphSlam(cfg)
+    travelled = 0.0
+    prev: FloatArray | None = None
+    n = 0
+    for f in frames:
+        est = probe.update(f)
+        n += 1
+        if prev is not None:
+            travelled += float(np.hypot(*(est.pose[:2] - prev[:2])))
+        prev = est.pose
+        if travelled >= metres:
+            break
+    if not probe._scans.stamps:
+        raise EstimatorError("the new log has no scan with returns to localize with")
+    probe.end_session()
+    first = geometry.compose(probe.store.poses[probe._scan_node[0]], probe._scan_rel[0])
+    return map_cloud(probe), first, n
+
+
+def locate(graph: GraphSlam, frames: list[Frame], cfg: SlamConfig) -> tuple[FloatArray, dict[str, Any]]:
+    """Where the first of ``frames`` lies in ``graph``'s map ``(3,)``, by global localization
+    of ever longer probes; :class:`EstimatorError` when no probe is placed unambiguously."""
+    from slam2d.matching.global_search import global_match
+
+    target = map_cloud(graph)
+    tried: list[str] = []
+    used = -1
+    for metres in PROBE_METRES:
+        cloud, first, n = _probe(frames, cfg, metres)
+        if n == used:  # the log is shorter than this probe: no more to try
+            break
+        used = n
+        match = global_match(cloud, target)
+        details = {
+            "probe_scans": n,
+            "probe_metres": metres,
+            "score": float(match.score),
+            "ambiguity": float(match.ambiguity),
+            "inlier_ratio": float(match.inlier_ratio),
+        }
+        if match.ambiguity <= MAX_AMBIGUITY and match.inlier_ratio >= MIN_INLIERS:
+            return geometry.compose(match.pose, first), details
+        tried.append(f"{metres:g} m: ambiguity {match.ambiguity:.2f}, inliers {match.inlier_ratio:.2f}")
+    raise EstimatorError(
+        "could not place the new log in the old map (" + "; ".join(tried) + "): does it overlap the "
+        "old map? Pass --initial-pose x,y,yaw"
+    )
