@@ -118,12 +118,22 @@ class _StateSaver:
     ) -> None:
         self.out_dir, self.cfg, self.log, self.frames, self.selection = out_dir, cfg, log, frames, selection
         self.extra = extra or {}
+        self.failed: str | None = None
 
     def __call__(self, estimator: Any, consumed: int, status: str) -> None:
+        """Save the state; an estimator the state format cannot hold (one made outside slam2d)
+        is noted once and the run goes on without a state file."""
+        from slam2d.io.state import StateError
         from slam2d.resume import save_state
 
+        if self.failed is not None:
+            return
         args = (self.cfg, self.log, self.frames, consumed, self.selection, status, self.extra)
-        save_state(self.out_dir, estimator, *args)
+        try:
+            save_state(self.out_dir, estimator, *args)
+        except StateError as exc:
+            self.failed = str(exc)
+            console.print(f"[yellow]note:[/yellow] no state saved: {exc}", highlight=False)
 
 
 def _run_frames(
@@ -387,6 +397,7 @@ def _execute_run(plan: _RunPlan, texture: bool) -> None:
         saver(est, start + outcome.processed, outcome.status)
         report.update(outcome_report(outcome))
         report["processed_scans"] = start + outcome.processed
+        report["state_saved"] = saver.failed is None
         metrics: dict[str, Any] = {}
         try:
             if texture:
