@@ -145,6 +145,7 @@ def _run_frames(
     saver: _StateSaver | None = None,
     estimator: Any = None,
     start: int = 0,
+    shape: Callable[[Any], Any] | None = None,
 ) -> Any:
     """Run the configured estimator (or the resumed ``estimator``, from frame ``start``) with
     progress and checkpoints (after 1 s, then every 30 s; with ``saver`` also the estimator's
@@ -159,6 +160,7 @@ def _run_frames(
     def checkpoint(result: Any, n: int) -> None:
         if saver is not None:
             saver(est, start + n, "running")
+        result = shape(result) if shape is not None else result
         write_run(out_dir, result, cfg, checkpoint_report(report, start + n))
 
     with _Progress(len(frames), label) as prog:
@@ -337,6 +339,7 @@ class _RunPlan:
     start: int = 0
     report: dict[str, Any] = field(default_factory=dict)
     state_extra: dict[str, Any] = field(default_factory=dict)
+    shape: Callable[[Any], Any] | None = None  # applied to every result before it is written
 
 
 def _plan_run(
@@ -392,9 +395,11 @@ def _execute_run(plan: _RunPlan, texture: bool) -> None:
     cfg, out_dir, start, report = plan.cfg, plan.out_dir, plan.start, plan.report
     saver = _StateSaver(out_dir, cfg, plan.log, plan.frames, plan.selection, plan.state_extra)
     label = f"{cfg.estimator} {plan.log.name}"
-    outcome, est = _run_frames(cfg, plan.frames, out_dir, report, label, saver, plan.estimator, start)
+    shape = plan.shape
+    outcome, est = _run_frames(cfg, plan.frames, out_dir, report, label, saver, plan.estimator, start, shape)
     with signals.deferred():  # a second signal must not cut the final write short
         saver(est, start + outcome.processed, outcome.status)
+        outcome.result = shape(outcome.result) if shape is not None else outcome.result
         report.update(outcome_report(outcome))
         report["processed_scans"] = start + outcome.processed
         report["state_saved"] = saver.failed is None
@@ -445,6 +450,14 @@ def _place_session(plan: _RunPlan, saved: Any, folder: Path, initial_pose: str |
     plan.report["continued_from"] = str(folder.resolve())
     plan.report["session_start"] = placed.report()
     plan.state_extra = {"sessions": placed.sessions(plan.log, len(plan.frames))}
+    if placed.overlaps:
+        console.print(
+            "[yellow]note:[/yellow] the new log's stamps overlap the saved map's: trajectory.tum "
+            "holds this session only (state.npz holds every session)",
+            highlight=False,
+        )
+        plan.report["trajectory_holds"] = "this session"
+        plan.shape = placed.this_session
 
 
 def _parse_pose(text: str | None) -> Any:

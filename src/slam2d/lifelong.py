@@ -16,7 +16,7 @@ and tries again.
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -28,7 +28,7 @@ from slam2d.config import SlamConfig
 from slam2d.errors import EstimatorError
 from slam2d.graph.slam import GraphSlam
 from slam2d.io.state import SavedState
-from slam2d.types import Frame
+from slam2d.types import Frame, Trajectory
 
 FloatArray = NDArray[np.float64]
 
@@ -53,6 +53,9 @@ class PlacedSession:
         how: ``"initial pose"`` or ``"global localization"``.
         details: the global localization's figures (probe scans, score, ambiguity, inliers).
         previous: the sessions of the saved run.
+        overlaps: the new log's stamps do not all come after the saved map's (the same log
+            mapped again, a clock reset): one trajectory cannot hold both sessions in time order.
+        before: the number of scans of the earlier sessions.
     """
 
     estimator: Any
@@ -60,6 +63,13 @@ class PlacedSession:
     how: str
     details: dict[str, Any] = field(default_factory=dict)
     previous: list[dict[str, Any]] = field(default_factory=list)
+    overlaps: bool = False
+    before: int = 0
+
+    def this_session(self, result: Any) -> Any:
+        """``result`` with the trajectory of this session's scans only."""
+        t = result.trajectory
+        return replace(result, trajectory=Trajectory(t.stamps[self.before :], t.poses[self.before :]))
 
     def report(self) -> dict[str, Any]:
         """The session start for report.json."""
@@ -93,11 +103,8 @@ def continue_session(
     (world frame of the old map) or where global localization places them."""
     graph = graph_of(saved.estimator, Path(folder) / "state.npz")
     stamps = graph._scans.stamps
-    if stamps and frames and not frames[0].stamp > stamps[-1]:
-        raise EstimatorError(
-            f"the new log starts at t={frames[0].stamp:.3f} s, not after the saved map's last scan "
-            f"(t={stamps[-1]:.3f} s): a later session must come later in time"
-        )
+    overlaps = bool(stamps and frames and not frames[0].stamp > stamps[-1])
+    kept = len(stamps)
     previous = list(saved.meta.get("sessions") or [])
     if not previous:
         log = (saved.meta.get("log") or {}).get("name")
@@ -110,7 +117,7 @@ def continue_session(
         start, details = locate(graph, frames, cfg)
         how = "global localization"
     graph.start_session(start)
-    return PlacedSession(saved.estimator, start, how, details, previous)
+    return PlacedSession(saved.estimator, start, how, details, previous, overlaps, kept)
 
 
 def map_cloud(graph: GraphSlam) -> FloatArray:

@@ -371,6 +371,15 @@ class GraphConfig(Section):
         0.5, gt=0.0, description="... keeping results that move it at most this far (m)"
     )
     polish_max_deg: float = Field(10.0, gt=0.0, description="... and turn it at most this much (deg)")
+    prune_sessions: bool = Field(
+        True,
+        description="in a continued map (run --continue), retire a local map of an earlier session once "
+        "a newer map registered on it covers it (prune_overlap of its points): its cloud and its scans' "
+        "beams are freed, its node and edges stay, so mapping the same place again does not grow memory",
+    )
+    prune_overlap: float = Field(
+        0.6, gt=0.0, le=1.0, description="... the fraction of the old map's points the new map must cover"
+    )
     odometry_check: bool = Field(
         True,
         description="check the odometry against the scan matching (graph/odometry_faults.py): a suspected "

@@ -147,7 +147,11 @@ class LocalMap:
 
 
 class LocalMapStore:
-    """Closed local maps with their current world poses ``(K, 3)``."""
+    """Closed local maps with their current world poses ``(K, 3)``; a *retired* map (made
+    redundant by a newer one covering the same place) keeps its index and pose but no points, and
+    :meth:`near` no longer finds it."""
+
+    retired: frozenset[int] | set[int] = frozenset()
 
     def __init__(self) -> None:
         self.maps: list[LocalMap] = []
@@ -187,7 +191,24 @@ class LocalMapStore:
         pos = np.asarray(position, dtype=np.float64).reshape(-1)
         d = np.hypot(self._poses[:n, 0] - pos[0], self._poses[:n, 1] - pos[1])
         idx = np.flatnonzero(d <= radius)
+        if self.retired:
+            idx = idx[~np.isin(idx, np.fromiter(self.retired, dtype=np.int64))]
         return idx[np.argsort(d[idx], kind="stable")].astype(np.int64)
+
+    def retire(self, index: int) -> None:
+        """Free map ``index``'s cloud (its index and pose stay; :meth:`near` skips it)."""
+        m = self.maps[index]
+        empty = np.zeros((0, 2))
+        self.maps[index] = LocalMap(
+            m.index, m.scan_index, empty, np.zeros(0, dtype=np.int64), empty.copy(), PointGrid(empty)
+        )
+        self.retired = set(self.retired) | {int(index)}
+        self._world.pop(int(index), None)
+
+    @property
+    def n_kept(self) -> int:
+        """Maps not retired."""
+        return len(self.maps) - len(self.retired)
 
     def cloud(self, indices: ArrayLike, frame: ArrayLike | None = None) -> tuple[FloatArray, FloatArray]:
         """Points ``(P, 2)`` and normals ``(P, 2)`` of the maps ``indices`` stacked, in the world

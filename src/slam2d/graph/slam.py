@@ -721,6 +721,8 @@ class GraphSlam:
         for j, res in accepted:
             self.graph.add_edge(j, k, res.pose, self._edge_cov(res), kind="local", robust=g.robust_all)
         self.n_local_edges += len(accepted)
+        if g.prune_sessions and self._session_first and k >= self._session_first:
+            self._retire_covered(lm, accepted)
         if k > 0 and not a.session_start:
             # the uncertainty since the last closure grows by this map's (error propagation along
             # the chain: Pomerleau 2009, appendix B): the registrations' combined covariance, else the
@@ -749,6 +751,27 @@ class GraphSlam:
             poses = self._check_loops(poses)
             self._last_check = k
         self.store.set_poses(poses)
+
+    def _retire_covered(self, lm: LocalMap, accepted: list[tuple[int, IcpResult]]) -> None:
+        """Retire the maps of earlier sessions that the new map ``lm`` registered on and covers
+        (``graph.prune_overlap`` of their points within two cells of its points): their clouds
+        and their scans' beams are freed; their nodes and edges keep the graph connected."""
+        g = self.gc
+        for j, res in accepted:
+            if j >= self._session_first or j in self.store.retired:
+                continue
+            old = self.store.maps[j]
+            if not len(old):
+                continue
+            pts = geometry.transform_points(geometry.inverse(res.pose), old.points)
+            dist, _ = lm.grid.query(pts, 2.0 * g.cell_size)
+            if float(np.mean(np.isfinite(dist))) < g.prune_overlap:
+                continue
+            self.store.retire(j)
+            nodes = np.asarray(self._scan_node, dtype=np.int64)
+            for s in np.flatnonzero(nodes == j).tolist():
+                T = self._scans.beams[s][2]
+                self._scans.beams[s] = (np.zeros((0, 2)), np.zeros(0, dtype=bool), T)
 
     def _join_session(self, k: int, pose: FloatArray) -> None:
         """The first map ``k`` of a session that registered on no stored map: an edge from the
@@ -1087,6 +1110,8 @@ class GraphSlam:
             "scans": len(self._scans.stamps),
             "skipped_scans": self.n_skipped,
             "local_maps": len(self.store) + 1,
+            "local_maps_kept": self.store.n_kept + (self._active is not None),
+            "local_maps_retired": len(self.store.retired),
             "local_edges": self.n_local_edges,
             "local_rejected": self.n_local_rejected,
             "loop_candidates_tried": self.n_loop_tried,
