@@ -62,3 +62,20 @@ def test_bad_driver_input_names_the_argument() -> None:
         slam.add_scan(1.0, np.full(10, 2.0), a, [0, 0, 0], range_max=10.0)
     with pytest.raises(ConfigError, match="estimator"):
         api.Slam(api.config(["estimator=nope"]))
+
+
+def test_a_saved_session_goes_on_where_it_stopped(tmp_path: Path) -> None:
+    frames = simulate(api.config(["sim.steps=300"]).sim).frames
+    whole = api.Slam()
+    for f in frames:
+        whole.update(f)
+    first = api.Slam()
+    for f in frames[:150]:
+        first.update(f)
+    first.save_state(tmp_path / "state.npz")
+    later = api.Slam.from_state(tmp_path / "state.npz")
+    for f in frames[150:]:
+        later.update(f)
+    np.testing.assert_array_equal(whole.result().trajectory.poses, later.result().trajectory.poses)
+    with pytest.raises(InputError, match="is not after"):
+        later.update(frames[10])

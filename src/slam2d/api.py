@@ -27,7 +27,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from slam2d.config import SlamConfig, load_config
-from slam2d.errors import InputError
+from slam2d.errors import InputError, Slam2dError
 from slam2d.estimator import Estimate, SlamResult
 from slam2d.estimators import make_estimator
 from slam2d.maps.occupancy import OccupancyGrid
@@ -133,6 +133,43 @@ class Slam:
     def result(self) -> SlamResult:
         """The final result: trajectory, map and statistics."""
         return self.estimator.result()
+
+    def save_state(self, path: str | os.PathLike[str]) -> Path:
+        """Write the session's state (``state.npz``, :mod:`slam2d.io.state`) to ``path``, to go on
+        later with :meth:`from_state`."""
+        from slam2d.config import dump_config
+        from slam2d.io.state import write_state
+
+        meta = {
+            "estimator": self.cfg.estimator,
+            "config": dump_config(self.cfg),
+            "frames_consumed": self._n,
+            "last_stamp": None if math.isinf(self._last_stamp) else self._last_stamp,
+            "source": "python api",
+        }
+        write_state(path, self.estimator, meta)
+        return Path(path)
+
+    @classmethod
+    def from_state(cls, path: str | os.PathLike[str]) -> Slam:
+        """The session saved by :meth:`save_state` (or a run folder's ``state.npz``), ready for
+        more scans."""
+        import yaml
+
+        from slam2d.config import build_config
+        from slam2d.io.state import StateError, read_state
+
+        saved = read_state(path)
+        try:
+            cfg = build_config(yaml.safe_load(str(saved.meta["config"])))
+        except (KeyError, yaml.YAMLError, Slam2dError) as exc:
+            raise StateError(path, f"its configuration cannot be read: {exc}") from None
+        slam = cls.__new__(cls)
+        slam.cfg, slam.estimator = cfg, saved.estimator
+        slam._n = int(saved.meta.get("frames_consumed") or 0)
+        last = saved.meta.get("last_stamp")
+        slam._last_stamp = -math.inf if last is None else float(last)
+        return slam
 
     def save(self, out_dir: str | os.PathLike[str], result: SlamResult | None = None) -> Path:
         """Write the run folder (map.png, map.pgm/yaml, trajectory.tum, config.yaml, report.json)."""
