@@ -5,7 +5,8 @@ Every value has a default that works on any log; ``slam2d config`` prints them a
 single dotted fields, e.g. ``--set pf.n_particles=100``.
 
 The sections live by owner: :mod:`~slam2d.config.estimators` (``pf``, ``rbpf``, ``graph``,
-``multiscan``, ``relocalize``), :mod:`~slam2d.config.sensing` (``laser``, ``motion``, ``perturb``),
+``multiscan``, ``relocalize``), :mod:`~slam2d.config.localize` (``localize``),
+:mod:`~slam2d.config.sensing` (``laser``, ``motion``, ``perturb``),
 :mod:`~slam2d.config.maps` (``grid``, ``maps``), :mod:`~slam2d.config.sim` (``sim``,
 ``fusion_sim``) and :mod:`~slam2d.config.camera` (``camera``, ``texture``); every name is
 re-exported here. Keys that moved keep working for one release (:mod:`~slam2d.config.moved`).
@@ -24,6 +25,7 @@ from pydantic import Field, ValidationError
 from slam2d.config.base import Section
 from slam2d.config.camera import CameraConfig, TextureConfig
 from slam2d.config.estimators import GraphConfig, MultiscanConfig, PFConfig, RBPFConfig, RelocalizeConfig
+from slam2d.config.localize import LocalizeConfig
 from slam2d.config.maps import GridConfig, MapsConfig
 from slam2d.config.moved import MOVED_KEYS, move_keys, rename_key, warn_moved
 from slam2d.config.sensing import LaserConfig, MotionConfig, PerturbConfig
@@ -38,6 +40,7 @@ __all__ = [
     "GraphConfig",
     "GridConfig",
     "LaserConfig",
+    "LocalizeConfig",
     "MapsConfig",
     "MotionConfig",
     "MultiscanConfig",
@@ -68,6 +71,7 @@ class SlamConfig(Section):
     graph: GraphConfig = GraphConfig()
     multiscan: MultiscanConfig = MultiscanConfig()
     relocalize: RelocalizeConfig = RelocalizeConfig()
+    localize: LocalizeConfig = LocalizeConfig()
     sim: SimConfig = SimConfig()
     maps: MapsConfig = MapsConfig()
     camera: CameraConfig = CameraConfig()
