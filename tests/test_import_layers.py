@@ -21,6 +21,7 @@ LAYERS: list[list[str]] = [
     ["sensors", "motion"],
     ["maps"],
     ["matching"],
+    ["localization"],
     ["estimator"],
     ["filters", "graph"],
     ["estimators"],

@@ -558,6 +558,152 @@ def remap(
     out.print(f"outputs in {summary['out_dir']}")
 
 
+# --- slam2d localize (Monte Carlo localization in a fixed map) -----------------------------
+
+
+@app.command()
+@_clean_errors
+def localize(
+    log: Annotated[Path, typer.Argument(help="log to localize (any format 'run' reads)")],
+    map_arg: Annotated[
+        Path, typer.Option("--map", "-m", help="a slam2d run folder (its map.yaml) or a ROS map_server YAML")
+    ],
+    out_arg: Annotated[str, typer.Option("--out", "-o", help="output folder")] = "localize-out",
+    config: ConfigOpt = None,
+    set_: SetOpt = None,
+    initial_pose: Annotated[
+        str | None,
+        typer.Option(
+            "--initial-pose",
+            help="start around this map-frame pose x,y,yaw (metres, metres, RADIANS); without it the "
+            "robot is localized globally from a uniform start over the map's free cells",
+        ),
+    ] = None,
+    relations: Annotated[
+        Path | None, typer.Option(help="reference relations to score the trajectory against")
+    ] = None,
+    truth: Annotated[Path | None, typer.Option(help="ground-truth trajectory (TUM) to score against")] = None,
+    scan_topic: Annotated[
+        str | None, typer.Option(help="ROS bag: LaserScan topic (default: detected)")
+    ] = None,
+    odom_topic: Annotated[
+        str | None, typer.Option(help="ROS bag: Odometry topic (default: detected)")
+    ] = None,
+    laser: Annotated[str, typer.Option(help="CARMEN: front or rear laser")] = "front",
+    scans: Annotated[
+        str | None,
+        typer.Option(help="only these scans of the log, by index in Python slice syntax: A:B, :B, A:"),
+    ] = None,
+) -> None:
+    """Localize a log in a fixed map (Monte Carlo localization: likelihood field, KLD-sampling,
+    AMCL recovery, scan-to-map refinement; settings under localize.*). Writes trajectory.tum,
+    map.png (the map with the trajectory), config.yaml and report.json; the map is only read."""
+    from slam2d.io.localize_output import read_localize_map
+    from slam2d.io.run_output import check_out_dir
+    from slam2d.reporting import check_references, source_report
+
+    pose0 = _parse_initial_pose(initial_pose) if initial_pose is not None else None
+    out_dir = check_out_dir(out_arg)
+    cfg = _config(config, set_)
+    state, spec, map_info = read_localize_map(map_arg)
+    rel = _load_relations(relations) if relations else None
+    tru = _load_truth(truth) if truth else None
+    reader = {"laser": laser, "scan_topic": scan_topic, "odom_topic": odom_topic}
+    data, frames = _read_frames(log, reader, cfg, None, None, scans)
+    check_references(frames, rel, relations, tru, truth)
+    report = {**source_report(data, log, reader), **map_info, "scans": scans, "initial_pose": pose0}
+    res = _localize_frames(frames, state, spec, cfg, pose0, log.name)
+    with signals.deferred():  # a second signal must not cut the final write short
+        metrics = _write_localization(out_dir, res, data, state, spec, cfg, report, rel, tru)
+        if res.interrupted:
+            signals.ignore()  # the outputs are final: a late signal must not turn the exit into a kill
+    conv = res.converged_at_scan
+    rows = [
+        ("scans", f"{res.processed} / {len(frames)}"),
+        ("converged at scan", "never" if conv is None else str(conv)),
+        (
+            "particles (start / final)",
+            f"{int(res.particles[0])} / {int(res.particles[-1])}" if res.processed else "-",
+        ),
+        ("refined scans", f"{100 * float(res.refined.mean()):.1f} %" if res.processed else "-"),
+        ("wall time", f"{res.wall_s:.1f} s"),
+        ("scans/s", f"{res.scans_per_s:.1f}"),
+    ]
+    rows += _metric_rows(metrics)
+    _print_table(f"slam2d localize {log.name}", rows)
+    out.print(f"outputs in {out_dir}")
+    if res.interrupted:
+        signum = res.signum if res.signum is not None else int(signal.SIGINT)
+        console.print(
+            f"[yellow]interrupted ({signals.signal_name(signum)}):[/yellow] outputs hold the scans so far"
+        )
+        raise typer.Exit(signals.exit_code(signum))
+
+
+def _parse_initial_pose(text: str) -> tuple[float, float, float]:
+    """``x,y,yaw`` (m, m, rad) as three finite floats; anything else is a one-line error."""
+    from slam2d.errors import ConfigError
+
+    parts = [p.strip() for p in text.split(",")]
+    try:
+        vals = [float(p) for p in parts]
+    except ValueError:
+        vals = []
+    if len(vals) != 3 or not all(np.isfinite(vals)):
+        raise ConfigError("--initial-pose", f"'{text}' is not three finite numbers x,y,yaw (m, m, rad)")
+    return vals[0], vals[1], vals[2]
+
+
+def _localize_frames(
+    frames: list[Any], state: Any, spec: Any, cfg: SlamConfig, pose0: Any, label: str
+) -> Any:
+    """Build the map's likelihood field and localize ``frames`` in it, with a progress bar."""
+    from slam2d.errors import InputError
+    from slam2d.localization.likelihood_field import build_likelihood_field
+    from slam2d.localization.session import localize_frames
+
+    lc = cfg.localize
+    max_range = min(f.scan.range_max for f in frames[: min(len(frames), 100)])
+    if cfg.laser.max_range is not None:
+        max_range = min(max_range, cfg.laser.max_range)
+    field = build_likelihood_field(state, spec, lc.sigma_hit, lc.z_hit, lc.z_rand, max_range, lc.max_dist)
+    if pose0 is not None and not bool(spec.contains(spec.world_to_cell(np.array(pose0[:2])))):
+        raise InputError("--initial-pose", f"({pose0[0]:g}, {pose0[1]:g}) is outside the map")
+    with _Progress(len(frames), f"localize {label}") as prog:
+        return localize_frames(frames, field, cfg, pose0, on_progress=lambda n: prog(n, None))
+
+
+def _write_localization(
+    out_dir: Path,
+    res: Any,
+    data: Any,
+    state: Any,
+    spec: Any,
+    cfg: SlamConfig,
+    report: dict[str, Any],
+    rel: Any,
+    tru: Any,
+) -> dict[str, Any]:
+    """Score (from the converged scan on) and write the outputs; returns the metrics."""
+    from slam2d.io.localize_output import write_localization
+    from slam2d.reporting import score
+    from slam2d.types import Trajectory
+
+    c = res.converged_at_scan
+    metrics: dict[str, Any] = {}
+    if c is not None and (rel is not None or tru is not None):
+        t = res.trajectory
+        tail = Trajectory(t.stamps[c:], t.poses[c:])
+        metrics = score(tail, data.odometry_trajectory(), rel, tru)
+        metrics["scored_from_scan"] = c
+    status = "interrupted" if res.interrupted else "complete"
+    report = {**report, "status": status, "complete": not res.interrupted, "processed_scans": res.processed}
+    report["localization"] = res.summary()
+    report["metrics"] = metrics
+    write_localization(out_dir, res.trajectory, state, spec, cfg, report)
+    return metrics
+
+
 # --- slam2d bound (limited sensing: sensors and the map-error bound) ------------------------
 
 

@@ -31,7 +31,9 @@ class LocalizeConfig(Section):
     neff_ratio: float = Field(
         0.5, gt=0.0, le=1.0, description="resample when the effective sample size < neff_ratio * N"
     )
-    max_beams: int = Field(60, ge=1, le=10_000, description="beams of a scan (evenly spread) the filter scores")
+    max_beams: int = Field(
+        60, ge=1, le=10_000, description="beams of a scan (evenly spread) the filter scores"
+    )
     sigma_hit: float = Field(0.15, gt=0.0, le=5.0, description="likelihood field: std of a hit (m)")
     z_hit: float = Field(0.9, gt=0.0, le=1.0, description="likelihood field: weight of the hit term")
     z_rand: float = Field(

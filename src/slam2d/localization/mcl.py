@@ -37,6 +37,7 @@ class MonteCarloLocalizer:
         poses: ``(N, 3)`` particle poses.
         log_w: ``(N,)`` log-weights, normalised (``logsumexp = 0``).
         resamples: resamplings so far; ``injected``: random particles drawn so far.
+        last_inject: the random fraction the last correction drew (0: the fit held).
     """
 
     def __init__(self, field: LikelihoodField, cfg: LocalizeConfig, rng: np.random.Generator) -> None:
@@ -51,6 +52,7 @@ class MonteCarloLocalizer:
         self.log_fast: float | None = None
         self.resamples = 0
         self.injected = 0
+        self.last_inject = 0.0
         self._bin_yaw = float(np.deg2rad(cfg.bin_yaw_deg))
 
     def __len__(self) -> int:
@@ -75,7 +77,9 @@ class MonteCarloLocalizer:
         resampling."""
         p = np.asarray(pose, dtype=np.float64).reshape(3)
         n = self.cfg.max_particles
-        std = np.array([self.cfg.initial_std_xy, self.cfg.initial_std_xy, np.deg2rad(self.cfg.initial_std_yaw_deg)])
+        std = np.array(
+            [self.cfg.initial_std_xy, self.cfg.initial_std_xy, np.deg2rad(self.cfg.initial_std_yaw_deg)]
+        )
         d = self.rng.standard_normal((n, 3)) * std
         self._set(p + d)
 
@@ -104,6 +108,7 @@ class MonteCarloLocalizer:
         self.log_w = self.log_w + ll
         self.log_w -= _logsumexp(self.log_w)
         inject = self.inject_fraction()
+        self.last_inject = inject
         w = np.exp(self.log_w)
         if inject > 0.0 or effective_sample_size(w) < self.cfg.neff_ratio * len(self):
             self.resample(w, inject)
@@ -115,8 +120,12 @@ class MonteCarloLocalizer:
         if self.log_slow is None or self.log_fast is None:
             self.log_slow = self.log_fast = fit
             return
-        self.log_slow = float(np.logaddexp(np.log1p(-c.alpha_slow) + self.log_slow, np.log(c.alpha_slow) + fit))
-        self.log_fast = float(np.logaddexp(np.log1p(-c.alpha_fast) + self.log_fast, np.log(c.alpha_fast) + fit))
+        self.log_slow = float(
+            np.logaddexp(np.log1p(-c.alpha_slow) + self.log_slow, np.log(c.alpha_slow) + fit)
+        )
+        self.log_fast = float(
+            np.logaddexp(np.log1p(-c.alpha_fast) + self.log_fast, np.log(c.alpha_fast) + fit)
+        )
 
     def fit_ratio(self) -> float:
         """``w_fast / w_slow`` (1 before the first correction)."""

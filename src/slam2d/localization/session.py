@@ -74,6 +74,26 @@ class LocalizationResult:
     def scans_per_s(self) -> float:
         return self.processed / self.wall_s if self.wall_s > 0 else float("nan")
 
+    def summary(self) -> dict[str, object]:
+        """The localization part of report.json: convergence, particle counts (summary and one
+        per scan), updates, resamplings, random particles, refined scans, timing."""
+        n = self.particles
+        return {
+            "converged_at_scan": self.converged_at_scan,
+            "converged_fraction": float(self.converged.mean()) if self.processed else 0.0,
+            "refined_fraction": float(self.refined.mean()) if self.processed else 0.0,
+            "filter_updates": self.updates,
+            "resamplings": self.resamples,
+            "random_particles_injected": self.injected,
+            "particles_start": int(n[0]) if n.size else 0,
+            "particles_min": int(n.min()) if n.size else 0,
+            "particles_max": int(n.max()) if n.size else 0,
+            "particles_final": int(n[-1]) if n.size else 0,
+            "particles_per_scan": n.tolist(),
+            "wall_time_s": self.wall_s,
+            "scans_per_s": self.scans_per_s,
+        }
+
 
 class _Tracker:
     """The per-scan state of :func:`localize_frames`."""
@@ -125,9 +145,13 @@ class _Tracker:
         return pose, refined
 
     def _set_localized(self, est: ClusterEstimate) -> None:
-        """Converged now, or localized before and still within twice the bounds (hysteresis)."""
+        """Converged now, or localized before and still within twice the bounds (hysteresis); never
+        while the recovery injects random particles (the scan does not fit: a kidnapped robot or
+        a place the map lacks), so that the tempered likelihood decides between the hypotheses."""
         lc = self.lc
-        if self.mcl.converged(est):
+        if self.mcl.last_inject > 0.0:
+            self.localized = False
+        elif self.mcl.converged(est):
             self.localized = True
         elif self.localized:
             loose = est.mass >= 0.5 * lc.converged_mass and max(est.std_x, est.std_y) < 2 * lc.converged_xy
@@ -191,7 +215,9 @@ def localize_frames(
         except KeyboardInterrupt:
             interrupted = True
         interrupted = interrupted or bool(stop)
-    traj = Trajectory(np.asarray(stamps, dtype=np.float64), np.asarray(poses, dtype=np.float64).reshape(-1, 3))
+    traj = Trajectory(
+        np.asarray(stamps, dtype=np.float64), np.asarray(poses, dtype=np.float64).reshape(-1, 3)
+    )
     traj.poses[:, 2] = wrap_angle(traj.poses[:, 2])
     return LocalizationResult(
         trajectory=traj,
