@@ -567,9 +567,9 @@ def register(
     the result: T_target_source, its covariance, inliers, residual, iterations."""
     from slam2d import geometry
     from slam2d.errors import InputError
-    from slam2d.graph.local_maps import LocalMap
     from slam2d.graph.loop_closure import correlative_search, register_maps
     from slam2d.io.logs import read_log
+    from slam2d.matching.local_maps import LocalMap
     from slam2d.sensors.preprocess import robot_hits
 
     cfg = _config(config, set_)

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 
 from slam2d import geometry
-from slam2d.graph.local_maps import LocalMap
 from slam2d.graph.loop_closure import correlative_search, register_maps, verify
+from slam2d.matching.local_maps import LocalMap
 
 from .shapes import room as make_room
 

@@ -51,14 +51,15 @@ from slam2d import geometry
 from slam2d.config import SlamConfig
 from slam2d.estimator import MIN_MATCH_POINTS, Estimate, ScanLog, SlamResult, no_scans_error, skipped_scan
 from slam2d.geometry import estimate_normals
-from slam2d.graph.local_maps import CellHash, LocalMap, LocalMapStore, fuse_cells
-from slam2d.graph.loop_closure import Verdict, correlative_search, loop_candidates, register_maps, verify
+from slam2d.graph.loop_closure import correlative_search, loop_candidates, register_maps
 from slam2d.graph.odometry_faults import OdometryMonitor, nearer_cv, prefer_cv
 from slam2d.graph.pose_graph import Edge, PoseGraph
 from slam2d.maps.occupancy import OccupancyGrid
 from slam2d.matching.icp import IcpResult, icp_point_to_line
+from slam2d.matching.local_maps import CellHash, LocalMap, LocalMapStore, fuse_cells
 from slam2d.matching.nearest import PointGrid
 from slam2d.matching.relocalize import relocalize_poses
+from slam2d.matching.verify import Verdict, verify
 from slam2d.motion.covariance import RelativePoseAccumulator, compound
 from slam2d.motion.odometry import odometry_pose_covariance
 from slam2d.sensors.preprocess import prepare_scan

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from slam2d import geometry
-from slam2d.graph.local_maps import CellHash, LocalMap, LocalMapStore, fuse_cells
+from slam2d.matching.local_maps import CellHash, LocalMap, LocalMapStore, fuse_cells
 
 
 def test_cell_hash_fuses_repeated_hits() -> None:
