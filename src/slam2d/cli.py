@@ -691,8 +691,9 @@ def localize(
         typer.Option(help="only these scans of the log, by index in Python slice syntax: A:B, :B, A:"),
     ] = None,
 ) -> None:
-    """Localize a log in a fixed map (Monte Carlo localization: likelihood field, KLD-sampling,
-    AMCL recovery, scan-to-map refinement; settings under localize.*). Writes trajectory.tum,
+    """Localize a log in a fixed map (Monte Carlo localization with KLD-sampling for the global
+    start, then scan tracking against the map and a rolling local map, with a watchdog that
+    relocalizes; settings under localize.*). Writes trajectory.tum,
     map.png (the map with the trajectory), config.yaml and report.json; the map is only read."""
     from slam2d.io.localize_output import read_localize_map
     from slam2d.io.run_output import check_out_dir
@@ -721,7 +722,8 @@ def localize(
             "particles (start / final)",
             f"{int(res.particles[0])} / {int(res.particles[-1])}" if res.processed else "-",
         ),
-        ("refined scans", f"{100 * float(res.refined.mean()):.1f} %" if res.processed else "-"),
+        ("matched scans", f"{100 * float(res.matched.mean()):.1f} %" if res.processed else "-"),
+        ("relocalized", ", ".join(map(str, res.relocalized_at)) or "never"),
         ("wall time", f"{res.wall_s:.1f} s"),
         ("scans/s", f"{res.scans_per_s:.1f}"),
     ]

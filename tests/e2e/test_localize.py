@@ -1,13 +1,16 @@
-"""``slam2d localize`` on the Intel split: map the first half (scans :6815), localize the next
-1,000 scans (6815:7815) globally, without an initial pose.
+"""``slam2d localize`` on the Intel split: map the first half (scans :6815), localize the WHOLE
+second half (6815:) globally, without an initial pose, in that map.
 
-Measured (seed 0, this machine): converged at scan 43, relations error from there 0.058 m
-(the graph run of the whole log: 0.013 m on the same span), > 500 scans/s. The asserted bounds
-hold those figures with margin. Longer stretches of the second half still lose track where the
-robot enters places the first half did not map (docs/lifelong.md, ## Localization)."""
+Measured (seed 0, this machine, docs/lifelong.md ## Localization): converged at scan 43 (0.036 m
+from the whole-log graph run there), relations error from there 0.033 m over all 6,816 scans,
+one relocalization by the watchdog, ~250 scans/s. The bounds below are the issue's acceptance
+(converged within 100 scans, relations <= 0.04 m) for the default seed; seeds 1 and 2 and the
+late start are reported in the docs (seed 2 does not meet 0.04 m yet). The map folder is only
+read."""
 
 from __future__ import annotations
 
+import hashlib
 import json
 from pathlib import Path
 
@@ -27,15 +30,22 @@ def first_half(data_dir: Path, tmp_path_factory: pytest.TempPathFactory) -> Path
     return out
 
 
-def test_intel_second_half_converges_globally(first_half: Path, data_dir: Path, tmp_path: Path) -> None:
-    args = ["localize", str(data_dir / "intel.bag"), "--map", str(first_half), "--scans", "6815:7815"]
+def _digest(folder: Path) -> dict[str, str]:
+    return {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in sorted(folder.iterdir())}
+
+
+def test_intel_whole_second_half_converges_globally(first_half: Path, data_dir: Path, tmp_path: Path) -> None:
+    before = _digest(first_half)
+    args = ["localize", str(data_dir / "intel.bag"), "--map", str(first_half), "--scans", "6815:"]
     res = runner.invoke(
         app, [*args, "--out", str(tmp_path), "--relations", str(data_dir / "intel.relations")]
     )
     assert res.exit_code == 0, res.output
     rep = json.loads((tmp_path / "report.json").read_text())
     loc = rep["localization"]
+    assert rep["processed_scans"] == 6816  # scans 6815.. of 13631
     assert loc["converged_at_scan"] is not None and loc["converged_at_scan"] <= 100
-    assert rep["metrics"]["relations"]["trans_mean_m"] <= 0.08
-    assert loc["particles_final"] < loc["particles_start"]
-    assert loc["scans_per_s"] >= 200
+    assert rep["metrics"]["relations"]["trans_mean_m"] <= 0.04
+    assert loc["matched_fraction"] >= 0.95
+    assert loc["scans_per_s"] >= 100
+    assert _digest(first_half) == before  # the map is never written

@@ -157,3 +157,51 @@ def test_config_section_validates() -> None:
         build_config(None, ["localize.max_particles=5"])
     with pytest.raises(ConfigError, match="min_particles"):
         build_config(None, ["localize.min_particles=5000", "localize.max_particles=1000"])
+
+
+def _tracker(state: np.ndarray, spec: GridSpec, **kw: object) -> tuple[object, object]:
+    from slam2d.localization.tracker import ScanTracker, old_map_points
+
+    f = build_likelihood_field(state, spec, 0.1, 0.9, 0.1, 10.0, 1.0)
+    cfg = LocalizeConfig(**kw)  # type: ignore[arg-type]
+    return ScanTracker(old_map_points(f), f, cfg), f
+
+
+def test_tracker_corrects_a_biased_odometry_and_keeps_a_bounded_rolling_map() -> None:
+    state, spec = _room()
+    tr, f = _tracker(state, spec, track_keyframes=5)
+    before = (f.log_p.copy(), f.distance.copy())
+    pose = np.array([3.0, 2.0, 0.3])
+    tr.reset(pose + np.array([0.06, -0.04, np.deg2rad(2.0)]), [0.0, 0.0, 0.0])
+    odom = np.zeros(3)
+    for _ in range(30):
+        pose = pose + np.array([0.04 * np.cos(pose[2]), 0.04 * np.sin(pose[2]), 0.02])
+        odom = odom + np.array([0.045, 0.0, 0.02])  # 1 cm per step too far: the scans must correct it
+        st = tr.step(_scan(state, spec, pose), odom)
+        assert st.matched
+    d = st.pose - pose
+    assert np.hypot(d[0], d[1]) < 0.02 and abs(d[2]) < np.deg2rad(0.5)
+    assert st.old_fit > 0.95
+    assert len(tr._keys) <= 5  # the rolling map drops old keyframes
+    assert np.array_equal(before[0], f.log_p) and np.array_equal(before[1], f.distance)
+
+
+def test_old_fit_is_high_at_the_true_pose_only() -> None:
+    state, spec = _room()
+    tr, _ = _tracker(state, spec)
+    pose = np.array([3.0, 2.0, 0.3])
+    pts = _scan(state, spec, pose)
+    assert tr.old_fit(pts, pose) > 0.95
+    assert tr.old_fit(pts, pose + np.array([0.5, 0.3, 0.4])) < 0.5
+    assert tr.old_fit(np.zeros((0, 2)), pose) == 0.0
+
+
+def test_tracker_follows_a_turn_the_odometry_missed() -> None:
+    state, spec = _room()
+    tr, _ = _tracker(state, spec)
+    pose = np.array([3.0, 2.0, 0.0])
+    tr.reset(pose, [0.0, 0.0, 0.0])
+    tr.step(_scan(state, spec, pose), [0.0, 0.0, 0.0])
+    turned = pose + np.array([0.0, 0.0, np.deg2rad(25.0)])  # the odometry saw no turn
+    st = tr.step(_scan(state, spec, turned), [0.0, 0.0, 0.0])
+    assert st.matched and abs(st.pose[2] - turned[2]) < np.deg2rad(1.0)

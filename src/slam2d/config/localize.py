@@ -1,8 +1,10 @@
 """``localize``: Monte Carlo localization in a fixed map (``slam2d localize``).
 
 Units: metres, radians unless a name ends in ``_deg``. The filter is AMCL's (Thrun, Burgard,
-Fox, Probabilistic Robotics ch. 6.4 and 8; Fox 2003 for KLD-sampling); the refinement is a
-scan-to-map match of the converged pose, as slam_toolbox's localization mode does.
+Fox, Probabilistic Robotics ch. 6.4 and 8; Fox 2003 for KLD-sampling); once localized the pose
+is tracked by ICP against the old map and a
+rolling local map of the recent scans, as slam_toolbox's localization mode does, with the filter
+as the watchdog's global search.
 """
 
 from __future__ import annotations
@@ -13,8 +15,9 @@ from slam2d.config.base import Section
 
 
 class LocalizeConfig(Section):
-    """Monte Carlo localization (MCL) with KLD-sampling, selective low-variance resampling,
-    AMCL's kidnapped-robot recovery and a scan-to-map refinement of the converged pose."""
+    """Monte Carlo localization (MCL) with KLD-sampling and selective low-variance resampling for
+    the global start; scan tracking against the old map and a rolling local map once localized;
+    a watchdog that relocalizes (a global search) only when the tracking lost the old map."""
 
     min_particles: int = Field(300, ge=10, le=1_000_000, description="KLD-sampling: fewest particles")
     max_particles: int = Field(
@@ -101,37 +104,111 @@ class LocalizeConfig(Section):
     cluster_radius: float = Field(
         1.0, gt=0.0, le=100.0, description="particles within this distance (m) of the mode form its cluster"
     )
-    refine: bool = Field(
-        True, description="refine the converged pose by a scan-to-map match (correlative + Gauss-Newton)"
+    amcl_recovery: bool = Field(
+        False,
+        description="AMCL's random-particle injection inside the filter (w_fast < recovery_ratio w_slow); "
+        "off: the watchdog re-seeds a global search instead, only when the tracking lost the old map",
     )
-    refine_window_cells: int = Field(2, ge=0, le=20, description="refinement: half-width of the x/y search")
-    refine_yaw_steps: int = Field(4, ge=0, le=40, description="refinement: yaw offsets on each side")
-    refine_yaw_step_deg: float = Field(0.25, gt=0.0, le=5.0, description="refinement: their spacing (deg)")
-    refine_prior_xy: float = Field(0.05, gt=0.0, le=10.0, description="refinement: std of its x/y prior (m)")
-    refine_prior_yaw_deg: float = Field(
-        1.0, gt=0.0, le=90.0, description="refinement: std of its yaw prior (deg)"
+    track_cell: float = Field(
+        0.05,
+        gt=0.0,
+        le=1.0,
+        description="tracking: scan points and the rolling map fused to cells this size (m)",
     )
-    refine_weak_ratio: float = Field(
+    track_distance: float = Field(0.3, gt=0.0, le=5.0, description="tracking: ICP pair distance (m)")
+    track_iterations: int = Field(30, ge=1, le=500, description="tracking: ICP iteration cap")
+    track_min_inliers: float = Field(
+        0.5, ge=0.0, le=1.0, description="tracking: accept a match pairing at least this fraction of the scan"
+    )
+    track_max_residual: float = Field(
+        0.08, gt=0.0, le=1.0, description="tracking: ... with an RMS point-to-line residual at most this (m)"
+    )
+    track_max_correction: float = Field(
+        0.5, gt=0.0, le=10.0, description="tracking: ... correcting the odometry by at most this (m)"
+    )
+    track_max_correction_deg: float = Field(
+        40.0, gt=0.0, le=180.0, description="tracking: ... and by at most this (deg)"
+    )
+    track_yaw_starts: int = Field(
+        4,
+        ge=0,
+        le=90,
+        description="tracking: when ICP from the prediction fails, it is tried from this many headings "
+        "on each side of it (the odometry missed part of a turn; 0: none)",
+    )
+    track_yaw_step_deg: float = Field(8.0, gt=0.0, le=90.0, description="tracking: ... spaced this far (deg)")
+    track_turn_min_inliers: float = Field(
+        0.0,
+        ge=0.0,
+        le=1.0,
+        description="tracking: such a turn is kept only if it pairs this fraction ... (0.8 measured "
+        "worse on Intel: the scans it refuses keep the odometry's heading)",
+    )
+    track_turn_ambiguity: float = Field(
+        1.0,
+        gt=0.0,
+        le=1.0,
+        description="... and no result 5 deg or more from it pairs this fraction of its pairs (1: off)",
+    )
+    track_point_std: float = Field(
+        0.05,
+        gt=0.0,
+        le=1.0,
+        description="tracking: the odometry prior weighs as if each scan point had this residual std (m)",
+    )
+    track_prior_xy: float = Field(
+        0.05, gt=0.0, le=10.0, description="tracking: x/y std of the odometry prior (m)"
+    )
+    track_prior_yaw_deg: float = Field(
+        2.0, gt=0.0, le=90.0, description="tracking: yaw std of the odometry prior (deg)"
+    )
+    track_prior_ratio: float = Field(
         0.1,
         ge=0.0,
-        le=1.0,
-        description="refinement: its Gauss-Newton polish keeps the x/y prior only along directions the "
-        "scan constrains below this fraction of the strongest (a corridor's axis; 1: everywhere)",
+        lt=1.0,
+        description="tracking: the prior acts only along directions the scan constrains below this "
+        "fraction of the strongest (a corridor's axis; 0: everywhere)",
     )
-    refine_temperature: float = Field(
-        10.0, gt=0.0, description="refinement: softmax temperature of the match, in units of beams"
+    track_map_radius: float = Field(
+        20.0, gt=0.0, le=1000.0, description="tracking: the old map's cells this close (m) join the target"
     )
-    refine_min_support: float = Field(
-        0.4,
+    track_keyframes: int = Field(
+        20, ge=0, le=10_000, description="rolling local map: the last this many keyframe scans (0: none)"
+    )
+    keyframe_d: float = Field(0.1, gt=0.0, le=100.0, description="rolling local map: a keyframe every (m)")
+    keyframe_a_deg: float = Field(5.0, gt=0.0, le=180.0, description="... or every (deg) of turn")
+    fit_distance: float = Field(
+        0.1,
+        gt=0.0,
+        le=2.0,
+        description="watchdog: a scan point within this distance (m) of an occupied old-map cell fits",
+    )
+    fit_rate: float = Field(
+        0.2, gt=0.0, le=1.0, description="watchdog: rate of the moving average of the tracked scans' fit"
+    )
+    lost_fit: float = Field(
+        0.3, ge=0.0, le=1.0, description="watchdog: the tracking has lost the old map below this average fit"
+    )
+    lost_updates: int = Field(
+        30, ge=1, le=100_000, description="watchdog: ... for this many filter updates: a global search starts"
+    )
+    relocalize_min_fit: float = Field(
+        0.8,
         ge=0.0,
         le=1.0,
-        description="refinement: accept only when the mean evidence of the scan's points is at least this",
+        description="watchdog: the search's hypothesis must fit at least this fraction of the scan ...",
     )
-    refine_gate_xy: float = Field(
-        0.3, gt=0.0, le=10.0, description="refinement: tracking farther (m) from the filter is reset to it"
+    relocalize_margin: float = Field(
+        0.35, ge=0.0, le=1.0, description="... and this much more than the tracked pose ..."
     )
-    refine_gate_yaw_deg: float = Field(
-        5.0, gt=0.0, le=180.0, description="refinement: tracking farther (deg) from the filter is reset"
+    relocalize_updates: int = Field(
+        20, ge=1, le=10_000, description="... over this many consecutive updates to relocalize the tracking"
+    )
+    relocalize_min_distance: float = Field(
+        0.5, ge=0.0, le=1000.0, description="... a hypothesis nearer than this (m) is the tracked pose"
+    )
+    search_restart: int = Field(
+        300, ge=10, le=1_000_000, description="watchdog: a search that found nothing restarts after (updates)"
     )
 
     @model_validator(mode="after")

@@ -6,7 +6,7 @@
 - :mod:`~slam2d.localization.resampling`: low-variance resampling;
 - :mod:`~slam2d.localization.mcl`: the particle filter (AMCL's MCL with recovery, ch. 8);
 - :mod:`~slam2d.localization.cluster`: the reported pose and spread of the best cluster;
-- :mod:`~slam2d.localization.refine`: the scan-to-map refinement of the converged pose;
+- :mod:`~slam2d.localization.tracker`: the scan tracking (old map + rolling local map);
 - :mod:`~slam2d.localization.session`: the loop over a log's frames.
 
 Frames: every pose is the robot base in the map frame (m, m, rad); scan points enter in the

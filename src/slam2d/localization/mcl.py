@@ -6,7 +6,8 @@ correction multiplies the weights by the scan likelihood and resamples only when
 sample size drops below ``neff_ratio * N`` (selective resampling) or when the recovery asks for
 random particles. Resampling is low-variance; its size follows KLD-sampling (Fox 2003).
 
-Recovery (AMCL): ``w_slow`` and ``w_fast`` follow the scan fit with rates ``alpha_slow`` and
+Recovery (AMCL, only with ``localize.amcl_recovery``; off by default, the session's watchdog
+re-seeds a global search instead): ``w_slow`` and ``w_fast`` follow the scan fit with rates ``alpha_slow`` and
 ``alpha_fast``; when ``w_fast < recovery_ratio * w_slow`` (a kidnapped or lost robot) a fraction
 ``1 - w_fast / (recovery_ratio * w_slow)`` of the resampled particles is drawn uniformly over the
 map's free cells. The scan fit is the weighted mean of each particle's per-beam geometric-mean
@@ -107,7 +108,7 @@ class MonteCarloLocalizer:
         self._track_fit(fit)
         self.log_w = self.log_w + ll
         self.log_w -= _logsumexp(self.log_w)
-        inject = self.inject_fraction()
+        inject = self.inject_fraction() if self.cfg.amcl_recovery else 0.0
         self.last_inject = inject
         w = np.exp(self.log_w)
         if inject > 0.0 or effective_sample_size(w) < self.cfg.neff_ratio * len(self):
