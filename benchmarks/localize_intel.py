@@ -1,10 +1,13 @@
 """Localization on the Intel split: map the first half (scans :6815) with the graph estimator,
-then localize the second half (or ``--start``/``--stop``) globally for seeds 0, 1, 2, and from a
-kidnapped start (the whole-log graph pose at the first scan moved 10 m in x), and print the
-convergence scan, the error against the whole-log graph estimate, the relations error from the
-converged scan on, and the speed.
+then localize the second half (``--start``, default 6815, to the end or ``--stop``) in it and
+print, per case, the convergence scan, the error against the whole-log graph estimate there,
+the share of scans within 0.2 m of it, the relocalizations, the speed and the relations error
+from the converged scan on. Cases: global start for seeds 0, 1, 2; the late start (scans
+7000:, seed 0); a kidnapped start (the whole-log pose at the first scan moved 10 m in x, given
+as the initial pose); the initial pose from the whole-log run. With ``--mit`` also MIT CSAIL
+(map scans :994, localize 994: globally, its relations).
 
-    python benchmarks/localize_intel.py [--data DIR] [--work DIR] [--start 6815] [--stop N]
+    python benchmarks/localize_intel.py [--data DIR] [--work DIR] [--start 6815] [--stop N] [--mit]
 """
 
 from __future__ import annotations
@@ -37,6 +40,29 @@ def _graph_run(frames: list, out: Path) -> None:
     write_run(out, outcome.result, cfg, {"status": "complete"})
 
 
+def _case(name: str, frames: list, mapdir: Path, log, rel, seed: int, pose, ref) -> str:
+    state, spec = read_ros_map(mapdir / "map.yaml")
+    cfg = load_config(None, [f"seed={seed}"])
+    lc = cfg.localize
+    fld = build_likelihood_field(state, spec, lc.sigma_hit, lc.z_hit, lc.z_rand, 80.0, lc.max_dist)
+    t0 = time.perf_counter()
+    res = localize_frames(frames, fld, cfg, pose)
+    wall = time.perf_counter() - t0
+    c = res.converged_at_scan
+    line = f"{name:13s} seed {seed}: converged at {c}, relocalized at {res.relocalized_at}, "
+    line += f"{len(frames) / wall:.0f} scans/s"
+    if c is None:
+        return line
+    t = res.trajectory
+    if ref is not None:
+        err = np.hypot(*(t.poses[:, :2] - ref[:, :2]).T)
+        line += (
+            f", error at it {err[c]:.3f} m, within 0.2 m after it {100 * float((err[c:] < 0.2).mean()):.1f} %"
+        )
+    m = score(Trajectory(t.stamps[c:], t.poses[c:]), log.odometry_trajectory(), rel)
+    return line + f", relations {m['relations']['trans_mean_m']:.4f} m"
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     default_data = os.environ.get("SLAM2D_DATA", str(Path(__file__).resolve().parents[2] / "shared" / "data"))
@@ -44,36 +70,28 @@ def main() -> None:
     ap.add_argument("--work", default="/tmp/slam2d-localize-bench")
     ap.add_argument("--start", type=int, default=6815)
     ap.add_argument("--stop", type=int, default=None)
+    ap.add_argument("--mit", action="store_true")
     a = ap.parse_args()
     work = Path(a.work)
     log = read_log(Path(a.data) / "intel.bag")
     rel = read_relations(Path(a.data) / "intel.relations")
     _graph_run(log.frames[:6815], work / "A")
     _graph_run(log.frames, work / "W")
-    state, spec = read_ros_map(work / "A" / "map.yaml")
     whole = read_tum(work / "W" / "trajectory.tum")
     frames = log.frames[a.start : a.stop]
     ref = whole.poses[a.start : a.start + len(frames)]
-    cases = [("global", s, None) for s in (0, 1, 2)] + [("kidnapped", 0, ref[0] + [10.0, 0.0, 0.0])]
-    cases.append(("initial pose", 0, ref[0]))
-    print(f"scans {a.start}:{a.stop} ({len(frames)})")
-    for name, seed, pose in cases:
-        cfg = load_config(None, [f"seed={seed}"])
-        lc = cfg.localize
-        fld = build_likelihood_field(state, spec, lc.sigma_hit, lc.z_hit, lc.z_rand, 80.0, lc.max_dist)
-        t0 = time.perf_counter()
-        res = localize_frames(frames, fld, cfg, pose)
-        wall = time.perf_counter() - t0
-        err = np.hypot(*(res.trajectory.poses[:, :2] - ref[:, :2]).T)
-        c = res.converged_at_scan
-        line = f"{name:13s} seed {seed}: converged at {c}, {len(frames) / wall:.0f} scans/s"
-        if c is not None:
-            t = res.trajectory
-            m = score(Trajectory(t.stamps[c:], t.poses[c:]), log.odometry_trajectory(), rel)
-            ok = float((err[c:] < 0.2).mean())
-            line += f", error at it {err[c]:.3f} m, within 0.2 m after it {100 * ok:.1f} %"
-            line += f", relations {m['relations']['trans_mean_m']:.4f} m"
-        print(line, flush=True)
+    print(f"scans {a.start}:{a.stop} ({len(frames)})", flush=True)
+    for seed in (0, 1, 2):
+        print(_case("global", frames, work / "A", log, rel, seed, None, ref), flush=True)
+    late = log.frames[7000 : a.stop]
+    print(_case("late (7000:)", late, work / "A", log, rel, 0, None, whole.poses[7000 : 7000 + len(late)]))
+    print(_case("kidnapped", frames, work / "A", log, rel, 0, ref[0] + [10.0, 0.0, 0.0], ref), flush=True)
+    print(_case("initial pose", frames, work / "A", log, rel, 0, ref[0], ref), flush=True)
+    if a.mit:
+        mit = read_log(Path(a.data) / "mit-csail.clf")
+        _graph_run(mit.frames[:994], work / "MIT-A")
+        mrel = read_relations(Path(a.data) / "mit-csail.relations")
+        print(_case("MIT 994:", mit.frames[994:], work / "MIT-A", mit, mrel, 0, None, None), flush=True)
 
 
 if __name__ == "__main__":
