@@ -846,7 +846,9 @@ def localize(
     data, frames = _read_frames(log, reader, cfg, None, None, scans)
     check_references(frames, rel, relations, tru, truth)
     report = {**source_report(data, log, reader), **map_info, "scans": scans, "initial_pose": pose0}
-    res = _localize_frames(frames, state, spec, cfg, pose0, log.name)
+    graph = _saved_graph(map_arg, cfg)
+    res, how = _localize_frames(frames, state, spec, cfg, pose0, log.name, graph)
+    report["localization_path"] = how
     with signals.deferred():  # a second signal must not cut the final write short
         metrics = _write_localization(out_dir, res, data, state, spec, cfg, report, rel, tru)
         if res.interrupted:
@@ -860,6 +862,7 @@ def localize(
             f"{int(res.particles[0])} / {int(res.particles[-1])}" if res.processed else "-",
         ),
         ("matched scans", f"{100 * float(res.matched.mean()):.1f} %" if res.processed else "-"),
+        ("tracking", how["tracking"]),
         ("relocalized", ", ".join(map(str, res.relocalized_at)) or "never"),
         ("wall time", f"{res.wall_s:.1f} s"),
         ("scans/s", f"{res.scans_per_s:.1f}"),
@@ -889,11 +892,30 @@ def _parse_initial_pose(text: str) -> tuple[float, float, float]:
     return vals[0], vals[1], vals[2]
 
 
+def _saved_graph(map_arg: Path, cfg: SlamConfig) -> Any:
+    """The GraphSlam saved in the run folder ``map_arg`` (its state.npz), or None: a ROS map, a
+    folder without a state, a filter's state, or ``localize.graph_tracking`` off."""
+    from slam2d.errors import EstimatorError
+    from slam2d.io.state import read_state
+    from slam2d.lifelong import graph_of
+
+    path = Path(map_arg) / "state.npz"
+    if not (cfg.localize.graph_tracking and Path(map_arg).is_dir() and path.is_file()):
+        return None
+    try:
+        return graph_of(read_state(path).estimator, path)
+    except EstimatorError:
+        return None
+
+
 def _localize_frames(
-    frames: list[Any], state: Any, spec: Any, cfg: SlamConfig, pose0: Any, label: str
-) -> Any:
-    """Build the map's likelihood field and localize ``frames`` in it, with a progress bar."""
+    frames: list[Any], state: Any, spec: Any, cfg: SlamConfig, pose0: Any, label: str, graph: Any = None
+) -> tuple[Any, dict[str, Any]]:
+    """Build the map's likelihood field and localize ``frames`` in it, with a progress bar: by
+    the graph's tracking in a new session of ``graph`` (a saved GraphSlam), else by the map
+    image's tracker. Returns the result and the path's details (``tracking``)."""
     from slam2d.errors import InputError
+    from slam2d.localization.graph_session import localize_in_graph
     from slam2d.localization.likelihood_field import build_likelihood_field
     from slam2d.localization.session import localize_frames
 
@@ -905,7 +927,10 @@ def _localize_frames(
     if pose0 is not None and not bool(spec.contains(spec.world_to_cell(np.array(pose0[:2])))):
         raise InputError("--initial-pose", f"({pose0[0]:g}, {pose0[1]:g}) is outside the map")
     with _Progress(len(frames), f"localize {label}") as prog:
-        return localize_frames(frames, field, cfg, pose0, on_progress=lambda n: prog(n, None))
+        if graph is not None:
+            return localize_in_graph(frames, graph, field, cfg, pose0, on_progress=lambda n: prog(n, None))
+        res = localize_frames(frames, field, cfg, pose0, on_progress=lambda n: prog(n, None))
+        return res, {"tracking": "map image"}
 
 
 def _write_localization(
@@ -933,7 +958,7 @@ def _write_localization(
         metrics["scored_from_scan"] = c
     status = "interrupted" if res.interrupted else "complete"
     report = {**report, "status": status, "complete": not res.interrupted, "processed_scans": res.processed}
-    report["localization"] = res.summary()
+    report["localization"] = {**res.summary(), **report.pop("localization_path", {})}
     report["metrics"] = metrics
     write_localization(out_dir, res.trajectory, state, spec, cfg, report)
     return metrics

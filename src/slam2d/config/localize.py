@@ -211,6 +211,38 @@ class LocalizeConfig(Section):
         300, ge=10, le=1_000_000, description="watchdog: a search that found nothing restarts after (updates)"
     )
 
+    graph_tracking: bool = Field(
+        True,
+        description="a run folder whose state.npz holds a graph: after the global start, track with the "
+        "graph estimator in a new session of the saved graph (off: the map image's tracker)",
+    )
+    freeze_map: bool = Field(
+        True,
+        description="graph tracking: a strong prior on every saved node, so the new session cannot bend it",
+    )
+    freeze_sigma_xy: float = Field(0.01, gt=0.0, le=10.0, description="graph tracking: ... its x/y std (m)")
+    freeze_sigma_yaw_deg: float = Field(
+        0.2, gt=0.0, le=90.0, description="graph tracking: ... its yaw std (deg)"
+    )
+    session_sigma_xy: float = Field(
+        0.5, gt=0.0, le=100.0, description="graph tracking: std (m) of the session start's pose"
+    )
+    session_sigma_yaw_deg: float = Field(
+        10.0, gt=0.0, le=180.0, description="graph tracking: ... and of its yaw (deg)"
+    )
+    initial_check_scans: int = Field(
+        5, ge=1, le=1000, description="--initial-pose: the first this many scans are tracked from it ..."
+    )
+    initial_min_fit: float = Field(
+        0.5,
+        ge=0.0,
+        le=1.0,
+        description="... and must fit the old map this well on average (else the global start runs)",
+    )
+    graph_watchdog: bool = Field(
+        True, description="graph tracking: the watchdog may end the session and start one elsewhere"
+    )
+
     @model_validator(mode="after")
     def _particle_bounds(self) -> LocalizeConfig:
         if self.min_particles > self.max_particles:

@@ -79,6 +79,7 @@ class PoseGraph:
         self._new_factors = gtsam.NonlinearFactorGraph()
         self._new_values = gtsam.Values()
         self.n_fallbacks = 0
+        self.priors: list[tuple[int, FloatArray, FloatArray]] = []  # (node, pose, sigma) of add_prior
         # the calls that changed the graph, in order: (name, arguments); replayed by from_state_dict
         self._journal: list[tuple[str, tuple[object, ...]]] = []
 
@@ -101,6 +102,7 @@ class PoseGraph:
             "remove": g.remove_edges,
             "update": g.update,
             "optimize": g.optimize,
+            "prior": g.add_prior,
         }
         for name, args in state["journal"]:
             calls[name](*args)
@@ -134,6 +136,24 @@ class PoseGraph:
             self._new_factors.add(gtsam.PriorFactorPose2(0, _pose2(p[0]), noise))
             self._pending.append(-1)
         return k
+
+    def add_prior(self, node: int, pose: ArrayLike, sigma: ArrayLike) -> None:
+        """Hold ``node`` near world pose ``pose`` (3,) with std ``sigma`` (3,) (m, m, rad): a prior
+        factor (freezing a saved map's nodes while a localization session is added to it)."""
+        if not 0 <= node < self.n_nodes:
+            raise EstimatorError(f"prior on node {node} of {self.n_nodes}")
+        p = np.asarray(pose, dtype=np.float64).reshape(3).copy()
+        sg = np.asarray(sigma, dtype=np.float64).reshape(3).copy()
+        if not (sg > 0).all():
+            raise EstimatorError(f"prior sigma {sg.tolist()} is not positive")
+        self._journal.append(("prior", (int(node), p.copy(), sg.copy())))
+        self.priors.append((int(node), p, sg))
+        self._new_factors.add(self._prior_factor(int(node), p, sg))
+        self._pending.append(-1)
+
+    @staticmethod
+    def _prior_factor(node: int, pose: FloatArray, sigma: FloatArray) -> gtsam.PriorFactorPose2:
+        return gtsam.PriorFactorPose2(node, _pose2(pose), gtsam.noiseModel.Diagonal.Sigmas(sigma))
 
     def _noise(self, cov: FloatArray, robust: bool) -> gtsam.noiseModel.Base:
         try:
@@ -242,6 +262,8 @@ class PoseGraph:
                         e.i, e.j, _pose2(e.measurement), self._noise(e.covariance, e.robust)
                     )
                 )
+        for node, pose, sigma in self.priors:  # after the edges: _optimize counts the edges first
+            g.add(self._prior_factor(node, pose, sigma))
         return g
 
     def optimize(self, max_iterations: int = 100) -> FloatArray:
@@ -321,6 +343,9 @@ class PoseGraph:
                 )
             )
             inliers.append(0)
+        for node, pose, sigma in self.priors:
+            inliers.append(int(graph.size()))
+            graph.add(self._prior_factor(node, pose, sigma))
         kept = [e for k, e in enumerate(self.edges) if k not in self.removed] + list(extra or [])
         for e in kept:
             (loops if e.kind == "loop" else inliers).append(int(graph.size()))
