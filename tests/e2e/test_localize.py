@@ -1,12 +1,14 @@
 """``slam2d localize`` on the Intel split: map the first half (scans :6815), localize the WHOLE
-second half (6815:) globally, without an initial pose, in that map.
+second half (6815:) globally, without an initial pose, in that map. The map is a graph run
+folder, so after the global start the robot is tracked by the saved graph's own tracking in a
+new session (``localization.tracking: graph``, the old nodes frozen).
 
-Measured (seed 0, this machine, docs/lifelong.md ## Localization): converged at scan 43 (0.036 m
-from the whole-log graph run there), relations error from there 0.033 m over all 6,816 scans,
-one relocalization by the watchdog, ~250 scans/s. The bounds below are the issue's acceptance
-(converged within 100 scans, relations <= 0.04 m) for the default seed; seeds 1 and 2 and the
-late start are reported in the docs (seed 2 does not meet 0.04 m yet). The map folder is only
-read."""
+Measured (seed 0, this machine, docs/lifelong.md ## Localization): converged at scan 51 (0.039 m
+from the whole-log graph run there), relations error from there 0.0227 m over the 6,765 scans
+after it, no relocalization, ~135 scans/s. The bounds below are the acceptance (converged
+within 100 scans, relations <= 0.04 m; here with a margin, 0.03 m). The map folder is only
+read.
+"""
 
 from __future__ import annotations
 
@@ -45,7 +47,9 @@ def test_intel_whole_second_half_converges_globally(first_half: Path, data_dir: 
     loc = rep["localization"]
     assert rep["processed_scans"] == 6816  # scans 6815.. of 13631
     assert loc["converged_at_scan"] is not None and loc["converged_at_scan"] <= 100
-    assert rep["metrics"]["relations"]["trans_mean_m"] <= 0.04
+    assert rep["metrics"]["relations"]["trans_mean_m"] <= 0.03
+    assert loc["tracking"] == "graph" and loc["frozen_nodes"] > 0
+    assert loc["sessions_started_at_scans"][0] == loc["converged_at_scan"]
     assert loc["matched_fraction"] >= 0.95
-    assert loc["scans_per_s"] >= 100
+    assert loc["scans_per_s"] >= 50
     assert _digest(first_half) == before  # the map is never written

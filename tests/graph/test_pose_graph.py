@@ -146,3 +146,23 @@ def test_the_in_run_check_takes_a_wrong_closure_out() -> None:
     assert g.removed == {wrong} and est.n_loops_removed == 1 and not est._unchecked
     after = np.hypot(*(poses[:, :2] - truth[:, :2]).T).max()
     assert before > 0.5 and after < 0.1, (before, after)
+
+
+def test_a_prior_holds_a_node_and_replays() -> None:
+    g = PoseGraph()
+    g.add_node([0.0, 0.0, 0.0])
+    g.add_node([1.0, 0.0, 0.0])
+    g.add_edge(0, 1, [1.0, 0.0, 0.0], np.diag([0.1, 0.1, 0.05]) ** 2)
+    g.update()
+    g.add_prior(1, [1.0, 0.0, 0.0], [1e-3, 1e-3, 1e-4])
+    g.add_edge(0, 1, [1.5, 0.0, 0.0], np.diag([0.1, 0.1, 0.05]) ** 2)  # pulls against the prior
+    held = g.update()
+    assert abs(held[1, 0] - 1.0) < 0.01
+    assert np.allclose(g.optimize()[1], held[1], atol=1e-3)  # the batch solve keeps the prior
+    assert np.allclose(g.solve()[1], held[1], atol=1e-3)
+    again = PoseGraph.from_state_dict(g.state_dict())
+    assert np.array_equal(again.poses, g.poses) and len(again.priors) == 1
+    with pytest.raises(EstimatorError):
+        g.add_prior(5, [0.0, 0.0, 0.0], [1.0, 1.0, 1.0])
+    with pytest.raises(EstimatorError):
+        g.add_prior(0, [0.0, 0.0, 0.0], [0.0, 1.0, 1.0])

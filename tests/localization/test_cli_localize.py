@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
+import math
 from pathlib import Path
 
 import pytest
@@ -80,3 +82,47 @@ def test_run_folder_without_a_map(world: Path, tmp_path: Path) -> None:
     (d / "trajectory.tum").write_text("")
     args = ["localize", str(world / "sim" / "log.clf"), "--map", str(d), "--out", str(tmp_path / "o")]
     assert "map.yaml" in one_line_error(runner.invoke(app, args))
+
+
+def _digest(folder: Path) -> dict[str, str]:
+    return {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in sorted(folder.iterdir())}
+
+
+def test_a_graph_run_folder_is_tracked_by_the_graph_and_never_written(world: Path) -> None:
+    before = _digest(world / "A")
+    res = _loc(world, "G1", "--truth", str(world / "sim" / "truth.tum"))
+    assert res.exit_code == 0, res.output
+    loc = json.loads((world / "G1" / "report.json").read_text())["localization"]
+    assert loc["tracking"] == "graph" and loc["freeze_map"] is True and loc["frozen_nodes"] > 0
+    assert loc["sessions_started_at_scans"] == [loc["converged_at_scan"]]
+    assert _digest(world / "A") == before
+
+
+def test_the_map_image_path_for_a_ros_map_or_when_switched_off(world: Path) -> None:
+    args = ["localize", str(world / "sim" / "log.clf"), "--map", str(world / "A" / "map.yaml")]
+    res = runner.invoke(app, [*args, "--scans", "400:", "--out", str(world / "R1")])
+    assert res.exit_code == 0, res.output
+    assert json.loads((world / "R1" / "report.json").read_text())["localization"]["tracking"] == "map image"
+    res = _loc(world, "R2", "--set", "localize.graph_tracking=false")
+    assert res.exit_code == 0, res.output
+    assert json.loads((world / "R2" / "report.json").read_text())["localization"]["tracking"] == "map image"
+
+
+def _last_pose(folder: Path) -> list[float]:
+    row = [float(v) for v in (folder / "trajectory.tum").read_text().split("\n")[-2].split()]
+    x, y, qz, qw = row[1], row[2], row[6], row[7]
+    return [x, y, 2.0 * math.atan2(qz, qw)]
+
+
+def test_initial_pose_is_checked_against_the_map(world: Path) -> None:
+    x, y, yaw = _last_pose(world / "A")  # scan 399 of the map's own run
+    base = ["localize", str(world / "sim" / "log.clf"), "--map", str(world / "A"), "--scans", "399:"]
+    res = runner.invoke(app, [*base, "--out", str(world / "I1"), "--initial-pose", f"{x},{y},{yaw}"])
+    assert res.exit_code == 0, res.output
+    loc = json.loads((world / "I1" / "report.json").read_text())["localization"]
+    assert loc["initial_pose_accepted"] is True and loc["converged_at_scan"] == 0
+    kid = f"{x + 10.0},{y},{yaw}"
+    res = runner.invoke(app, [*base, "--out", str(world / "I2"), "--initial-pose", kid])
+    assert res.exit_code == 0, res.output
+    loc = json.loads((world / "I2" / "report.json").read_text())["localization"]
+    assert loc["initial_pose_accepted"] is False and loc["initial_pose_fit"] < 0.5

@@ -239,6 +239,13 @@ class LocalizeConfig(Section):
         le=1.0,
         description="... and must fit the old map this well on average (else the global start runs)",
     )
+    converge_updates: int = Field(
+        3,
+        ge=1,
+        le=1000,
+        description="graph tracking: the global start has converged once the filter converged on this "
+        "many updates in a row to one place (within cluster_radius)",
+    )
     graph_watchdog: bool = Field(
         True, description="graph tracking: the watchdog may end the session and start one elsewhere"
     )

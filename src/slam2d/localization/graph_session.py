@@ -30,7 +30,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from slam2d import signals
 from slam2d.config import SlamConfig
-from slam2d.geometry import wrap_angle
+from slam2d.geometry import between, compose, wrap_angle
 from slam2d.localization.likelihood_field import LikelihoodField
 from slam2d.localization.mcl import MonteCarloLocalizer
 from slam2d.localization.session import LocalizationResult, _Session
@@ -104,6 +104,7 @@ class _GraphLocalizer:
         self.active = False
         self.frozen = 0
         self.updates = self.resamples = 0
+        self.streak = 0  # consecutive converged filter updates agreeing on one place
         self.last_fit = float("nan")
         self.sessions: list[int] = []
         self.watch = _GraphWatchdog(self)
@@ -123,14 +124,9 @@ class _GraphLocalizer:
     def step(self, frame: Frame, index: int) -> tuple[FloatArray, bool]:
         """The pose of ``frame`` and whether its scan was matched."""
         if not self.active and self.pending is None:
-            assert self.filter is not None
-            pose, _ = self.filter.step(frame, index)
-            if not self.filter.tracker.active:
+            pose = self._filter(frame)
+            if self.pending is None:
                 return pose, False
-            # converged at this scan: the graph's session starts here, at the tracked estimate
-            self.pending = np.asarray(pose, dtype=np.float64).copy()
-            self.updates, self.resamples = self.filter.updates, self.filter.resamples
-            self.filter = None
         if self.pending is not None:
             self.open_session(self.pending, index)
             self.pending = None
@@ -142,6 +138,44 @@ class _GraphLocalizer:
         if self.lc.graph_watchdog and hits.shape[0]:
             self.watch.update(hits, pts, np.asarray(frame.odom, dtype=np.float64), pose, index)
         return pose, bool(est.matched)
+
+    def _filter(self, frame: Frame) -> FloatArray:
+        """One scan of the global start: the filter's update when due; once it has converged on
+        ``converge_updates`` updates in a row to one place (within ``cluster_radius``, carried by
+        the odometry), the pose, refined by one ICP against the map image, is where the graph's
+        session starts (``pending``). Returns the filter's pose of the scan."""
+        f = self.filter
+        assert f is not None and f.mcl is not None
+        hits = robot_hits(frame.scan, self.cfg.laser)
+        odom = np.asarray(frame.odom, dtype=np.float64)
+        if not (f._due(odom) and hits.shape[0] > 0):
+            return f._filter_pose(odom)
+        carried = None
+        if f.est is not None and f.update_odom is not None:
+            carried = compose(f.est.pose, between(f.update_odom, odom))
+        est = f.filter_step(f.mcl, hits, odom)
+        f.est, f.update_odom = est, odom
+        f.updates += 1
+        if not f.mcl.converged(est):
+            self.streak = 0
+        elif (
+            carried is not None
+            and self.streak
+            and float(np.hypot(*(est.pose[:2] - carried[:2]))) <= self.lc.cluster_radius
+        ):
+            self.streak += 1
+        else:
+            self.streak = 1
+        if self.streak < self.lc.converge_updates:
+            return est.pose.copy()
+        tr = self.fit_tracker
+        tr.reset(est.pose, odom)
+        st = tr.step(hits, odom)
+        tr.reset(None)
+        self.pending = (st.pose if st.matched else est.pose).copy()
+        self.updates, self.resamples = f.updates, f.resamples
+        self.filter = None
+        return self.pending.copy()
 
     @property
     def particles(self) -> int:
