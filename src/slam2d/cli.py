@@ -829,7 +829,8 @@ def localize(
     ] = None,
 ) -> None:
     """Localize a log in a fixed map (Monte Carlo localization with KLD-sampling for the global
-    start, then scan tracking against the map and a rolling local map, with a watchdog that
+    start, then tracking: in a graph run folder by the saved graph's tracking in a new session
+    held in memory, else by ICP against the map image and a rolling local map; a watchdog
     relocalizes; settings under localize.*). Writes trajectory.tum,
     map.png (the map with the trajectory), config.yaml and report.json; the map is only read."""
     from slam2d.io.localize_output import read_localize_map
@@ -846,8 +847,7 @@ def localize(
     data, frames = _read_frames(log, reader, cfg, None, None, scans)
     check_references(frames, rel, relations, tru, truth)
     report = {**source_report(data, log, reader), **map_info, "scans": scans, "initial_pose": pose0}
-    graph = _saved_graph(map_arg, cfg)
-    res, how = _localize_frames(frames, state, spec, cfg, pose0, log.name, graph)
+    res, how = _localize_frames(frames, state, spec, cfg, pose0, log.name, _saved_graph(map_arg, cfg))
     report["localization_path"] = how
     with signals.deferred():  # a second signal must not cut the final write short
         metrics = _write_localization(out_dir, res, data, state, spec, cfg, report, rel, tru)

@@ -166,3 +166,19 @@ def test_a_prior_holds_a_node_and_replays() -> None:
         g.add_prior(5, [0.0, 0.0, 0.0], [1.0, 1.0, 1.0])
     with pytest.raises(EstimatorError):
         g.add_prior(0, [0.0, 0.0, 0.0], [0.0, 1.0, 1.0])
+
+
+def test_freeze_graph_holds_every_saved_node() -> None:
+    from types import SimpleNamespace
+
+    from slam2d.localization.graph_session import freeze_graph
+
+    _, _, g = _graph("cauchy", wrong_loop=False)
+    g.optimize()
+    before = g.poses.copy()
+    assert freeze_graph(SimpleNamespace(graph=g), 0.01, 0.002) == g.n_nodes  # type: ignore[arg-type]
+    # a new, contradicting edge (a new session bending the map) moves the frozen nodes little
+    bent = geometry.between(before[0], before[-1]) + np.array([1.0, 0.0, 0.0])
+    g.add_edge(0, g.n_nodes - 1, bent, np.eye(3) * 0.01)
+    after = g.update(iterations=3)
+    assert float(np.abs(after[:, :2] - before[:, :2]).max()) < 0.05

@@ -247,7 +247,9 @@ class LocalizeConfig(Section):
         "many updates in a row to one place (within cluster_radius)",
     )
     graph_watchdog: bool = Field(
-        True, description="graph tracking: the watchdog may end the session and start one elsewhere"
+        False,
+        description="graph tracking: the watchdog may end the session and start one elsewhere (off: on "
+        "MIT CSAIL it relocalized wrongly at scan 571, relations 0.069 m against 0.043 m without it)",
     )
 
     @model_validator(mode="after")
