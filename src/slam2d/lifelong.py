@@ -9,8 +9,8 @@ Where the new log starts in the old map is given (``--initial-pose``) or found b
 localization: the new log's first metres are mapped on their own (a probe), and that cloud is
 matched against the old map's local maps over the whole map and every heading
 (:func:`slam2d.matching.global_search.global_match`, a multi-resolution correlative search as in
-Olson 2009 and Hess et al. 2016); an ambiguous or poorly supported match maps more of the log
-and tries again.
+Olson 2009 and Hess et al. 2016) and polished by point-to-line ICP; an ambiguous or poorly
+supported match maps more of the log and tries again.
 """
 
 from __future__ import annotations
@@ -28,6 +28,8 @@ from slam2d.config import SlamConfig
 from slam2d.errors import EstimatorError
 from slam2d.graph.slam import GraphSlam
 from slam2d.io.state import SavedState
+from slam2d.matching.icp import icp_point_to_line
+from slam2d.matching.nearest import PointGrid
 from slam2d.types import Frame, Trajectory
 
 FloatArray = NDArray[np.float64]
@@ -40,7 +42,11 @@ MAX_AMBIGUITY = 0.9
 fraction of the best one."""
 
 MIN_INLIERS = 0.5
-"""... and when at least this fraction of the probe's points has a partner in the old map."""
+"""... and when at least this fraction of the probe's points has a partner in the old map
+within :data:`INLIER_DISTANCE`."""
+
+INLIER_DISTANCE = 0.1
+"""Distance (m) within which a probe point has a partner in the old map."""
 
 
 @dataclass
@@ -120,11 +126,10 @@ def continue_session(
     return PlacedSession(saved.estimator, start, how, details, previous, overlaps, kept)
 
 
-def map_cloud(graph: GraphSlam) -> FloatArray:
-    """Every stored local map's points in the world frame ``(P, 2)`` (m)."""
+def map_cloud(graph: GraphSlam) -> tuple[FloatArray, FloatArray]:
+    """Every stored local map's points and normals in the world frame ``(P, 2)`` (m)."""
     idx = np.arange(len(graph.store), dtype=np.int64)
-    pts, _ = graph.store.cloud(idx)
-    return pts
+    return graph.store.cloud(idx)
 
 
 def _probe(frames: list[Frame], cfg: SlamConfig, metres: float) -> tuple[FloatArray, FloatArray, int]:
@@ -146,7 +151,14 @@ def _probe(frames: list[Frame], cfg: SlamConfig, metres: float) -> tuple[FloatAr
         raise EstimatorError("the new log has no scan with returns to localize with")
     probe.end_session()
     first = geometry.compose(probe.store.poses[probe._scan_node[0]], probe._scan_rel[0])
-    return map_cloud(probe), first, n
+    return map_cloud(probe)[0], first, n
+
+
+def _inlier_ratio(cloud: FloatArray, target: PointGrid, pose: FloatArray) -> float:
+    """The fraction of ``cloud`` ``(P, 2)`` placed at ``pose`` that lies within
+    :data:`INLIER_DISTANCE` of a target point."""
+    dist, _ = target.query(geometry.transform_points(pose, cloud), INLIER_DISTANCE)
+    return float(np.mean(np.isfinite(dist))) if len(dist) else 0.0
 
 
 def locate(graph: GraphSlam, frames: list[Frame], cfg: SlamConfig) -> tuple[FloatArray, dict[str, Any]]:
@@ -154,7 +166,8 @@ def locate(graph: GraphSlam, frames: list[Frame], cfg: SlamConfig) -> tuple[Floa
     of ever longer probes; :class:`EstimatorError` when no probe is placed unambiguously."""
     from slam2d.matching.global_search import global_match
 
-    target = map_cloud(graph)
+    target, normals = map_cloud(graph)
+    target_grid = PointGrid(target)
     tried: list[str] = []
     used = -1
     for metres in PROBE_METRES:
@@ -163,16 +176,20 @@ def locate(graph: GraphSlam, frames: list[Frame], cfg: SlamConfig) -> tuple[Floa
             break
         used = n
         match = global_match(cloud, target)
+        # the global grid's answer, polished by point-to-line ICP on the old maps
+        pose = icp_point_to_line(cloud, target, normals, target_grid, match.pose, 0.3, max_points=2000).pose
+        inliers = _inlier_ratio(cloud, target_grid, pose)
         details = {
             "probe_scans": n,
             "probe_metres": metres,
             "score": float(match.score),
             "ambiguity": float(match.ambiguity),
-            "inlier_ratio": float(match.inlier_ratio),
+            "inlier_ratio": inliers,
+            "seconds": float(match.seconds),
         }
-        if match.ambiguity <= MAX_AMBIGUITY and match.inlier_ratio >= MIN_INLIERS:
-            return geometry.compose(match.pose, first), details
-        tried.append(f"{metres:g} m: ambiguity {match.ambiguity:.2f}, inliers {match.inlier_ratio:.2f}")
+        if match.ambiguity <= MAX_AMBIGUITY and inliers >= MIN_INLIERS:
+            return geometry.compose(pose, first), details
+        tried.append(f"{metres:g} m: ambiguity {match.ambiguity:.2f}, inliers {inliers:.2f}")
     raise EstimatorError(
         "could not place the new log in the old map (" + "; ".join(tried) + "): does it overlap the "
         "old map? Pass --initial-pose x,y,yaw"

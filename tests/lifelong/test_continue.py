@@ -12,6 +12,7 @@ import pytest
 from typer.testing import CliRunner
 
 from slam2d.cli import app
+from slam2d.geometry import between, compose, wrap_angle
 from slam2d.io.trajectory import read_tum
 
 HALF = 994  # MIT CSAIL has 1,988 scans
@@ -55,8 +56,12 @@ def test_the_second_half_continues_the_first_halfs_map(mit: dict[str, Path]) -> 
     report = _run(*args, "--relations", str(mit["rel"]))
     start = report["session_start"]
     assert start["found_by"] == "global localization"
-    truth = read_tum(d / "whole" / "trajectory.tum").poses[HALF]
-    assert np.hypot(*(np.array(start["pose"][:2]) - truth[:2])) < 0.2
+    # where the second half's first scan lies in the first half's map: the first half's last
+    # pose moved by the whole run's step between the two scans
+    w = read_tum(d / "whole" / "trajectory.tum").poses
+    expected = compose(read_tum(d / "first" / "trajectory.tum").poses[-1], between(w[HALF - 1], w[HALF]))
+    assert np.hypot(*(np.array(start["pose"][:2]) - expected[:2])) < 0.2
+    assert abs(wrap_angle(start["pose"][2] - expected[2])) < np.deg2rad(3.0)
     traj = read_tum(d / "cont" / "trajectory.tum")
     assert len(traj) == 1988  # both sessions
     assert _relations(report) <= 1.10 * _relations(whole), (_relations(report), _relations(whole))
