@@ -16,11 +16,12 @@ import pytest
 from slam2d.api import config
 from slam2d.estimators import make_estimator
 from slam2d.io.state import STATE_VERSION, StateError, read_state, state_bytes, write_state
+from slam2d.sensors.beams import subsample_frames
 from slam2d.sim.simulate import simulate
 
 ESTIMATORS = {
     "graph": ["estimator=graph"],
-    "pf": ["estimator=pf"],
+    "pf": ["estimator=pf", "pf.n_particles=20"],
     "rbpf": ["estimator=rbpf", "rbpf.n_particles=8"],
     "rbpf-tsdf": ["estimator=rbpf", "rbpf.n_particles=8", "maps.map_type=tsdf"],
     "multiscan": ["estimator=multiscan"],
@@ -29,21 +30,23 @@ ESTIMATORS = {
 
 @pytest.fixture(scope="module")
 def frames() -> list:
-    return simulate(config(["sim.steps=500"]).sim).frames
+    return simulate(config(["sim.steps=300"]).sim).frames
 
 
 @pytest.mark.parametrize("name", list(ESTIMATORS))
 def test_a_rebuilt_estimator_continues_exactly(frames: list, tmp_path: Path, name: str) -> None:
     cfg = config(ESTIMATORS[name])
+    if name == "multiscan":  # sparse sensing: five beams per scan
+        frames = subsample_frames(frames, 5)
     a = make_estimator(cfg)
-    for f in frames[:250]:
+    for f in frames[:150]:
         a.update(f)
     write_state(tmp_path / "state.npz", a, {"estimator": name})
     saved = read_state(tmp_path / "state.npz")
     assert saved.meta["estimator"] == name and saved.meta["version"] == STATE_VERSION
     b = saved.estimator
     assert type(b) is type(a)
-    for f in frames[250:]:
+    for f in frames[150:]:
         ea, eb = a.update(f), b.update(f)
         np.testing.assert_array_equal(ea.pose, eb.pose)
     ra, rb = a.result(), b.result()

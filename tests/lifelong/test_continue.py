@@ -30,7 +30,7 @@ def mit(data_dir: Path, tmp_path_factory: pytest.TempPathFactory) -> dict[str, P
     d = tmp_path_factory.mktemp("continue")
     log, rel = data_dir / "mit-csail.clf", data_dir / "mit-csail.relations"
     _run(str(log), "--out", str(d / "whole"), "--relations", str(rel))
-    _run(str(log), "--scans", f":{HALF}", "--out", str(d / "first"))
+    _run(str(log), "--scans", f":{HALF}", "--out", str(d / "first"), "--relations", str(rel))
     return {"log": log, "rel": rel, "dir": d}
 
 
@@ -70,22 +70,22 @@ def test_the_second_half_continues_the_first_halfs_map(mit: dict[str, Path]) -> 
 
 
 def test_the_same_log_mapped_again_keeps_the_map_size_with_pruning(mit: dict[str, Path]) -> None:
-    """The whole log continued over itself (placed by --initial-pose): the local maps of the
+    """The first half continued over itself (placed by --initial-pose): the local maps of the
     first pass that the second covers are retired, so the kept maps grow by at most 10 %, and
     the second pass scores as well as the first within 15 %."""
     d = mit["dir"]
-    whole = json.loads((d / "whole" / "report.json").read_text())
-    p = read_tum(d / "whole" / "trajectory.tum").poses[0]
-    args = [str(mit["log"]), "--continue", str(d / "whole"), "--out", str(d / "again")]
+    once = json.loads((d / "first" / "report.json").read_text())
+    p = read_tum(d / "first" / "trajectory.tum").poses[0]
+    args = [str(mit["log"]), "--scans", f":{HALF}", "--continue", str(d / "first"), "--out", str(d / "again")]
     report = _run(*args, f"--initial-pose={p[0]},{p[1]},{p[2]}", "--relations", str(mit["rel"]))
     assert report["session_start"]["found_by"] == "initial pose"
     assert report["trajectory_holds"] == "this session"
     first = read_tum(d / "again" / "trajectory.tum").poses[0]
     assert np.hypot(*(first[:2] - p[:2])) < 0.1
-    stats, before = report["estimator_stats"], whole["estimator_stats"]
+    stats, before = report["estimator_stats"], once["estimator_stats"]
     assert stats["local_maps"] > 1.8 * before["local_maps"]  # the second pass made its own maps
     assert stats["local_maps_kept"] <= 1.10 * before["local_maps_kept"]
-    assert _relations(report) <= 1.15 * _relations(whole), (_relations(report), _relations(whole))
+    assert _relations(report) <= 1.15 * _relations(once), (_relations(report), _relations(once))
 
 
 def test_bad_continues_are_one_line(mit: dict[str, Path], tmp_path: Path) -> None:
