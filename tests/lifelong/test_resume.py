@@ -97,3 +97,17 @@ def test_resume_refuses_another_log_and_other_settings(sim_log: Path, tmp_path: 
         CliRunner().invoke(app, ["run", str(sim_log), "--out", str(tmp_path / "none"), "--resume"])
     )
     assert "state.npz" in line and "no saved state" in line
+
+
+def test_a_corrupt_state_is_one_line_for_resume_and_continue(sim_log: Path, tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    res = CliRunner().invoke(app, ["run", str(sim_log), "--out", str(out), "--max-scans", "40"])
+    assert res.exit_code == 0, res.output
+    state = out / "state.npz"
+    data = state.read_bytes()
+    state.write_bytes(data[: len(data) // 2])
+    line = one_line_error(CliRunner().invoke(app, ["run", str(sim_log), "--out", str(out), "--resume"]))
+    assert str(state) in line and "truncated or corrupt" in line
+    more = ["run", str(sim_log), "--scans", "40:", "--continue", str(out), "--out", str(tmp_path / "c")]
+    line = one_line_error(CliRunner().invoke(app, more))
+    assert str(state) in line and "truncated or corrupt" in line
