@@ -654,6 +654,121 @@ def remap(
     out.print(f"outputs in {summary['out_dir']}")
 
 
+# --- slam2d merge (two sessions' maps into one) ---------------------------------------------
+
+
+@app.command()
+@_clean_errors
+def merge(
+    dir_a: Annotated[Path, typer.Argument(help="run folder of session A (its state.npz): the merged frame")],
+    dir_b: Annotated[Path, typer.Argument(help="run folder of session B, placed in A's map")],
+    out_arg: Annotated[str, typer.Option("--out", "-o", help="output folder")] = "merged",
+    relations: Annotated[
+        Path | None, typer.Option(help="reference relations to score the merged trajectory against")
+    ] = None,
+    truth: Annotated[Path | None, typer.Option(help="ground-truth trajectory (TUM) to score against")] = None,
+    set_: SetOpt = None,
+) -> None:
+    """Merge two graph runs of the same place (their state.npz) into one map: B's map is found
+    in A's with no initial guess (a global correlative search), verified by ICP on overlapping
+    local maps, and the two graphs are joined and relaxed. Writes map.png, map.pgm/yaml,
+    trajectory.tum (A's scans, then B's, in A's frame), config.yaml, report.json and state.npz."""
+    from slam2d.graph.merge import merge_graphs
+    from slam2d.io.run_output import check_out_dir, write_run
+    from slam2d.io.state import STATE_FILE, write_state
+
+    out_dir = check_out_dir(out_arg)
+    rel = _load_relations(relations) if relations else None
+    tru = _load_truth(truth) if truth else None
+    est_a, meta_a, cfg = _merge_input(dir_a, set_)
+    est_b, meta_b, _ = _merge_input(dir_b, None)
+    t0 = time.perf_counter()
+    merged = merge_graphs(est_a, est_b, names=(str(dir_a), str(dir_b)))
+    slam = merged.slam
+    slam.cfg, slam.gc = cfg, cfg.graph
+    result = slam.result()
+    wall = time.perf_counter() - t0
+    summary: dict[str, Any] = {"a": str(dir_a), "b": str(dir_b), **merged.report()}
+    summary["seconds"] = {**summary["seconds"], "total": wall}
+    report: dict[str, Any] = {"merge": summary, "status": "complete"}
+    report["processed_scans"] = len(result.trajectory)
+    with signals.deferred():  # a signal must not cut the final write short
+        metrics = _merge_metrics(result.trajectory, rel, tru)
+        report["metrics"] = metrics
+        write_state(out_dir / STATE_FILE, slam, _merge_meta(cfg, (dir_a, dir_b), (meta_a, meta_b), merged))
+        write_run(out_dir, result, cfg, report)
+    t = merged.T_a_b
+    m = merged.match
+    rows = [
+        ("scans", f"{merged.stats['scans']['a']} (A) + {merged.stats['scans']['b']} (B)"),
+        ("T_A_B", f"x {t[0]:.3f} m, y {t[1]:.3f} m, theta {np.rad2deg(t[2]):.2f} deg"),
+        ("global match", f"score {m.score:.3f}, ambiguity {m.ambiguity:.3f}, {m.seconds:.1f} s"),
+        ("cross edges", f"{len(merged.cross_edges)} verified, agreeing"),
+        ("wall time", f"{wall:.1f} s"),
+    ]
+    if "relations" in metrics:
+        r = metrics["relations"]
+        rows.append(("trans error (m)", f"{r['trans_mean_m']:.4f} ± {r['trans_std_m']:.4f}"))
+        rows.append(("rot error (deg)", f"{r['rot_mean_deg']:.3f} ± {r['rot_std_deg']:.3f}"))
+    if "ate" in metrics:
+        rows.append(("ATE RMSE (m)", f"{metrics['ate']['trans_rmse_m']:.4f}"))
+    _print_table("slam2d merge", rows)
+    out.print(f"outputs in {out_dir}")
+
+
+def _merge_input(run_dir: Path, sets: list[str] | None) -> tuple[Any, dict[str, Any], SlamConfig]:
+    """A run folder's estimator (a graph's, else a one-line error), its state's run fields and
+    its configuration (with ``sets`` applied)."""
+    from slam2d.config import build_config
+    from slam2d.errors import InputError
+    from slam2d.graph.merge import as_graph
+    from slam2d.resume import STATE_FILE, load_resume
+
+    if not run_dir.is_dir():
+        raise InputError(run_dir, "not a run folder (no such folder)")
+    if not (run_dir / STATE_FILE).is_file():
+        raise InputError(run_dir, f"not a run folder: no {STATE_FILE} (made by 'slam2d run')")
+    saved, cfg = load_resume(run_dir)
+    if sets:
+        import yaml
+
+        cfg = build_config(yaml.safe_load(dump_config(cfg)), sets)
+    return as_graph(saved.estimator, str(run_dir)), saved.meta, cfg
+
+
+def _merge_metrics(traj: Any, rel: Any, tru: Any) -> dict[str, Any]:
+    """The merged trajectory's relations error / ATE (:func:`slam2d.reporting.score`; a merge
+    has no odometry baseline, so none is reported)."""
+    from slam2d.reporting import score
+
+    m = score(traj, traj, rel, tru)
+    return {k: v for k, v in m.items() if not k.endswith("_odometry")}
+
+
+def _merge_meta(
+    cfg: SlamConfig, dirs: tuple[Path, Path], metas: tuple[Any, Any], merged: Any
+) -> dict[str, Any]:
+    """The merged state's run fields: a merge of the two folders, both sessions' logs and scans."""
+    sessions = []
+    for d, meta, key in zip(dirs, metas, ("a", "b"), strict=True):
+        sessions.append(
+            {
+                "run": str(Path(d).resolve()),
+                "scans": merged.stats["scans"][key],
+                "log": meta.get("log"),
+                "selection": meta.get("selection"),
+                "frames_digest": meta.get("frames_digest"),
+            }
+        )
+    return {
+        "estimator": cfg.estimator,
+        "status": "merged",
+        "merge": {"sessions": sessions, "T_a_b": [float(v) for v in merged.T_a_b]},
+        "frames_consumed": merged.stats["scans"]["a"] + merged.stats["scans"]["b"],
+        "config": dump_config(cfg),
+    }
+
+
 # --- slam2d bound (limited sensing: sensors and the map-error bound) ------------------------
 
 

@@ -1,0 +1,304 @@
+"""Merging two graph-SLAM sessions of the same place into one graph (``slam2d merge``).
+
+:func:`merge_graphs` takes two :class:`~slam2d.graph.slam.GraphSlam` estimators (two runs,
+each in its own world frame: two sessions start in unrelated frames) and returns one whose
+graph, local maps and scans hold both, in session A's frame:
+
+1. **Close the open maps.** Each session's active local map (its last scans, not yet a graph
+   node) is closed as the estimator closes a map (registered, added to the graph, relaxed).
+2. **Place B in A.** All of B's local-map points (world frame) are matched against all of A's
+   by :func:`~slam2d.matching.global_search.global_match`, with no initial guess: the
+   transform ``T_A_B`` that puts the most of B's map on A's surfaces, over the whole of A and
+   every heading.
+3. **Verify.** Every ``stride``-th local map of B, moved by ``T_A_B``, is registered (point-to-line
+   ICP of its run of ``graph.loop_window`` maps each side, wide then tight pair distance, as
+   loop closure does) against the nearest of A's maps; a registration that passes
+   :func:`~slam2d.graph.loop_closure.verify` implies its own ``T_A_B``. At least ``min_edges``
+   of those must agree with their median (within ``agree_xy`` m and ``agree_deg`` deg), else
+   :class:`MergeError`: the maps do not overlap enough to be merged safely. ``T_A_B`` becomes
+   the agreeing registrations' mean.
+4. **Join.** A's nodes, then B's moved by ``T_A_B`` (B's edges reindexed; edges B's graph had
+   removed stay out), and the agreeing registrations as robust loop edges; one batch
+   Levenberg-Marquardt pass relaxes the whole, then graduated non-convexity over the loop edges
+   (``graph.loop_gnc``) takes out the closures the rest contradicts, as the estimator's
+   result does. The local maps, the scans (A's first, then B's) and their nodes follow.
+
+The merged estimator is a session of its own: its :meth:`~GraphSlam.result` gives one
+trajectory and one map (the final batch pass, the loop-closure sweep, which now also joins the
+two sessions wherever they overlap, and GNC), it can be saved with
+:func:`slam2d.io.state.write_state`, and it continues from B's last pose (a new, empty active
+map there).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections import Counter
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from slam2d import geometry
+from slam2d.errors import EstimatorError
+from slam2d.graph.local_maps import CellHash
+from slam2d.graph.loop_closure import register_maps, verify
+from slam2d.graph.slam import GraphSlam, _ActiveMap
+from slam2d.matching.global_search import GlobalMatch, global_match
+
+FloatArray = NDArray[np.float64]
+
+__all__ = ["MergeError", "MergeResult", "as_graph", "merge_graphs"]
+
+
+class MergeError(EstimatorError):
+    """Two sessions cannot be merged (not graph states, or maps that do not overlap enough)."""
+
+
+@dataclass
+class MergeResult:
+    """The merged estimator and how it was found.
+
+    Attributes:
+        slam: the merged :class:`GraphSlam` (A's frame; A's scans first, then B's).
+        T_a_b: ``(3,)`` B's world frame in A's (m, m, rad), after verification.
+        match: the global match that proposed it.
+        cross_edges: the verified registrations added as loop edges: ``(A node, merged node of
+            B's map, T_a_b implied (3,))``.
+        stats: counts and timings.
+    """
+
+    slam: GraphSlam
+    T_a_b: FloatArray
+    match: GlobalMatch
+    cross_edges: list[tuple[int, int, FloatArray]]
+    stats: dict[str, Any]
+
+    def report(self) -> dict[str, Any]:
+        """The merge's fields for a run report (JSON types)."""
+        m = self.match
+        return {
+            "T_a_b": [float(v) for v in self.T_a_b],
+            "T_a_b_deg": float(np.rad2deg(self.T_a_b[2])),
+            "global_match": {
+                "pose": [float(v) for v in m.pose],
+                "score": m.score,
+                "ambiguity": m.ambiguity,
+                "points": m.points,
+                "heading_step_deg": float(np.rad2deg(m.heading_step)),
+                "levels": m.levels,
+                "nodes": m.nodes,
+                "seconds": m.seconds,
+            },
+            "cross_edges": [[int(i), int(j)] for i, j, _ in self.cross_edges],
+            **self.stats,
+        }
+
+
+def as_graph(estimator: Any, name: str) -> GraphSlam:
+    """The :class:`GraphSlam` in a loaded estimator (unwrapping ``TsdfMapping``), else
+    :class:`MergeError` naming ``name``."""
+    inner = getattr(estimator, "inner", estimator)
+    if not isinstance(inner, GraphSlam):
+        kind = type(inner).__name__
+        raise MergeError(
+            f"{name}: its state is a {kind}'s, not a graph estimator's: only graph maps can be merged"
+        )
+    if inner._active is None:
+        raise MergeError(f"{name}: its state holds no scans")
+    return inner
+
+
+def close_session(slam: GraphSlam) -> None:
+    """Close ``slam``'s active local map (as the estimator closes one when the robot moves on)
+    and leave an empty active map at its pose, so that every scan belongs to a graph node."""
+    a = slam._active
+    assert a is not None
+    if a.index >= len(slam.store):
+        slam._close_active()
+    k = len(slam.store)
+    pose = slam.store.poses[-1].copy()
+    slam._active = _ActiveMap(k, len(slam._scans.stamps), CellHash(slam.gc.cell_size))
+    slam._active_world = pose
+    slam._rel = np.zeros(3)
+    slam._odom.reset()
+    slam._pending = []
+
+
+def _world_points(slam: GraphSlam, spacing: float) -> FloatArray:
+    """All local maps' points in the world frame, one per ``spacing`` cell."""
+    pts, _ = slam.store.cloud(np.arange(len(slam.store)))
+    if pts.shape[0] == 0:
+        return pts
+    _, first = np.unique(np.floor(pts / spacing).astype(np.int64), axis=0, return_index=True)
+    return pts[np.sort(first)]
+
+
+def _register(
+    a: GraphSlam, b: GraphSlam, T_a_b: FloatArray, stride: int, limits: tuple[float, float]
+) -> list[tuple[int, int, FloatArray, FloatArray]]:
+    """Registrations of every ``stride``-th map of ``b`` (moved by ``T_a_b``) on the nearest
+    map of ``a`` within ``graph.loop_radius`` that pass :func:`verify` within ``limits`` (m,
+    rad) of ``T_a_b``: ``(A map, B map, T_Amap_Bmap, covariance)``."""
+    g = a.gc
+    out: list[tuple[int, int, FloatArray, FloatArray]] = []
+    poses_b = geometry.compose(T_a_b, b.store.poses)
+    for j in range(0, len(b.store), stride):
+        near = a.store.near(poses_b[j][:2], g.loop_radius)
+        if near.shape[0] == 0:
+            continue
+        i = int(near[0])
+        source = b.store.run_around(j, g.loop_window, g.loop_window)
+        target = a.store.run_around(i, g.loop_window, g.loop_window)
+        init = geometry.between(a.store.poses[i], poses_b[j])
+        coarse = register_maps(source, target, init, g.loop_distance, g.icp_iterations, 2 * g.max_points)
+        res = register_maps(source, target, coarse.pose, g.track_distance, g.icp_iterations, 2 * g.max_points)
+        v = verify(res, init, g.loop_min_inlier_ratio, g.max_residual, limits[0], limits[1])
+        if v.ok:
+            out.append((i, j, res.pose, a._edge_cov(res)))
+    return out
+
+
+def _implied(a: GraphSlam, b: GraphSlam, reg: tuple[int, int, FloatArray, FloatArray]) -> FloatArray:
+    """``T_A_B`` that registration ``reg`` implies (A's map pose, the registration, B's map pose)."""
+    i, j, z, _ = reg
+    return geometry.compose(geometry.compose(a.store.poses[i], z), geometry.inverse(b.store.poses[j]))
+
+
+def _agreeing(implied: FloatArray, agree_xy: float, agree_rad: float) -> tuple[NDArray[np.bool_], FloatArray]:
+    """Which implied transforms ``(R, 3)`` agree with the one nearest all others (the medoid)
+    and their mean."""
+    if implied.shape[0] == 0:
+        return np.zeros(0, dtype=bool), np.zeros(3)
+    r = implied.shape[0]
+    dd = geometry.between(np.repeat(implied, r, axis=0), np.tile(implied, (r, 1))).reshape(r, r, 3)
+    close = (np.hypot(dd[..., 0], dd[..., 1]) <= agree_xy) & (np.abs(dd[..., 2]) <= agree_rad)
+    centre = int(np.argmax(close.sum(axis=1)))
+    keep = close[centre]
+    sel = implied[keep]
+    ref = implied[centre]
+    rel = geometry.between(ref, sel)
+    return keep, geometry.compose(ref, rel.mean(axis=0))
+
+
+def _join(
+    a: GraphSlam, b: GraphSlam, T_a_b: FloatArray, cross: list[tuple[int, int, FloatArray, FloatArray]]
+) -> None:
+    """Append ``b``'s graph, maps and scans to ``a`` (B moved by ``T_a_b``) with the ``cross``
+    registrations as robust loop edges."""
+    n_a = len(a.store)
+    n_scans = len(a._scans.stamps)
+    poses_b = geometry.compose(T_a_b, b.store.poses)
+    for k, lm in enumerate(b.store.maps):
+        a.graph.add_node(poses_b[k])
+        moved = dataclasses.replace(lm, index=lm.index + n_a, scan_index=lm.scan_index + n_scans)
+        a.store.add(moved, poses_b[k])
+    for k, e in enumerate(b.graph.edges):
+        if k not in b.graph.removed:
+            a.graph.add_edge(e.i + n_a, e.j + n_a, e.measurement, e.covariance, e.kind, e.robust)
+    for i, j, z, cov in cross:
+        a.graph.add_edge(i, j + n_a, z, cov, kind="loop", robust=True)
+    a._scan_node += [k + n_a for k in b._scan_node]
+    a._scan_rel += [r.copy() for r in b._scan_rel]
+    a._scans.stamps += b._scans.stamps
+    a._scans.beams += b._scans.beams
+    a._scan_match += b._scan_match
+    for name, value in vars(b).items():  # the counters: both sessions' together
+        if name.startswith("n_") and isinstance(value, int):
+            setattr(a, name, getattr(a, name) + value)
+        elif isinstance(value, Counter):
+            setattr(a, name, getattr(a, name) + value)
+
+
+def _relax(a: GraphSlam) -> int:
+    """Batch LM over the joined graph, then GNC over its loop edges (those it rejects are taken
+    out); returns how many were taken out."""
+    poses = a.graph.optimize()
+    removed = 0
+    if a.gc.loop_gnc < 1.0:
+        _, kept = a.graph.solve_gnc(None, poses, a.gc.loop_gnc)
+        loops = [k for k, e in enumerate(a.graph.edges) if e.kind == "loop" and k not in a.graph.removed]
+        bad = [loops[int(t)] for t in np.flatnonzero(~kept)]
+        if bad:
+            a.graph.remove_edges(bad)
+            poses = a.graph.optimize()
+        removed = len(bad)
+    a.store.set_poses(poses)
+    return removed
+
+
+def _continue_from_b(a: GraphSlam, b: GraphSlam) -> None:
+    """The merged estimator goes on where B stopped: an empty active map at B's last node
+    (relaxed), B's odometry reference and fault monitor."""
+    k = len(a.store)
+    a._active = _ActiveMap(k, len(a._scans.stamps), CellHash(a.gc.cell_size))
+    a._active_world = a.store.poses[-1].copy()
+    a._rel = np.zeros(3)
+    a._prev_odom = None if b._prev_odom is None else b._prev_odom.copy()
+    a._monitor = b._monitor
+    a._track_ok = b._track_ok
+    a._track_cov = b._track_cov.copy()
+    a._since_loop = 0.0
+    a._chain_pose = np.zeros(3)
+    a._chain_cov = np.zeros((3, 3))
+    a._last_check = k
+    a._unchecked = False
+    a._build_target(a._active_world[:2])
+
+
+def merge_graphs(
+    a: GraphSlam,
+    b: GraphSlam,
+    names: tuple[str, str] = ("A", "B"),
+    resolution: float = 0.1,
+    min_edges: int = 4,
+    stride: int = 5,
+    agree_xy: float = 0.5,
+    agree_deg: float = 3.0,
+    max_correction: tuple[float, float] = (1.5, 6.0),
+) -> MergeResult:
+    """Merge session ``b`` into session ``a`` (see the module doc); both are changed (``a``
+    becomes the merged estimator). ``resolution`` (m) is the global match's fine cell,
+    ``max_correction`` (m, deg) how far a verified registration may move B's map from where the
+    global match put it. Raises :class:`MergeError` naming ``names`` when the maps do not overlap
+    enough (fewer than ``min_edges`` agreeing registrations)."""
+    t0 = time.perf_counter()
+    close_session(a)
+    close_session(b)
+    pts_a = _world_points(a, 0.5 * resolution)
+    pts_b = _world_points(b, 0.5 * resolution)
+    if pts_a.shape[0] < 3 or pts_b.shape[0] < 3:
+        raise MergeError(f"{names[0]} and {names[1]}: a map without points cannot be merged")
+    match = global_match(pts_b, pts_a, resolution=resolution)
+    t_match = time.perf_counter() - t0
+    regs = _register(a, b, match.pose, stride, (max_correction[0], float(np.deg2rad(max_correction[1]))))
+    implied = np.array([_implied(a, b, r) for r in regs]).reshape(-1, 3)
+    keep, T_a_b = _agreeing(implied, agree_xy, float(np.deg2rad(agree_deg)))
+    n_ok = int(keep.sum())
+    if n_ok < min_edges:
+        raise MergeError(
+            f"{names[0]} and {names[1]}: the maps do not overlap enough to be merged "
+            f"({n_ok} agreeing registrations of B's maps on A's, {min_edges} needed; best global "
+            f"match score {match.score:.2f}, ambiguity {match.ambiguity:.2f})"
+        )
+    cross = [r for r, k in zip(regs, keep, strict=True) if k]
+    n_a, n_b = len(a.store), len(b.store)
+    scans = (len(a._scans.stamps), len(b._scans.stamps))
+    t1 = time.perf_counter()
+    _join(a, b, T_a_b, cross)
+    removed = _relax(a)
+    _continue_from_b(a, b)
+    stats = {
+        "scans": {"a": scans[0], "b": scans[1]},
+        "local_maps": {"a": n_a, "b": n_b},
+        "registrations_tried": len(range(0, n_b, stride)),
+        "registrations_verified": len(regs),
+        "registrations_agreeing": n_ok,
+        "cross_edges_rejected_by_gnc": removed,
+        "seconds": {"global_match": t_match, "verify": t1 - t0 - t_match, "join": time.perf_counter() - t1},
+    }
+    return MergeResult(
+        a, T_a_b, match, [(i, j + n_a, implied[k]) for k, (i, j, _, _) in enumerate(regs) if keep[k]], stats
+    )
