@@ -22,6 +22,12 @@ graph, local maps and scans hold both, in session A's frame:
    Levenberg-Marquardt pass relaxes the whole, then graduated non-convexity over the loop edges
    (``graph.loop_gnc``) takes out the closures the rest contradicts, as the estimator's
    result does. The local maps, the scans (A's first, then B's) and their nodes follow.
+5. **Grow.** Two maps of one place are each distorted a little in their own way (a long
+   corridor bends differently in each session), so one rigid ``T_A_B`` fits only part of B.
+   Rounds of registrations over the relaxed merged graph (every ``stride``-th map of B on the
+   nearest of A's, tight local limits) add robust loop edges where the relaxed graph now brings
+   the maps close, each round followed by LM and GNC, until a round adds none (at most
+   ``rounds``).
 
 The merged estimator is a session of its own: its :meth:`~GraphSlam.result` gives one
 trajectory and one map (the final batch pass, the loop-closure sweep, which now also joins the
@@ -45,12 +51,13 @@ from slam2d import geometry
 from slam2d.errors import EstimatorError
 from slam2d.graph.local_maps import CellHash
 from slam2d.graph.loop_closure import register_maps, verify
+from slam2d.graph.pose_graph import PoseGraph
 from slam2d.graph.slam import GraphSlam, _ActiveMap
 from slam2d.matching.global_search import GlobalMatch, global_match
 
 FloatArray = NDArray[np.float64]
 
-__all__ = ["MergeError", "MergeResult", "as_graph", "merge_graphs"]
+__all__ = ["MergeError", "MergeResult", "as_graph", "close_session", "merge_graphs", "move_session"]
 
 
 class MergeError(EstimatorError):
@@ -125,6 +132,25 @@ def close_session(slam: GraphSlam) -> None:
     slam._rel = np.zeros(3)
     slam._odom.reset()
     slam._pending = []
+
+
+def move_session(slam: GraphSlam, T: FloatArray) -> None:
+    """Express the session ``slam`` in another world frame: every world pose ``p`` becomes
+    ``T p`` (``T`` ``(3,)``: the old world frame in the new one). The graph is rebuilt from its
+    current estimates moved and its edges (relative, so unchanged; removed ones left out); two
+    sessions of a robot start in unrelated frames, and this makes one of a continuous log."""
+    g = slam.graph
+    moved = PoseGraph(kernel=g.kernel, kernel_k=g.kernel_k, prior_sigma=g.prior_sigma)
+    for p in geometry.compose(T, g.poses):
+        moved.add_node(p)
+    for k, e in enumerate(g.edges):
+        if k not in g.removed:
+            moved.add_edge(e.i, e.j, e.measurement, e.covariance, e.kind, e.robust)
+    moved.update()
+    slam.graph = moved
+    slam.store.set_poses(geometry.compose(T, slam.store.poses))
+    slam._active_world = geometry.compose(T, slam._active_world)
+    slam._build_target(slam._active_world[:2])
 
 
 def _world_points(slam: GraphSlam, spacing: float) -> FloatArray:
@@ -212,6 +238,32 @@ def _join(
             setattr(a, name, getattr(a, name) + value)
 
 
+def _grow(a: GraphSlam, n_a: int, stride: int, joined: set[tuple[int, int]]) -> int:
+    """One round of cross registrations over the relaxed merged graph: every ``stride``-th map
+    of B (merged index ``>= n_a``) on the nearest of A's maps within ``graph.loop_radius`` that
+    no edge joins yet, verified within the tight local limits (the graph is consistent where
+    the sessions are already joined, and bends towards A elsewhere); each is a robust loop
+    edge. Returns how many were added."""
+    g = a.gc
+    added = 0
+    poses = a.store.poses
+    for j in range(n_a + g.loop_window, len(a.store), stride):
+        near = [int(i) for i in a.store.near(poses[j][:2], g.loop_radius) if int(i) < n_a]
+        if not near or (near[0], j) in joined:
+            continue
+        i = near[0]
+        source = a.store.run_around(j, g.loop_window, g.loop_window)
+        target = a.store.run_around(i, g.loop_window, g.loop_window)
+        init = geometry.between(poses[i], poses[j])
+        res = register_maps(source, target, init, g.track_distance, g.icp_iterations, 2 * g.max_points)
+        lim = (g.local_max_correction, float(np.deg2rad(g.local_max_correction_deg)))
+        if verify(res, init, g.loop_min_inlier_ratio, g.max_residual, *lim).ok:
+            a.graph.add_edge(i, j, res.pose, a._edge_cov(res), kind="loop", robust=True)
+            joined.add((i, j))
+            added += 1
+    return added
+
+
 def _relax(a: GraphSlam) -> int:
     """Batch LM over the joined graph, then GNC over its loop edges (those it rejects are taken
     out); returns how many were taken out."""
@@ -252,18 +304,20 @@ def merge_graphs(
     a: GraphSlam,
     b: GraphSlam,
     names: tuple[str, str] = ("A", "B"),
-    resolution: float = 0.1,
+    resolution: float = 0.05,
     min_edges: int = 4,
-    stride: int = 5,
+    stride: int = 2,
     agree_xy: float = 0.5,
     agree_deg: float = 3.0,
     max_correction: tuple[float, float] = (1.5, 6.0),
+    rounds: int = 5,
 ) -> MergeResult:
     """Merge session ``b`` into session ``a`` (see the module doc); both are changed (``a``
     becomes the merged estimator). ``resolution`` (m) is the global match's fine cell,
     ``max_correction`` (m, deg) how far a verified registration may move B's map from where the
-    global match put it. Raises :class:`MergeError` naming ``names`` when the maps do not overlap
-    enough (fewer than ``min_edges`` agreeing registrations)."""
+    global match put it, ``rounds`` how many rounds of cross registrations over the relaxed
+    merged graph follow (:func:`_grow`). Raises :class:`MergeError` naming ``names`` when the
+    maps do not overlap enough (fewer than ``min_edges`` agreeing registrations)."""
     t0 = time.perf_counter()
     close_session(a)
     close_session(b)
@@ -289,6 +343,13 @@ def merge_graphs(
     t1 = time.perf_counter()
     _join(a, b, T_a_b, cross)
     removed = _relax(a)
+    joined = {(e.i, e.j) for e in a.graph.edges}
+    grown = []
+    for _ in range(rounds):  # the joined graph bends B towards A: more of it registers
+        grown.append(_grow(a, n_a, stride, joined))
+        if grown[-1] == 0:
+            break
+        removed += _relax(a)
     _continue_from_b(a, b)
     stats = {
         "scans": {"a": scans[0], "b": scans[1]},
@@ -296,6 +357,7 @@ def merge_graphs(
         "registrations_tried": len(range(0, n_b, stride)),
         "registrations_verified": len(regs),
         "registrations_agreeing": n_ok,
+        "cross_edges_grown": grown,
         "cross_edges_rejected_by_gnc": removed,
         "seconds": {"global_match": t_match, "verify": t1 - t0 - t_match, "join": time.perf_counter() - t1},
     }

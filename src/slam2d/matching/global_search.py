@@ -449,7 +449,7 @@ def global_match(
     centroid = src.mean(axis=0)
     pts = np.ascontiguousarray(src - centroid)
     coarse = max(coarse_resolution, resolution)
-    pc = _prepare(pts, centroid, tgt, coarse, 2.0 * coarse, None)
+    pc = _prepare(pts, centroid, tgt, coarse, 1.5 * coarse, None)
     _, h, sx, sy, nodes = pc.search(np.zeros(7))
     n = float(src.shape[0])
     if h < 0:  # nothing of the source reaches the target anywhere
