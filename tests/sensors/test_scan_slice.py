@@ -10,7 +10,12 @@ from slam2d.sensors.scan_slice import parse_scan_slice, take_scans
 
 @pytest.mark.parametrize(
     ("text", "expected"),
-    [(":6815", slice(None, 6815)), ("6815:", slice(6815, None)), ("10:20", slice(10, 20)), ("-5:", slice(-5, None))],
+    [
+        (":6815", slice(None, 6815)),
+        ("6815:", slice(6815, None)),
+        ("10:20", slice(10, 20)),
+        ("-5:", slice(-5, None)),
+    ],
 )
 def test_slices_parse_as_python_does(text: str, expected: slice) -> None:
     assert parse_scan_slice(text) == expected

@@ -15,7 +15,9 @@ graph, local maps and scans hold both, in session A's frame:
    loop closure does) against the nearest of A's maps; a registration that passes
    :func:`~slam2d.graph.loop_closure.verify` implies its own ``T_A_B``. At least ``min_edges``
    of those must agree with their median (within ``agree_xy`` m and ``agree_deg`` deg), else
-   :class:`MergeError`: the maps do not overlap enough to be merged safely. ``T_A_B`` becomes
+   :class:`MergeError`: the maps do not overlap enough to be merged safely (so is a global
+   match whose ambiguity exceeds ``max_ambiguity``: verification alone cannot tell a shift
+   along a corridor of evenly spaced pillars from the true placement). ``T_A_B`` becomes
    the agreeing registrations' mean.
 4. **Join.** A's nodes, then B's moved by ``T_A_B`` (B's edges reindexed; edges B's graph had
    removed stay out), and the agreeing registrations as robust loop edges; one batch
@@ -311,13 +313,15 @@ def merge_graphs(
     agree_deg: float = 3.0,
     max_correction: tuple[float, float] = (1.5, 6.0),
     rounds: int = 5,
+    max_ambiguity: float = 0.95,
 ) -> MergeResult:
     """Merge session ``b`` into session ``a`` (see the module doc); both are changed (``a``
     becomes the merged estimator). ``resolution`` (m) is the global match's fine cell,
     ``max_correction`` (m, deg) how far a verified registration may move B's map from where the
     global match put it, ``rounds`` how many rounds of cross registrations over the relaxed
     merged graph follow (:func:`_grow`). Raises :class:`MergeError` naming ``names`` when the
-    maps do not overlap enough (fewer than ``min_edges`` agreeing registrations)."""
+    maps do not overlap enough: fewer than ``min_edges`` agreeing registrations, or a global
+    match more ambiguous than ``max_ambiguity`` (a second place fits nearly as well)."""
     t0 = time.perf_counter()
     close_session(a)
     close_session(b)
@@ -327,6 +331,12 @@ def merge_graphs(
         raise MergeError(f"{names[0]} and {names[1]}: a map without points cannot be merged")
     match = global_match(pts_b, pts_a, resolution=resolution)
     t_match = time.perf_counter() - t0
+    if match.ambiguity > max_ambiguity:
+        raise MergeError(
+            f"{names[0]} and {names[1]}: B's map fits A's about as well in two places (global match "
+            f"score {match.score:.2f}, ambiguity {match.ambiguity:.2f} > {max_ambiguity}): the maps "
+            "do not overlap enough, or only along repeated structure, to be merged safely"
+        )
     regs = _register(a, b, match.pose, stride, (max_correction[0], float(np.deg2rad(max_correction[1]))))
     implied = np.array([_implied(a, b, r) for r in regs]).reshape(-1, 3)
     keep, T_a_b = _agreeing(implied, agree_xy, float(np.deg2rad(agree_deg)))
