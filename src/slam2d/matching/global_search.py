@@ -22,9 +22,13 @@ extended to branch over the heading as well as the translation:
   grid. Every root node (the coarsest level) is bounded, then the roots are explored best first,
   depth first, each node's eight children best first, skipping every node whose bound is not
   above the best score found.
+- **Two stages.** The whole search runs on a coarse grid (``coarse_resolution``, 0.4 m, the
+  likelihood 1.5 cells wide), then the same exact search on the fine grid (``resolution``)
+  within two coarse cells and two coarse heading steps of the coarse optimum: a building-sized
+  map (Intel, 32 m x 35 m, placing the other half of the log) takes about a second.
 - **Ambiguity.** A second search, with the poses within ``distinct_xy`` of the best place *and*
-  ``distinct_yaw`` of its heading excluded, finds the best distinct solution; the ambiguity is
-  its score over the best's (near 1: another place or heading explains the source as well, a
+  ``distinct_yaw`` of its heading excluded, finds the best distinct solution (on the coarse
+  grid, then refined on the fine one); the ambiguity is its score over the best's (near 1: another place or heading explains the source as well, a
   corridor, a symmetric room, or a source that overlaps nothing).
 
 All loops over points, cells and nodes run in numba kernels. Frames: ``source`` and ``target``
