@@ -28,8 +28,9 @@ extended to branch over the heading as well as the translation:
   map (Intel, 32 m x 35 m, placing the other half of the log) takes about a second.
 - **Ambiguity.** A second search, with the poses within ``distinct_xy`` of the best place *and*
   ``distinct_yaw`` of its heading excluded, finds the best distinct solution (on the coarse
-  grid, then refined on the fine one); the ambiguity is its score over the best's (near 1: another place or heading explains the source as well, a
-  corridor, a symmetric room, or a source that overlaps nothing).
+  grid, then refined on the fine one); the ambiguity is its score over the best's (near 1:
+  another place or heading explains the source as well, a corridor, a symmetric room, or a
+  source that overlaps nothing).
 
 All loops over points, cells and nodes run in numba kernels. Frames: ``source`` and ``target``
 are ``(N, 2)`` / ``(M, 2)`` points (m) each in its own frame; the result maps source-frame
