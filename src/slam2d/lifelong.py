@@ -26,6 +26,7 @@ from numpy.typing import NDArray
 from slam2d import geometry
 from slam2d.config import SlamConfig
 from slam2d.errors import EstimatorError
+from slam2d.graph.merge import as_graph
 from slam2d.graph.slam import GraphSlam
 from slam2d.io.state import SavedState
 from slam2d.matching.icp import icp_point_to_line
@@ -86,18 +87,6 @@ class PlacedSession:
         return [*self.previous, {"log": Path(log).name, "scans": int(n_frames), "start": self.report()}]
 
 
-def graph_of(estimator: Any, where: str | os.PathLike[str]) -> GraphSlam:
-    """The :class:`GraphSlam` inside a saved estimator (unwrapping the TSDF wrapper);
-    :class:`EstimatorError` naming ``where`` for any other estimator."""
-    inner = getattr(estimator, "inner", estimator)
-    if not isinstance(inner, GraphSlam):
-        raise EstimatorError(
-            f"{where}: holds a {type(inner).__name__} state; "
-            "only graph maps (--estimator graph) can be continued"
-        )
-    return inner
-
-
 def continue_session(
     saved: SavedState,
     folder: str | os.PathLike[str],
@@ -107,7 +96,7 @@ def continue_session(
 ) -> PlacedSession:
     """Open a new session of the saved graph of ``folder`` for ``frames``, at ``initial_pose``
     (world frame of the old map) or where global localization places them."""
-    graph = graph_of(saved.estimator, Path(folder) / "state.npz")
+    graph = as_graph(saved.estimator, str(Path(folder) / "state.npz"), "continued")
     stamps = graph._scans.stamps
     overlaps = bool(stamps and frames and not frames[0].stamp > stamps[-1])
     kept = len(stamps)

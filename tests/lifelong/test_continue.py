@@ -105,7 +105,7 @@ def test_bad_continues_are_one_line(mit: dict[str, Path], tmp_path: Path) -> Non
             app, ["run", log, "--scans", "30:", "--continue", str(pf), "--out", str(tmp_path / "y")]
         )
     )
-    assert "only graph maps" in line
+    assert "only graph maps can be continued" in line
     line = one_line_error(
         CliRunner().invoke(
             app, ["run", log, "--continue", str(tmp_path / "nothing"), "--out", str(tmp_path / "z")]
