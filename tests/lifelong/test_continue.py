@@ -15,6 +15,9 @@ from slam2d.cli import app
 from slam2d.geometry import between, compose, wrap_angle
 from slam2d.io.trajectory import read_tum
 
+# the module's fixtures are whole-log runs: keep its tests on one worker (pytest --dist loadgroup)
+pytestmark = pytest.mark.xdist_group("continue")
+
 HALF = 994  # MIT CSAIL has 1,988 scans
 
 

@@ -24,6 +24,9 @@ from slam2d.io.state import read_state
 from slam2d.io.trajectory import read_tum
 from tests.cli_helpers import one_line_error
 
+# the module's fixtures are whole-log runs: keep its tests on one worker (pytest --dist loadgroup)
+pytestmark = pytest.mark.xdist_group("merge")
+
 runner = CliRunner()
 
 #: relations error (m) of `slam2d run intel.bag --out W` (the whole log, default graph

@@ -19,6 +19,9 @@ from slam2d.io.state import read_state_meta
 from slam2d.io.trajectory import read_tum
 from tests.cli_helpers import one_line_error
 
+# the module's fixtures are whole-log runs: keep its tests on one worker (pytest --dist loadgroup)
+pytestmark = pytest.mark.xdist_group("resume")
+
 STEPS = 1600
 
 
