@@ -33,6 +33,8 @@ from typing import Any
 
 import numpy as np
 
+from slam2d.geometry import between, compose
+
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from robustness import data_dir, logs
 
@@ -70,12 +72,15 @@ def one_log(name: str, log: Path, score: list[str], out: Path, again: bool) -> d
     )
     ref = tum_poses(out / "whole" / "trajectory.tum")
     start = np.array(cont["session_start"]["pose"])
+    # where the second half starts in the first half's own frame: its last pose moved by the
+    # whole run's step between the two scans
+    expected = compose(tum_poses(out / "first" / "trajectory.tum")[-1], between(ref[half - 1], ref[half]))
     row: dict[str, Any] = {
         "log": name,
         "whole": figure(whole),
         "continued": figure(cont),
         "ratio": figure(cont) / figure(whole),
-        "start_error_m": float(np.hypot(*(start[:2] - ref[half, :2]))),
+        "start_error_m": float(np.hypot(*(start[:2] - expected[:2]))),
         "probe_scans": cont["session_start"].get("probe_scans"),
         "wall_whole_s": t_whole,
         "wall_continued_s": t_cont,
