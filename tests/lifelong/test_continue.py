@@ -12,7 +12,11 @@ import pytest
 from typer.testing import CliRunner
 
 from slam2d.cli import app
+from slam2d.geometry import between, compose, wrap_angle
 from slam2d.io.trajectory import read_tum
+
+# the module's fixtures are whole-log runs: keep its tests on one worker (pytest --dist loadgroup)
+pytestmark = pytest.mark.xdist_group("continue")
 
 HALF = 994  # MIT CSAIL has 1,988 scans
 
@@ -29,7 +33,7 @@ def mit(data_dir: Path, tmp_path_factory: pytest.TempPathFactory) -> dict[str, P
     d = tmp_path_factory.mktemp("continue")
     log, rel = data_dir / "mit-csail.clf", data_dir / "mit-csail.relations"
     _run(str(log), "--out", str(d / "whole"), "--relations", str(rel))
-    _run(str(log), "--scans", f":{HALF}", "--out", str(d / "first"))
+    _run(str(log), "--scans", f":{HALF}", "--out", str(d / "first"), "--relations", str(rel))
     return {"log": log, "rel": rel, "dir": d}
 
 
@@ -55,8 +59,12 @@ def test_the_second_half_continues_the_first_halfs_map(mit: dict[str, Path]) -> 
     report = _run(*args, "--relations", str(mit["rel"]))
     start = report["session_start"]
     assert start["found_by"] == "global localization"
-    truth = read_tum(d / "whole" / "trajectory.tum").poses[HALF]
-    assert np.hypot(*(np.array(start["pose"][:2]) - truth[:2])) < 0.2
+    # where the second half's first scan lies in the first half's map: the first half's last
+    # pose moved by the whole run's step between the two scans
+    w = read_tum(d / "whole" / "trajectory.tum").poses
+    expected = compose(read_tum(d / "first" / "trajectory.tum").poses[-1], between(w[HALF - 1], w[HALF]))
+    assert np.hypot(*(np.array(start["pose"][:2]) - expected[:2])) < 0.2
+    assert abs(wrap_angle(start["pose"][2] - expected[2])) < np.deg2rad(3.0)
     traj = read_tum(d / "cont" / "trajectory.tum")
     assert len(traj) == 1988  # both sessions
     assert _relations(report) <= 1.10 * _relations(whole), (_relations(report), _relations(whole))
@@ -65,22 +73,22 @@ def test_the_second_half_continues_the_first_halfs_map(mit: dict[str, Path]) -> 
 
 
 def test_the_same_log_mapped_again_keeps_the_map_size_with_pruning(mit: dict[str, Path]) -> None:
-    """The whole log continued over itself (placed by --initial-pose): the local maps of the
+    """The first half continued over itself (placed by --initial-pose): the local maps of the
     first pass that the second covers are retired, so the kept maps grow by at most 10 %, and
     the second pass scores as well as the first within 15 %."""
     d = mit["dir"]
-    whole = json.loads((d / "whole" / "report.json").read_text())
-    p = read_tum(d / "whole" / "trajectory.tum").poses[0]
-    args = [str(mit["log"]), "--continue", str(d / "whole"), "--out", str(d / "again")]
+    once = json.loads((d / "first" / "report.json").read_text())
+    p = read_tum(d / "first" / "trajectory.tum").poses[0]
+    args = [str(mit["log"]), "--scans", f":{HALF}", "--continue", str(d / "first"), "--out", str(d / "again")]
     report = _run(*args, f"--initial-pose={p[0]},{p[1]},{p[2]}", "--relations", str(mit["rel"]))
     assert report["session_start"]["found_by"] == "initial pose"
     assert report["trajectory_holds"] == "this session"
     first = read_tum(d / "again" / "trajectory.tum").poses[0]
     assert np.hypot(*(first[:2] - p[:2])) < 0.1
-    stats, before = report["estimator_stats"], whole["estimator_stats"]
+    stats, before = report["estimator_stats"], once["estimator_stats"]
     assert stats["local_maps"] > 1.8 * before["local_maps"]  # the second pass made its own maps
     assert stats["local_maps_kept"] <= 1.10 * before["local_maps_kept"]
-    assert _relations(report) <= 1.15 * _relations(whole), (_relations(report), _relations(whole))
+    assert _relations(report) <= 1.15 * _relations(once), (_relations(report), _relations(once))
 
 
 def test_bad_continues_are_one_line(mit: dict[str, Path], tmp_path: Path) -> None:
@@ -100,7 +108,7 @@ def test_bad_continues_are_one_line(mit: dict[str, Path], tmp_path: Path) -> Non
             app, ["run", log, "--scans", "30:", "--continue", str(pf), "--out", str(tmp_path / "y")]
         )
     )
-    assert "only graph maps" in line
+    assert "only graph maps can be continued" in line
     line = one_line_error(
         CliRunner().invoke(
             app, ["run", log, "--continue", str(tmp_path / "nothing"), "--out", str(tmp_path / "z")]
