@@ -25,12 +25,12 @@ from pathlib import Path
 import numpy as np
 
 from slam2d.config import load_config
+from slam2d.graph.merge import as_graph
 from slam2d.io.logs import read_log
 from slam2d.io.maps import read_ros_map
 from slam2d.io.relations import read_relations
 from slam2d.io.state import read_state
 from slam2d.io.trajectory import read_tum
-from slam2d.lifelong import graph_of
 from slam2d.localization.graph_session import localize_in_graph
 from slam2d.localization.likelihood_field import build_likelihood_field
 from slam2d.localization.session import localize_frames
@@ -60,7 +60,7 @@ def _case(name: str, frames: list, mapdir: Path, log, rel, seed: int, pose, ref)
     if IMAGE:
         res = localize_frames(frames, fld, cfg, pose)
     else:  # a fresh copy of the saved graph per case: a session changes the graph in memory
-        graph = graph_of(read_state(mapdir / "state.npz").estimator, mapdir)
+        graph = as_graph(read_state(mapdir / "state.npz").estimator, str(mapdir), "tracked")
         res, det = localize_in_graph(frames, graph, fld, cfg, pose)
         if "initial_pose_fit" in det:
             fit, ok = det["initial_pose_fit"], det["initial_pose_accepted"]

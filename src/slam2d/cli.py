@@ -895,16 +895,15 @@ def _parse_initial_pose(text: str) -> tuple[float, float, float]:
 def _saved_graph(map_arg: Path, cfg: SlamConfig) -> Any:
     """The GraphSlam saved in the run folder ``map_arg`` (its state.npz), or None: a ROS map, a
     folder without a state, a filter's state, or ``localize.graph_tracking`` off."""
-    from slam2d.errors import EstimatorError
+    from slam2d.graph.merge import MergeError, as_graph
     from slam2d.io.state import read_state
-    from slam2d.lifelong import graph_of
 
     path = Path(map_arg) / "state.npz"
     if not (cfg.localize.graph_tracking and Path(map_arg).is_dir() and path.is_file()):
         return None
     try:
-        return graph_of(read_state(path).estimator, path)
-    except EstimatorError:
+        return as_graph(read_state(path).estimator, str(path), "tracked")
+    except MergeError:
         return None
 
 
