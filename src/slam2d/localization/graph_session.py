@@ -2,8 +2,9 @@
 ``state.npz`` holds a graph estimator (slam_toolbox's localization mode).
 
 1. The global start: the Monte Carlo filter of :mod:`~slam2d.localization.session` until it has
-   converged at scan ``k0``; or ``--initial-pose`` at scan 0, once the first scans fit the map
-   there (:func:`initial_pose_fits`; a kidnapped start, a pose far off, falls back to the filter).
+   converged on ``localize.converge_updates`` updates in a row at one place, at scan ``k0``;
+   or ``--initial-pose`` at scan 0, once the first scans fit the map there
+   (:func:`initial_pose_fits`; a kidnapped start, a pose far off, falls back to the filter).
 2. Then the saved graph's open session is closed, its nodes optionally frozen (a strong prior on
    each, :meth:`PoseGraph.add_prior`), a new session started at the pose of scan ``k0``, and the
    frames ``k0..`` are fed to the graph estimator: its per-scan tracked pose (causal, what the
@@ -13,7 +14,8 @@
    memory grows temporary local maps of this session; the map's files are never written.
 3. A watchdog: a sustained poor fit of the scans to the old map image starts a global search
    (the filter); a converged hypothesis that fits much better, consistently and far from the
-   tracked pose ends the session and starts a new one there (:class:`_GraphWatchdog`).
+   tracked pose ends the session and starts a new one there (:class:`_GraphWatchdog`;
+   ``localize.graph_watchdog``, off by default: it relocalized wrongly on MIT CSAIL).
 
 This module knows the graph only by the calls it makes (:class:`SessionGraph`), so that the
 localization layer does not import the graph estimators.
