@@ -21,6 +21,9 @@ from typer.testing import CliRunner
 
 from slam2d.cli import app
 
+# the module's fixture is a whole-log run: keep its tests on one worker (pytest --dist loadgroup)
+pytestmark = pytest.mark.xdist_group("localize")
+
 runner = CliRunner()
 
 
