@@ -36,6 +36,7 @@ import math
 import os
 import zipfile
 from collections import Counter, OrderedDict, deque
+from collections.abc import Iterator
 from functools import cached_property
 from pathlib import Path
 from typing import Any
@@ -44,7 +45,7 @@ import numpy as np
 from pydantic import BaseModel
 
 from slam2d.errors import InputError
-from slam2d.io.atomic import atomic_write_bytes
+from slam2d.io.atomic import atomic_path
 
 STATE_FORMAT = "slam2d-state"
 STATE_VERSION = 1
@@ -264,28 +265,32 @@ class _Decoder:
         return obj
 
 
-def encode_state(obj: Any) -> tuple[bytes, bytes, list[dict[str, Any]]]:
-    """``(tree JSON bytes, blob bytes, array table)`` of ``obj``; :class:`ValueError` names the
-    attribute path of a value the format cannot hold."""
+def encode_state(obj: Any) -> tuple[bytes, list[np.ndarray], int]:
+    """``(tree JSON bytes, the arrays, the blob's length in bytes)`` of ``obj``;
+    :class:`ValueError` names the attribute path of a value the format cannot hold. The blob
+    is the arrays' bytes one after another, each padded to 8 bytes (:func:`blob_chunks`)."""
     enc = _Encoder()
     try:
         tree = enc.encode(obj, type(obj).__name__)
     except _Unsaveable as exc:
         raise ValueError(f"cannot save the state: {exc}") from None
     table: list[dict[str, Any]] = []
-    chunks: list[bytes] = []
     offset = 0
     for a in enc.arrays:
-        raw = np.ascontiguousarray(a).tobytes()
         table.append({"dtype": a.dtype.str, "shape": list(a.shape), "offset": offset})
-        pad = (-len(raw)) % 8
-        chunks.append(raw + b"\0" * pad)
-        offset += len(raw) + pad
+        offset += a.nbytes + (-a.nbytes) % 8
     body = json.dumps({"arrays": table, "root": tree}, separators=(",", ":"), allow_nan=False)
-    return body.encode("utf-8"), b"".join(chunks), table
+    return body.encode("utf-8"), enc.arrays, offset
 
 
-def decode_state(tree_bytes: bytes, blob: bytes) -> Any:
+def blob_chunks(arrays: list[np.ndarray]) -> Iterator[bytes]:
+    """The blob of :func:`encode_state`, one array (padded to 8 bytes) at a time."""
+    for a in arrays:
+        raw = np.ascontiguousarray(a).tobytes()
+        yield raw + b"\0" * ((-len(raw)) % 8)
+
+
+def decode_state(tree_bytes: bytes, blob: bytes | np.ndarray) -> Any:
     """The object of :func:`encode_state`'s output; ValueError/KeyError/TypeError when malformed."""
     body = json.loads(tree_bytes.decode("utf-8"))
     arrays: list[np.ndarray] = []
@@ -308,35 +313,52 @@ class SavedState:
     meta: dict[str, Any]
 
 
-def state_bytes(estimator: Any, meta: dict[str, Any]) -> bytes:
-    """The bytes of a state file holding ``estimator`` and the run fields ``meta``."""
+def _npy(data: bytes) -> bytes:
+    """``data`` as the ``.npy`` file of a ``uint8`` array."""
+    buf = io.BytesIO()
+    np.save(buf, np.frombuffer(data, dtype=np.uint8), allow_pickle=False)
+    return buf.getvalue()
+
+
+def _write_npz(fileobj: Any, estimator: Any, meta: dict[str, Any]) -> None:
+    """The state file into the open binary ``fileobj``. The blob is streamed array by array
+    (never held whole in memory) and hashed on the way; then the tree and the header."""
     from slam2d.io.report import versions
 
-    tree, blob, _ = encode_state(estimator)
-    head = {
-        **meta,
-        "format": STATE_FORMAT,
-        "version": STATE_VERSION,
-        "slam2d": versions().get("slam2d"),
-        "sha256": {"tree": hashlib.sha256(tree).hexdigest(), "blob": hashlib.sha256(blob).hexdigest()},
-    }
+    tree, arrays, total = encode_state(estimator)
+    digest = hashlib.sha256()
+    with zipfile.ZipFile(fileobj, "w", compression=zipfile.ZIP_STORED, allowZip64=True) as z:
+        with z.open("blob.npy", "w", force_zip64=True) as f:
+            header = {"descr": "|u1", "fortran_order": False, "shape": (total,)}
+            np.lib.format.write_array_header_1_0(f, header)
+            for chunk in blob_chunks(arrays):
+                f.write(chunk)
+                digest.update(chunk)
+        head = {
+            **meta,
+            "format": STATE_FORMAT,
+            "version": STATE_VERSION,
+            "slam2d": versions().get("slam2d"),
+            "sha256": {"tree": hashlib.sha256(tree).hexdigest(), "blob": digest.hexdigest()},
+        }
+        z.writestr("tree.npy", _npy(tree))
+        z.writestr("meta.npy", _npy(json.dumps(head).encode("utf-8")))
+
+
+def state_bytes(estimator: Any, meta: dict[str, Any]) -> bytes:
+    """The bytes of a state file holding ``estimator`` and the run fields ``meta``."""
     buf = io.BytesIO()
-    np.savez(
-        buf,
-        meta=np.frombuffer(json.dumps(head).encode("utf-8"), dtype=np.uint8),
-        tree=np.frombuffer(tree, dtype=np.uint8),
-        blob=np.frombuffer(blob, dtype=np.uint8),
-    )
+    _write_npz(buf, estimator, meta)
     return buf.getvalue()
 
 
 def write_state(path: str | os.PathLike[str], estimator: Any, meta: dict[str, Any]) -> None:
-    """Write the state file ``path`` atomically (temp file + rename)."""
+    """Write the state file ``path`` atomically (temp file + rename), streaming the arrays."""
     try:
-        data = state_bytes(estimator, meta)
+        with atomic_path(path) as tmp, open(tmp, "wb") as f:
+            _write_npz(f, estimator, meta)
     except ValueError as exc:
         raise StateError(path, str(exc)) from None
-    atomic_write_bytes(path, data)
 
 
 def read_state_meta(path: str | os.PathLike[str]) -> dict[str, Any]:
@@ -356,11 +378,11 @@ def _read(path: str | os.PathLike[str], decode: bool) -> SavedState:
         raise StateError(p, "no saved state here (was the run made by this version of slam2d?)")
     try:
         with np.load(p, allow_pickle=False) as z:
-            members = {k: z[k].tobytes() for k in ("meta", "tree", "blob")}
+            members = {k: z[k] for k in ("meta", "tree", "blob")}
     except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile) as exc:
         raise StateError(p, f"not a readable state file (truncated or corrupt): {_one_line(exc)}") from None
     try:
-        meta = json.loads(members["meta"].decode("utf-8"))
+        meta = json.loads(members["meta"].tobytes().decode("utf-8"))
     except (UnicodeDecodeError, ValueError) as exc:
         raise StateError(p, f"corrupt state header: {_one_line(exc)}") from None
     if not isinstance(meta, dict) or meta.get("format") != STATE_FORMAT:
@@ -378,7 +400,7 @@ def _read(path: str | os.PathLike[str], decode: bool) -> SavedState:
     if not decode:
         return SavedState(None, meta)
     try:
-        est = decode_state(members["tree"], members["blob"])
+        est = decode_state(members["tree"].tobytes(), members["blob"])
     except (ValueError, KeyError, TypeError, IndexError, ImportError, AttributeError) as exc:
         raise StateError(p, f"cannot rebuild the saved state: {_one_line(exc)}") from None
     return SavedState(est, meta)
