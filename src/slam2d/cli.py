@@ -43,6 +43,17 @@ SetOpt = Annotated[
     typer.Option("--set", "-s", help="override a config value: section.key=value (repeatable)"),
 ]
 ConfigOpt = Annotated[Path | None, typer.Option("--config", "-c", help="YAML config file (may be partial)")]
+RelationsOpt = Annotated[
+    Path | None, typer.Option(help="reference relations to score the trajectory against")
+]
+TruthOpt = Annotated[Path | None, typer.Option(help="ground-truth trajectory (TUM) to score against")]
+ScanTopicOpt = Annotated[str | None, typer.Option(help="ROS bag: LaserScan topic (default: detected)")]
+OdomTopicOpt = Annotated[str | None, typer.Option(help="ROS bag: Odometry topic (default: detected)")]
+LaserOpt = Annotated[str, typer.Option(help="CARMEN: front or rear laser")]
+ScansOpt = Annotated[
+    str | None,
+    typer.Option(help="only these scans of the log, by index in Python slice syntax: A:B, :B, A:"),
+]
 
 
 def _clean_errors(fn: F) -> F:
@@ -263,22 +274,13 @@ def run(
         str | None,
         typer.Option(help=estimator_help()),
     ] = None,
-    relations: Annotated[
-        Path | None, typer.Option(help="reference relations to score the run against")
-    ] = None,
-    truth: Annotated[Path | None, typer.Option(help="ground-truth trajectory (TUM) to score against")] = None,
-    scan_topic: Annotated[
-        str | None, typer.Option(help="ROS bag: LaserScan topic (default: detected)")
-    ] = None,
-    odom_topic: Annotated[
-        str | None, typer.Option(help="ROS bag: Odometry topic (default: detected)")
-    ] = None,
-    laser: Annotated[str, typer.Option(help="CARMEN: front or rear laser")] = "front",
+    relations: RelationsOpt = None,
+    truth: TruthOpt = None,
+    scan_topic: ScanTopicOpt = None,
+    odom_topic: OdomTopicOpt = None,
+    laser: LaserOpt = "front",
     max_scans: Annotated[int | None, typer.Option(min=1, help="stop after this many scans")] = None,
-    scans: Annotated[
-        str | None,
-        typer.Option(help="only these scans of the log, by index in Python slice syntax: A:B, :B, A:"),
-    ] = None,
+    scans: ScansOpt = None,
     texture: Annotated[
         bool, typer.Option(help="also write texture.png from the log's RGB-D or stereo frames (texture.*)")
     ] = False,
@@ -698,7 +700,7 @@ def register(
         bool,
         typer.Option(help="correlative search (graph.loop_search_xy/deg) before ICP, for far-off guesses"),
     ] = False,
-    laser: Annotated[str, typer.Option(help="CARMEN: front or rear laser")] = "front",
+    laser: LaserOpt = "front",
 ) -> None:
     """Register two scans of a log with Kd-ICP (point-to-line, normal + MAD rejection) and print
     the result: T_target_source, its covariance, inliers, residual, iterations."""
@@ -812,21 +814,12 @@ def localize(
             "robot is localized globally from a uniform start over the map's free cells",
         ),
     ] = None,
-    relations: Annotated[
-        Path | None, typer.Option(help="reference relations to score the trajectory against")
-    ] = None,
-    truth: Annotated[Path | None, typer.Option(help="ground-truth trajectory (TUM) to score against")] = None,
-    scan_topic: Annotated[
-        str | None, typer.Option(help="ROS bag: LaserScan topic (default: detected)")
-    ] = None,
-    odom_topic: Annotated[
-        str | None, typer.Option(help="ROS bag: Odometry topic (default: detected)")
-    ] = None,
-    laser: Annotated[str, typer.Option(help="CARMEN: front or rear laser")] = "front",
-    scans: Annotated[
-        str | None,
-        typer.Option(help="only these scans of the log, by index in Python slice syntax: A:B, :B, A:"),
-    ] = None,
+    relations: RelationsOpt = None,
+    truth: TruthOpt = None,
+    scan_topic: ScanTopicOpt = None,
+    odom_topic: OdomTopicOpt = None,
+    laser: LaserOpt = "front",
+    scans: ScansOpt = None,
 ) -> None:
     """Localize a log in a fixed map (Monte Carlo localization with KLD-sampling for the global
     start, then tracking: in a graph run folder by the saved graph's tracking in a new session
@@ -972,10 +965,8 @@ def merge(
     dir_a: Annotated[Path, typer.Argument(help="run folder of session A (its state.npz): the merged frame")],
     dir_b: Annotated[Path, typer.Argument(help="run folder of session B, placed in A's map")],
     out_arg: Annotated[str, typer.Option("--out", "-o", help="output folder")] = "merged",
-    relations: Annotated[
-        Path | None, typer.Option(help="reference relations to score the merged trajectory against")
-    ] = None,
-    truth: Annotated[Path | None, typer.Option(help="ground-truth trajectory (TUM) to score against")] = None,
+    relations: RelationsOpt = None,
+    truth: TruthOpt = None,
     set_: SetOpt = None,
 ) -> None:
     """Merge two graph runs of the same place (their state.npz) into one map: B's map is found

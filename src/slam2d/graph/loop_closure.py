@@ -18,6 +18,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy import ndimage
 
 from slam2d.geometry import wrap_angle
+from slam2d.maps.grid import GridSpec
 from slam2d.matching.correlation import block_bounds, bnb_best, bnb_second, project_yaws
 from slam2d.matching.icp import IcpResult, icp_point_to_line
 from slam2d.matching.local_maps import LocalMap, LocalMapStore
@@ -47,12 +48,8 @@ def score_field(
     the ``(H, W)`` float32 field and its origin (m) ``(origin_x, origin_y)``.
     """
     pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
-    lo = pts.min(axis=0) - margin
-    hi = pts.max(axis=0) + margin
-    ox = float(np.floor(lo[0] / resolution) * resolution)
-    oy = float(np.floor(lo[1] / resolution) * resolution)
-    w = int(np.ceil((hi[0] - ox) / resolution)) + 1
-    h = int(np.ceil((hi[1] - oy) / resolution)) + 1
+    spec = GridSpec.around(pts, resolution, margin)
+    ox, oy, w, h = spec.origin_x, spec.origin_y, spec.width, spec.height
     grid = np.zeros((h, w), dtype=np.float64)
     ix = np.floor((pts[:, 0] - ox) / resolution).astype(np.int64)
     iy = np.floor((pts[:, 1] - oy) / resolution).astype(np.int64)

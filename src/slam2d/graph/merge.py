@@ -54,7 +54,7 @@ from slam2d.errors import EstimatorError
 from slam2d.graph.loop_closure import register_maps
 from slam2d.graph.pose_graph import PoseGraph
 from slam2d.graph.slam import GraphSlam
-from slam2d.matching.global_search import GlobalMatch, global_match
+from slam2d.matching.global_search import GlobalMatch, global_match, thin_points
 from slam2d.matching.verify import verify
 
 FloatArray = NDArray[np.float64]
@@ -143,10 +143,7 @@ def move_session(slam: GraphSlam, T: FloatArray) -> None:
 def _world_points(slam: GraphSlam, spacing: float) -> FloatArray:
     """All local maps' points in the world frame, one per ``spacing`` cell."""
     pts, _ = slam.store.cloud(np.arange(len(slam.store)))
-    if pts.shape[0] == 0:
-        return pts
-    _, first = np.unique(np.floor(pts / spacing).astype(np.int64), axis=0, return_index=True)
-    return pts[np.sort(first)]
+    return thin_points(pts, spacing, pts.shape[0])
 
 
 def _register(

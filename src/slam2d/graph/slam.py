@@ -758,6 +758,7 @@ class GraphSlam:
         (``graph.prune_overlap`` of their points within two cells of its points): their clouds
         and their scans' beams are freed; their nodes and edges keep the graph connected."""
         g = self.gc
+        nodes: NDArray[np.int64] | None = None
         for j, res in accepted:
             if j >= self._session_first or j in self.store.retired:
                 continue
@@ -769,7 +770,8 @@ class GraphSlam:
             if float(np.mean(np.isfinite(dist))) < g.prune_overlap:
                 continue
             self.store.retire(j)
-            nodes = np.asarray(self._scan_node, dtype=np.int64)
+            if nodes is None:
+                nodes = np.asarray(self._scan_node, dtype=np.int64)
             for s in np.flatnonzero(nodes == j).tolist():
                 T = self._scans.beams[s][2]
                 self._scans.beams[s] = (np.zeros((0, 2)), np.zeros(0, dtype=bool), T)
@@ -838,11 +840,6 @@ class GraphSlam:
         self._since_loop = 0.0
         self._chain_pose = np.zeros(3)
         self._chain_cov = np.diag([sigma[0] ** 2, sigma[0] ** 2, sigma[1] ** 2])
-
-    @property
-    def n_sessions_maps(self) -> int:
-        """Index of the first local map of the current session (0 for a single session)."""
-        return self._session_first
 
     def _old_near(self, position: ArrayLike, radius: float) -> list[int]:
         """Maps of earlier sessions within ``radius`` m of ``position`` (2,), nearest first."""

@@ -23,22 +23,20 @@ localization layer does not import the graph estimators.
 
 from __future__ import annotations
 
-import time
 from collections.abc import Callable, Sequence
 from typing import Any, Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from slam2d import signals
 from slam2d.config import SlamConfig
-from slam2d.geometry import between, compose, wrap_angle
+from slam2d.geometry import between, compose
 from slam2d.localization.likelihood_field import LikelihoodField
 from slam2d.localization.mcl import MonteCarloLocalizer
-from slam2d.localization.session import LocalizationResult, _Session
+from slam2d.localization.session import LocalizationResult, _Session, run_localizer
 from slam2d.localization.tracker import ScanTracker, old_map_points
 from slam2d.sensors.preprocess import robot_hits, subsample
-from slam2d.types import Frame, Trajectory
+from slam2d.types import Frame
 
 FloatArray = NDArray[np.float64]
 
@@ -180,6 +178,15 @@ class _GraphLocalizer:
         return self.pending.copy()
 
     @property
+    def n_updates(self) -> int:
+        """Filter updates (the running filter's, or the global start's once handed over)."""
+        return self.updates if self.filter is None else self.filter.updates
+
+    @property
+    def n_resamples(self) -> int:
+        return self.resamples if self.filter is None else self.filter.resamples
+
+    @property
     def particles(self) -> int:
         running: MonteCarloLocalizer | None = None
         if self.filter is not None:
@@ -265,55 +272,7 @@ def localize_in_graph(
         if ok:
             start = np.asarray(initial_pose, dtype=np.float64).reshape(3).copy()
     g = _GraphLocalizer(graph, fld, cfg, start)
-    res = _loop(frames, g, on_progress)
+    res = run_localizer(frames, g, on_progress)
     details["frozen_nodes"] = g.frozen
     details["sessions_started_at_scans"] = list(g.sessions)
     return res, details
-
-
-def _loop(
-    frames: Sequence[Frame], g: _GraphLocalizer, on_progress: Callable[[int], None] | None
-) -> LocalizationResult:
-    poses, counts, conv, matched, fits, stamps = [], [], [], [], [], []
-    converged_at: int | None = None
-    t0 = time.perf_counter()
-    interrupted = False
-    with signals.deferred() as stop:
-        try:
-            for i, frame in enumerate(frames):
-                if stop:
-                    break
-                pose, ok = g.step(frame, i)
-                if g.active and converged_at is None:
-                    converged_at = i
-                poses.append(pose)
-                stamps.append(frame.stamp)
-                counts.append(g.particles)
-                conv.append(g.active)
-                matched.append(ok)
-                fits.append(g.last_fit if g.active else np.nan)
-                if on_progress is not None:
-                    on_progress(i + 1)
-        except KeyboardInterrupt:
-            interrupted = True
-        interrupted = interrupted or bool(stop)
-    traj = Trajectory(
-        np.asarray(stamps, dtype=np.float64), np.asarray(poses, dtype=np.float64).reshape(-1, 3)
-    )
-    traj.poses[:, 2] = wrap_angle(traj.poses[:, 2])
-    f = g.filter
-    return LocalizationResult(
-        trajectory=traj,
-        particles=np.asarray(counts, dtype=np.int64),
-        converged=np.asarray(conv, dtype=bool),
-        matched=np.asarray(matched, dtype=bool),
-        old_fit=np.asarray(fits, dtype=np.float64),
-        converged_at_scan=converged_at,
-        relocalized_at=list(g.watch.relocalized),
-        searches=g.watch.searches,
-        updates=g.updates if f is None else f.updates,
-        resamples=g.resamples if f is None else f.resamples,
-        wall_s=time.perf_counter() - t0,
-        interrupted=interrupted,
-        signum=stop.signum,
-    )

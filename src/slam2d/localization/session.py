@@ -16,6 +16,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Any, Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -119,6 +120,25 @@ class _Session:
         self.updates = 0
         self.resamples = 0
         self.last_fit = float("nan")
+
+    @property
+    def active(self) -> bool:
+        """The scan tracker holds the pose (the filter has converged, or an initial pose)."""
+        return self.tracker.active
+
+    @property
+    def particles(self) -> int:
+        """Particles of the running filter (the global start or a watchdog search), else 0."""
+        running = self.mcl if self.mcl is not None else self.watch.search
+        return 0 if running is None else len(running)
+
+    @property
+    def n_updates(self) -> int:
+        return self.updates
+
+    @property
+    def n_resamples(self) -> int:
+        return self.resamples
 
     def new_filter(self) -> MonteCarloLocalizer:
         """A filter started uniformly over the map's free cells (the global start, a search)."""
@@ -240,6 +260,36 @@ def localize_frames(
     globally from a uniform start, or from ``initial_pose`` ``(3,)`` (map frame, m, m, rad).
     A stop signal ends the loop after the current frame (``interrupted``)."""
     t = _Session(fld, cfg, initial_pose)
+    return run_localizer(frames, t, on_progress)
+
+
+class Localizer(Protocol):
+    """What :func:`run_localizer` drives: :class:`_Session` (the map-image path) and the graph
+    path's localizer."""
+
+    watch: Any  # .relocalized (scan indices), .searches
+    last_fit: float
+
+    def step(self, frame: Frame, index: int) -> tuple[FloatArray, bool]: ...
+
+    @property
+    def active(self) -> bool: ...
+
+    @property
+    def particles(self) -> int: ...
+
+    @property
+    def n_updates(self) -> int: ...
+
+    @property
+    def n_resamples(self) -> int: ...
+
+
+def run_localizer(
+    frames: Sequence[Frame], loc: Localizer, on_progress: Callable[[int], None] | None
+) -> LocalizationResult:
+    """Feed ``frames`` to ``loc`` one by one and collect the per-scan record; a stop signal ends
+    the loop after the current frame (``interrupted``)."""
     poses, counts, conv, matched, fits, stamps = [], [], [], [], [], []
     converged_at: int | None = None
     t0 = time.perf_counter()
@@ -249,17 +299,16 @@ def localize_frames(
             for i, frame in enumerate(frames):
                 if stop:
                     break
-                pose, ok = t.step(frame, i)
-                active = t.tracker.active
+                pose, ok = loc.step(frame, i)
+                active = loc.active
                 if active and converged_at is None:
                     converged_at = i
                 poses.append(pose)
                 stamps.append(frame.stamp)
-                running = t.mcl if t.mcl is not None else t.watch.search
-                counts.append(0 if running is None else len(running))
+                counts.append(loc.particles)
                 conv.append(active)
                 matched.append(ok)
-                fits.append(t.last_fit if active else np.nan)
+                fits.append(loc.last_fit if active else np.nan)
                 if on_progress is not None:
                     on_progress(i + 1)
         except KeyboardInterrupt:
@@ -276,10 +325,10 @@ def localize_frames(
         matched=np.asarray(matched, dtype=bool),
         old_fit=np.asarray(fits, dtype=np.float64),
         converged_at_scan=converged_at,
-        relocalized_at=list(t.watch.relocalized),
-        searches=t.watch.searches,
-        updates=t.updates,
-        resamples=t.resamples,
+        relocalized_at=list(loc.watch.relocalized),
+        searches=loc.watch.searches,
+        updates=loc.n_updates,
+        resamples=loc.n_resamples,
         wall_s=time.perf_counter() - t0,
         interrupted=interrupted,
         signum=stop.signum,

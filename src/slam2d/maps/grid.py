@@ -54,6 +54,19 @@ class GridSpec:
     width: int
     height: int
 
+    @classmethod
+    def around(cls, points: ArrayLike, resolution: float, margin: float) -> GridSpec:
+        """The grid of ``resolution`` m cells aligned to multiples of ``resolution`` whose edges
+        lie ``margin`` m beyond the points ``(N, 2)`` (m), with one spare cell each way."""
+        pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+        lo = pts.min(axis=0) - margin
+        hi = pts.max(axis=0) + margin
+        ox = float(np.floor(lo[0] / resolution) * resolution)
+        oy = float(np.floor(lo[1] / resolution) * resolution)
+        w = int(np.ceil((hi[0] - ox) / resolution)) + 1
+        h = int(np.ceil((hi[1] - oy) / resolution)) + 1
+        return cls(float(resolution), ox, oy, w, h)
+
     @property
     def shape(self) -> tuple[int, int]:
         """Array shape ``(height, width)``."""

@@ -49,6 +49,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy import ndimage
 
 from slam2d.errors import InputError
+from slam2d.maps.grid import GridSpec
 
 FloatArray = NDArray[np.float64]
 
@@ -106,12 +107,8 @@ def likelihood_field(
     ``d`` (m) to the nearest of ``points`` ``(M, 2)`` on a grid of ``resolution`` m whose edges
     lie ``margin`` m beyond the points. Returns the ``(H, W)`` field and its origin (m)."""
     pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
-    lo = pts.min(axis=0) - margin
-    hi = pts.max(axis=0) + margin
-    ox = float(np.floor(lo[0] / resolution) * resolution)
-    oy = float(np.floor(lo[1] / resolution) * resolution)
-    w = int(np.ceil((hi[0] - ox) / resolution)) + 1
-    h = int(np.ceil((hi[1] - oy) / resolution)) + 1
+    spec = GridSpec.around(pts, resolution, margin)
+    ox, oy, w, h = spec.origin_x, spec.origin_y, spec.width, spec.height
     free = np.ones((h, w), dtype=bool)
     ix = np.clip(np.floor((pts[:, 0] - ox) / resolution).astype(np.int64), 0, w - 1)
     iy = np.clip(np.floor((pts[:, 1] - oy) / resolution).astype(np.int64), 0, h - 1)
