@@ -38,6 +38,9 @@ out = Console()
 
 F = TypeVar("F", bound=Callable[..., Any])
 
+CHECKPOINT_SHARE = 0.05
+"""At most this share of a run's wall time goes to checkpoints (their spacing grows with their cost)."""
+
 SetOpt = Annotated[
     list[str] | None,
     typer.Option("--set", "-s", help="override a config value: section.key=value (repeatable)"),
@@ -159,7 +162,7 @@ def _run_frames(
     shape: Callable[[Any], Any] | None = None,
 ) -> Any:
     """Run the configured estimator (or the resumed ``estimator``, from frame ``start``) with
-    progress and checkpoints (after 1 s, then every 30 s; with ``saver`` also the estimator's
+    progress and checkpoints (after 1 s, then every 30 s or 20 times the last one's cost; with ``saver`` also the estimator's
     state) into ``out_dir``. An estimator error before any scan is kept is raised; one later
     ends the run with what was done (``outcome.error``). Returns the outcome and the estimator."""
     from slam2d.io.run_output import write_run
@@ -183,6 +186,7 @@ def _run_frames(
             on_checkpoint=checkpoint,
             checkpoint_s=30.0,
             first_checkpoint_s=1.0,
+            checkpoint_share=CHECKPOINT_SHARE,
             keep_on_error=True,
         )
     if outcome.result is None:

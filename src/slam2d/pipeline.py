@@ -57,6 +57,7 @@ def run_estimator(
     max_frames: int | None = None,
     first_checkpoint_s: float | None = None,
     keep_on_error: bool = False,
+    checkpoint_share: float = 0.0,
 ) -> RunOutcome:
     """Feed ``frames`` to ``estimator`` in order.
 
@@ -64,6 +65,10 @@ def run_estimator(
     ``first_checkpoint_s`` seconds of wall time (default ``checkpoint_s``) and then every
     ``checkpoint_s`` seconds (if > 0), so that a run that dies still leaves outputs; the result
     comes from the estimator's ``snapshot()`` (a cheaper result that must not change the run).
+    ``checkpoint_share`` > 0 bounds the share of the wall time spent on checkpoints: after one
+    that took ``c`` seconds the next comes no sooner than ``c / checkpoint_share`` seconds later
+    (a checkpoint's cost grows with the map, so fixed spacing would make a long run's cost grow
+    with the square of its length).
     A stop signal (or a KeyboardInterrupt raised by a callback) ends the loop cleanly after the
     current frame and the outcome is marked interrupted. With ``keep_on_error`` a
     :class:`Slam2dError` from the estimator ends the loop too and is returned in the outcome.
@@ -89,8 +94,11 @@ def run_estimator(
                 if on_progress is not None:
                     on_progress(n, est)
                 if on_checkpoint is not None and checkpoint_s > 0 and time.perf_counter() >= next_ckpt:
+                    started = time.perf_counter()
                     on_checkpoint(estimator.snapshot(), n)
-                    next_ckpt = time.perf_counter() + checkpoint_s
+                    done = time.perf_counter()
+                    spent = (done - started) / checkpoint_share if checkpoint_share > 0 else 0.0
+                    next_ckpt = done + max(checkpoint_s, spent)
         except KeyboardInterrupt:
             interrupted = True
         interrupted = interrupted or bool(stop)

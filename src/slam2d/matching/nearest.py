@@ -16,6 +16,8 @@ Units: metres; points ``(N, 2)`` float64 in whatever frame the caller uses.
 from __future__ import annotations
 
 import math
+import weakref
+from collections import OrderedDict
 from typing import Any
 
 import numpy as np
@@ -24,11 +26,15 @@ from numpy.typing import ArrayLike, NDArray
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
+GridArrays = tuple[FloatArray, IntArray, IntArray, float, float, int, int, float]
 
 __all__ = ["PointGrid"]
 
 DEFAULT_BUCKET = 0.1
 """Bucket side (m): a few ICP pair distances' worth of buckets per query, a handful of points in each."""
+
+INDEX_CACHE_BYTES = 64 << 20
+"""Most bytes of built :class:`PointGrid` bucket indexes kept at once (least recently used dropped)."""
 
 
 @njit(cache=True)
@@ -109,6 +115,13 @@ class PointGrid:
     """Points ``(N, 2)`` (m) in square buckets of ``bucket`` metres, for exact nearest-neighbour
     queries (:meth:`query`, or :func:`grid_query` on :attr:`arrays` inside numba code).
 
+    The bucket index (sorted points, order and bucket offsets over the points' bounding box) is
+    built on first use and kept in a process-wide cache of at most :data:`INDEX_CACHE_BYTES`;
+    the least recently used indexes are dropped beyond it and rebuilt, identically, when next
+    asked for. A long run holds thousands of local maps, each with a grid, but searches only
+    the few near the robot: without the cache their indexes (a few hundred kB each, growing
+    with the map's extent, not its points) made memory grow with the log's length.
+
     Attributes:
         n: number of points.
         arrays: the tuple ``(sorted_points, order, start, xmin, ymin, nx, ny, bucket)`` that
@@ -116,10 +129,27 @@ class PointGrid:
     """
 
     def __init__(self, points: ArrayLike, bucket: float = DEFAULT_BUCKET) -> None:
-        pts = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 2)
+        pts = np.array(points, dtype=np.float64, order="C", copy=True).reshape(-1, 2)
         if not bucket > 0.0:
             raise ValueError(f"bucket must be positive, got {bucket}")
+        pts.setflags(write=False)
         self.n = int(pts.shape[0])
+        self._points = pts
+        self._bucket = float(bucket)
+        self._arrays: GridArrays | None = None
+
+    @property
+    def arrays(self) -> GridArrays:
+        """The bucket index (built, or rebuilt after the cache dropped it, on demand)."""
+        if self._arrays is None:
+            self._arrays = self._build()
+            _INDEX_CACHE.add(self)
+        else:
+            _INDEX_CACHE.touch(self)
+        return self._arrays
+
+    def _build(self) -> GridArrays:
+        pts, bucket = self._points, self._bucket
         if self.n:
             xmin, ymin = float(pts[:, 0].min()), float(pts[:, 1].min())
             nx = int((float(pts[:, 0].max()) - xmin) / bucket) + 1
@@ -127,16 +157,23 @@ class PointGrid:
         else:
             xmin = ymin = 0.0
             nx = ny = 1
-        sorted_pts, order, start = _bucket_sort(pts, xmin, ymin, nx, ny, float(bucket))
-        self.arrays = (sorted_pts, order, start, xmin, ymin, nx, ny, float(bucket))
+        sorted_pts, order, start = _bucket_sort(pts, xmin, ymin, nx, ny, bucket)
+        return (sorted_pts, order, start, xmin, ymin, nx, ny, bucket)
+
+    def drop_index(self) -> None:
+        """Free the bucket index (it is rebuilt on the next query)."""
+        self._arrays = None
+
+    @property
+    def index_bytes(self) -> int:
+        """Bytes held by the built index (0 when not built)."""
+        a = self._arrays
+        return 0 if a is None else int(a[0].nbytes + a[1].nbytes + a[2].nbytes)
 
     def state_dict(self) -> dict[str, Any]:
         """What rebuilds this grid (for a saved state): the points in their given order and the
         bucket size; the bucket index is rebuilt, not saved (it can be far larger)."""
-        sorted_pts, order = self.arrays[0], self.arrays[1]
-        pts = np.empty_like(sorted_pts)
-        pts[order] = sorted_pts
-        return {"points": pts, "bucket": self.arrays[7]}
+        return {"points": self._points, "bucket": self._bucket}
 
     @classmethod
     def from_state_dict(cls, state: dict[str, Any]) -> PointGrid:
@@ -154,3 +191,39 @@ class PointGrid:
             far_y = np.maximum(np.abs(q[:, 1] - ymin), np.abs(q[:, 1] - (ymin + ny * b)))
             bound = float(np.hypot(far_x, far_y).max()) + b
         return grid_query(q, *self.arrays[:7], self.arrays[7], bound)
+
+
+class _IndexCache:
+    """The built :class:`PointGrid` indexes, least recently used first, within a byte budget.
+    Grids are held weakly: a grid that is garbage-collected leaves the cache at once."""
+
+    def __init__(self, budget: int) -> None:
+        self.budget = budget
+        self.bytes = 0
+        self._entries: OrderedDict[int, tuple[weakref.ref[PointGrid], int]] = OrderedDict()
+
+    def add(self, grid: PointGrid) -> None:
+        key = id(grid)
+        self._forget(key)
+        size = grid.index_bytes
+        self._entries[key] = (weakref.ref(grid, lambda _r, k=key: self._forget(k)), size)
+        self.bytes += size
+        while self.bytes > self.budget and len(self._entries) > 1:
+            _, (ref, old) = self._entries.popitem(last=False)
+            self.bytes -= old
+            victim = ref()
+            if victim is not None:
+                victim.drop_index()
+
+    def touch(self, grid: PointGrid) -> None:
+        key = id(grid)
+        if key in self._entries:
+            self._entries.move_to_end(key)
+
+    def _forget(self, key: int) -> None:
+        entry = self._entries.pop(key, None)
+        if entry is not None:
+            self.bytes -= entry[1]
+
+
+_INDEX_CACHE = _IndexCache(INDEX_CACHE_BYTES)
