@@ -18,6 +18,7 @@ from __future__ import annotations
 import math
 import weakref
 from collections import OrderedDict
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -206,7 +207,7 @@ class _IndexCache:
         key = id(grid)
         self._forget(key)
         size = grid.index_bytes
-        self._entries[key] = (weakref.ref(grid, lambda _r, k=key: self._forget(k)), size)
+        self._entries[key] = (weakref.ref(grid, self._forgetter(key)), size)
         self.bytes += size
         while self.bytes > self.budget and len(self._entries) > 1:
             _, (ref, old) = self._entries.popitem(last=False)
@@ -219,6 +220,12 @@ class _IndexCache:
         key = id(grid)
         if key in self._entries:
             self._entries.move_to_end(key)
+
+    def _forgetter(self, key: int) -> Callable[[weakref.ref[PointGrid]], None]:
+        def forget(_ref: weakref.ref[PointGrid]) -> None:
+            self._forget(key)
+
+        return forget
 
     def _forget(self, key: int) -> None:
         entry = self._entries.pop(key, None)
