@@ -164,7 +164,8 @@ def _run_frames(
     """Run the configured estimator (or the resumed ``estimator``, from frame ``start``) with
     progress and checkpoints (after 1 s, then every 30 s or 20 times the last one's cost; with
     ``saver`` also the estimator's state) into ``out_dir``. An estimator error before any scan
-    is kept is raised; one later ends the run with what was done (``outcome.error``). Returns the outcome and the estimator."""
+    is kept is raised; one later ends the run with what was done (``outcome.error``). Returns the
+    outcome and the estimator."""
     from slam2d.io.run_output import write_run
     from slam2d.pipeline import make_estimator, run_estimator
     from slam2d.reporting import checkpoint_report
