@@ -7,6 +7,11 @@ from pathlib import Path
 
 import pytest
 
+# Each pytest-xdist worker shares the machine's cores with the others: one numba thread each
+# (more only contend; slam2d.threads explains), unless the environment says otherwise.
+if os.environ.get("PYTEST_XDIST_WORKER"):
+    os.environ.setdefault("NUMBA_NUM_THREADS", "1")
+
 
 def find_data_dir() -> Path:
     env = os.environ.get("SLAM2D_DATA")

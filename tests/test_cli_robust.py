@@ -152,3 +152,9 @@ def test_multiscan_refuses_logs_of_negative_or_max_range_readings(fill: float | 
     write_carmen(log, frames)
     res = _run(str(log), "--out", str(tmp_path / "o"), "--estimator", "multiscan", "--beams", "5")
     _refused_after_progress(res, "no scan had a usable beam")
+
+
+def test_bad_thread_count_is_one_line(log: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("SLAM2D_THREADS", "many")
+    res = _run(str(log), "--out", str(tmp_path / "o"), "--max-scans", "3")
+    assert "SLAM2D_THREADS" in one_line_error(res)

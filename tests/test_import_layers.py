@@ -15,7 +15,7 @@ SRC = Path(__file__).resolve().parents[1] / "src" / "slam2d"
 
 #: lowest first; a package may import its own package and the packages of lower layers only
 LAYERS: list[list[str]] = [
-    ["errors", "geometry", "kernels", "signals"],
+    ["errors", "geometry", "kernels", "signals", "threads"],
     ["config"],
     ["types"],
     ["sensors", "motion"],

@@ -361,7 +361,9 @@ def _plan_run(
     saved state to resume or continue, the log, the references)."""
     from slam2d.io.run_output import check_out_dir
     from slam2d.reporting import check_references, source_report
+    from slam2d.threads import choose_threads
 
+    choose_threads()  # a bad SLAM2D_THREADS fails here, before any work
     config, sets, estimator = settings
     resume, continued, initial_pose = mode
     if resume and continued is not None:

@@ -17,6 +17,7 @@ from slam2d import signals
 from slam2d.errors import Slam2dError
 from slam2d.estimator import Estimate, Estimator, SlamResult
 from slam2d.estimators import make_estimator
+from slam2d.threads import choose_threads
 from slam2d.types import Frame
 
 __all__ = ["RunOutcome", "make_estimator", "run_estimator"]
@@ -37,6 +38,7 @@ class RunOutcome:
     interrupted: bool
     signum: int | None = None
     error: Slam2dError | None = None
+    threads: int = 1
 
     @property
     def scans_per_s(self) -> float:
@@ -70,9 +72,11 @@ def run_estimator(
     (a checkpoint's cost grows with the map, so fixed spacing would make a long run's cost grow
     with the square of its length).
     A stop signal (or a KeyboardInterrupt raised by a callback) ends the loop cleanly after the
-    current frame and the outcome is marked interrupted. With ``keep_on_error`` a
+    current frame and the outcome is marked interrupted. The compiled kernels use the idle cores'
+    worth of threads (:func:`slam2d.threads.choose_threads`). With ``keep_on_error`` a
     :class:`Slam2dError` from the estimator ends the loop too and is returned in the outcome.
     """
+    threads = choose_threads()
     t0 = time.perf_counter()
     next_ckpt = t0 + (checkpoint_s if first_checkpoint_s is None else first_checkpoint_s)
     n = 0
@@ -104,7 +108,7 @@ def run_estimator(
         interrupted = interrupted or bool(stop)
         wall = time.perf_counter() - t0
         result = _final_result(estimator, n, error)
-    return RunOutcome(result, n, wall, interrupted, stop.signum, error)
+    return RunOutcome(result, n, wall, interrupted, stop.signum, error, threads)
 
 
 def _final_result(estimator: Estimator, processed: int, error: Slam2dError | None) -> SlamResult | None:

@@ -73,6 +73,7 @@ def outcome_report(outcome: RunOutcome) -> dict[str, Any]:
         "processed_scans": outcome.processed,
         "wall_time_s": outcome.wall_s,
         "scans_per_s": outcome.scans_per_s,
+        "threads": outcome.threads,
     }
     if outcome.interrupted:
         out["stop_signal"] = (
