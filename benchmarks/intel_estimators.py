@@ -13,16 +13,14 @@ from __future__ import annotations
 
 import argparse
 import multiprocessing as mp
-import os
 import resource
+import sys
 import time
 from pathlib import Path
 from typing import Any
 
-
-def data_dir() -> Path:
-    env = os.environ.get("SLAM2D_DATA")
-    return Path(env) if env else Path(__file__).resolve().parents[1].parent / "shared" / "data"
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from benchlib import data_dir
 
 
 def _child(estimator: str, scans: int | None, sets: list[str], q: Any) -> None:

@@ -36,7 +36,7 @@ import numpy as np
 from slam2d.geometry import between, compose
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from robustness import data_dir, logs
+from benchlib import data_dir, figure, logs
 
 
 def slam2d(*args: str) -> tuple[dict[str, Any], float]:
@@ -49,12 +49,6 @@ def slam2d(*args: str) -> tuple[dict[str, Any], float]:
         raise SystemExit(f"{' '.join(cmd)} failed:\n{proc.stderr[-2000:]}")
     out = Path(args[args.index("--out") + 1])
     return json.loads((out / "report.json").read_text()), wall
-
-
-def figure(report: dict[str, Any]) -> float:
-    """The run's score: mean relations error (m) or aligned ATE RMSE (m)."""
-    m = report["metrics"]
-    return float(m["relations"]["trans_mean_m"] if "relations" in m else m["ate"]["trans_rmse_m"])
 
 
 def tum_poses(path: Path) -> np.ndarray:

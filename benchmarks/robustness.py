@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import subprocess
 import sys
 import time
@@ -37,22 +36,8 @@ import numpy as np
 
 from slam2d.sensors.perturb import ROBUSTNESS_PERTURBATIONS as PERTURBATIONS
 
-
-def data_dir() -> Path:
-    env = os.environ.get("SLAM2D_DATA")
-    return Path(env) if env else Path(__file__).resolve().parents[1].parent / "shared" / "data"
-
-
-def logs(d: Path) -> dict[str, tuple[Path, list[str]]]:
-    """Every scored log of the data folder: name -> (log, the CLI's scoring arguments)."""
-    out: dict[str, tuple[Path, list[str]]] = {
-        "intel": (d / "intel.bag", ["--relations", str(d / "intel.relations")]),
-        "mit": (d / "mit-csail.clf", ["--relations", str(d / "mit-csail.relations")]),
-    }
-    for ref in sorted((d / "radish").glob("*.ref.tum")):
-        name = ref.name.removesuffix(".ref.tum")
-        out[name] = (d / "radish" / f"{name}.log.gz", ["--truth", str(ref)])
-    return out
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from benchlib import data_dir, logs
 
 
 def run_one(log: Path, score: list[str], estimator: str, sets: list[str], out: Path) -> dict[str, Any]:

@@ -30,20 +30,11 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from benchlib import ESTIMATORS, data_dir
+
 HASHES = Path(__file__).with_name("trajectory_hashes.json")
-ESTIMATORS: dict[str, list[str]] = {
-    "pf": ["--estimator", "pf"],
-    "rbpf": ["--estimator", "rbpf"],
-    "rbpf-tsdf": ["--estimator", "rbpf", "--set", "maps.map_type=tsdf"],
-    "graph": ["--estimator", "graph"],
-    "multiscan": ["--estimator", "multiscan", "--beams", "5"],
-}
 OUTPUTS = ("trajectory.tum", "map.pgm")
-
-
-def data_dir() -> Path:
-    env = os.environ.get("SLAM2D_DATA")
-    return Path(env) if env else Path(__file__).resolve().parents[1].parent / "shared" / "data"
 
 
 def machine() -> dict[str, str]:
