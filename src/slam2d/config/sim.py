@@ -26,6 +26,13 @@ class SimConfig(Section):
     """Simulated world, robot and sensor for ``slam2d simulate`` and ``slam2d demo``."""
 
     world: Literal["office", "random", "corridor"] = "office"
+    office_tiles: int = Field(
+        1,
+        ge=1,
+        le=20,
+        description="world=office: a building of N x N office floors (30 m x 20 m each, drawn one after "
+        "another) side by side, joined corridor to corridor and room to room; 1: one floor",
+    )
     seed: int = 0
     world_resolution: float = Field(0.05, gt=0.0, le=1.0, description="truth-grid cell size, metres")
     density: float = Field(0.1, ge=0.0, le=0.9, description="occupied fraction for the random world")

@@ -23,6 +23,7 @@ the two streams cannot be matched.
 from __future__ import annotations
 
 import gzip
+import itertools
 import math
 import os
 import zlib
@@ -34,7 +35,7 @@ import numpy as np
 
 from slam2d import geometry
 from slam2d.errors import InputError
-from slam2d.io.atomic import atomic_write_bytes
+from slam2d.io.atomic import atomic_path, atomic_write_bytes
 from slam2d.sensors import sync
 from slam2d.types import FloatArray, Frame, LaserScan, Log, OdometryTrack
 
@@ -481,26 +482,38 @@ def write_carmen(
     The file is written atomically (temporary file in the same directory, then ``os.replace``).
     """
     p = Path(path)
-    lines = [f"# {h}" for h in header]
+    head = [f"# {h}" for h in header]
     mounts = np.array([f.scan.T_robot_laser for f in frames]).reshape(-1, 3)
     if len(frames) and np.all(mounts == mounts[0]) and mounts[0, 1] == 0.0 and mounts[0, 2] == 0.0:
         st = repr(float(frames[0].stamp))
-        lines.append(f"PARAM robot_frontlaser_offset {float(mounts[0, 0])!r} {st} slam2d {st}")
-    timed: list[tuple[float, int, str]] = []
+        head.append(f"PARAM robot_frontlaser_offset {float(mounts[0, 0])!r} {st} slam2d {st}")
+    # (stamp, kind, index): odometry readings (kind 0) before scans (kind 1) of the same stamp; the
+    # lines themselves are made one at a time while writing (a long log's text is never held whole)
+    timed: list[tuple[float, int, int]] = []
     if odometry is not None:
-        for k in range(len(odometry)):
-            st = repr(float(odometry.stamps[k]))
-            timed.append(
-                (float(odometry.stamps[k]), 0, f"ODOM {_fmt(odometry.poses[k])} 0.0 0.0 0.0 {st} slam2d {st}")
-            )
-    for f in frames:
-        timed.append((f.stamp, 1, _robotlaser_line(f)))
+        timed.extend((float(odometry.stamps[k]), 0, k) for k in range(len(odometry)))
+    timed.extend((f.stamp, 1, k) for k, f in enumerate(frames))
     timed.sort(key=lambda x: (x[0], x[1]))
-    lines.extend(t[2] for t in timed)
-    data = ("\n".join(lines) + "\n").encode("utf-8")
+
+    def line(kind: int, k: int) -> str:
+        if kind == 1:
+            return _robotlaser_line(frames[k])
+        assert odometry is not None
+        st = repr(float(odometry.stamps[k]))
+        return f"ODOM {_fmt(odometry.poses[k])} 0.0 0.0 0.0 {st} slam2d {st}"
+
+    lines = itertools.chain(head, (line(kind, k) for _, kind, k in timed))
     if p.suffix == ".gz":
-        data = gzip.compress(data, mtime=0)
-    atomic_write_bytes(p, data)
+        data = ("\n".join(lines) + "\n").encode("utf-8")
+        atomic_write_bytes(p, gzip.compress(data, mtime=0))
+        return
+    with atomic_path(p) as tmp, open(tmp, "w", encoding="utf-8", newline="") as f:
+        empty = True
+        for text in lines:
+            f.write(text + "\n")
+            empty = False
+        if empty:  # as "\n".join([]) + "\n"
+            f.write("\n")
 
 
 def _robotlaser_line(f: Frame) -> str:

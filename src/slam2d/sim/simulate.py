@@ -53,6 +53,10 @@ __all__ = [
 T0 = 1000.0
 """Stamp (s) of the first simulated frame."""
 
+HEADER_IF_SET = ("office_tiles",)
+"""``sim`` settings the log header names only when they differ from their default, so that the logs
+of the settings that existed before them are unchanged to the byte."""
+
 PLAN_RES = 0.1  # planning grid cell (m)
 PLAN_CLEARANCE = 0.4  # hard clearance (m) of planning-graph nodes
 GOAL_CLEARANCE = 0.6  # goals are drawn among nodes with at least this clearance (m)
@@ -666,9 +670,13 @@ def write_simulation(
         "world": d / "world.npz",
         "image": d / "world.png",
     }
+    dumped = cfg.model_dump(mode="json")
+    for key in HEADER_IF_SET:  # settings added later appear only when set (older logs stay the same)
+        if dumped[key] == SimConfig.model_fields[key].default:
+            del dumped[key]
     lines = [
         f"slam2d simulated log: world={cfg.world} seed={cfg.seed} steps={cfg.steps}",
-        "sim config: " + json.dumps(cfg.model_dump(mode="json"), sort_keys=True),
+        "sim config: " + json.dumps(dumped, sort_keys=True),
         *header,
     ]
     if log_format == "carmen":

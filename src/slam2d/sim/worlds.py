@@ -26,6 +26,7 @@ __all__ = [
     "clearance_map",
     "corridor_world",
     "make_world",
+    "office_building",
     "office_world",
     "random_world",
     "reachable_free_space",
@@ -159,6 +160,43 @@ def office_world(rng: np.random.Generator, resolution: float = 0.05) -> World:
     return c.world((2.0, 10.0, 0.0), "office")
 
 
+OFFICE_W, OFFICE_H = 30.0, 20.0
+"""Size (m) of one floor of :func:`office_world`, the pitch of :func:`office_building`'s floors."""
+
+
+def office_building(rng: np.random.Generator, tiles: int, resolution: float = 0.05) -> World:
+    """``tiles x tiles`` floors of :func:`office_world` side by side, a building of ``30 tiles`` m x
+    ``20 tiles`` m (``tiles == 1``: exactly :func:`office_world`).
+
+    Floor ``(i, j)`` (``i`` east, ``j`` north; drawn from ``rng`` row by row, west to east) lies at
+    ``(30 i, 20 j)`` m, so neighbours share their outer wall. East-west neighbours are joined by
+    opening that wall over the corridor band (``y in [8.8, 11.2]`` m of each floor): the corridors
+    run through. North-south neighbours are joined by a 1.6 m door at ``x in [2.2, 3.8]`` m of
+    the floor, from the westmost north room into the westmost south room of the floor above, with
+    any clutter within 1.5 m of the door cleared. Start: ``(2.0, 10.0, 0.0)``, in floor ``(0, 0)``.
+    """
+    if tiles == 1:
+        return office_world(rng, resolution=resolution)
+    if tiles < 1:
+        raise SimulationError(f"office_tiles must be >= 1, got {tiles}")
+    c = Canvas(-0.5, tiles * OFFICE_W + 0.5, -0.5, tiles * OFFICE_H + 0.5, resolution)
+    for j in range(tiles):
+        for i in range(tiles):
+            floor = office_world(rng, resolution=resolution)
+            h, w = floor.occupied.shape
+            i0, j0 = round(i * OFFICE_W / resolution), round(j * OFFICE_H / resolution)
+            h, w = min(h, c.spec.height - j0), min(w, c.spec.width - i0)
+            c.occ[j0 : j0 + h, i0 : i0 + w] |= floor.occupied[:h, :w]
+    for j in range(tiles):
+        for i in range(tiles):
+            x0, y0 = i * OFFICE_W, j * OFFICE_H
+            if i + 1 < tiles:  # corridor to corridor through the shared east wall
+                c.box(x0 + OFFICE_W - 0.25, y0 + 8.8, x0 + OFFICE_W + 0.25, y0 + 11.2, value=False)
+            if j + 1 < tiles:  # room to room through the shared north wall
+                c.box(x0 + 2.2, y0 + OFFICE_H - 1.5, x0 + 3.8, y0 + OFFICE_H + 1.5, value=False)
+    return c.world((2.0, 10.0, 0.0), "office")
+
+
 def random_world(
     rng: np.random.Generator,
     density: float = 0.1,
@@ -237,7 +275,7 @@ def corridor_world(rng: np.random.Generator, length_m: float = 88.0, resolution:
 def make_world(cfg: SimConfig, rng: np.random.Generator) -> World:
     """Build the world named by ``cfg.world`` at ``cfg.world_resolution``."""
     if cfg.world == "office":
-        return office_world(rng, resolution=cfg.world_resolution)
+        return office_building(rng, cfg.office_tiles, resolution=cfg.world_resolution)
     if cfg.world == "random":
         return random_world(rng, density=cfg.density, resolution=cfg.world_resolution)
     if cfg.world == "corridor":
