@@ -22,7 +22,10 @@ at the end of the benchmark; the mean of the two is the unit. Issue 16's bars, c
   <= 400 MB, relations <= 0.022 m;
 - Intel, rbpf: <= 15 units (checked for each thread count run).
 
-Runs go one at a time by default (``--jobs 1``): parallel runs distort each other's times.
+Before the timed runs every (log, estimator) runs once over its first ``WARMUP_SCANS`` scans
+(untimed; ``--no-warmup`` skips it) so that numba's on-disk cache holds every kernel: a first run
+in a fresh checkout compiles them, which takes minutes. Runs go one at a time by default
+(``--jobs 1``): parallel runs distort each other's times.
 """
 
 from __future__ import annotations
@@ -56,6 +59,7 @@ INTEL_GRAPH_UNITS = {1: 12.0, 2: 6.0}
 INTEL_GRAPH_RSS_MB = 400.0
 INTEL_GRAPH_RELATIONS_M = 0.022
 INTEL_RBPF_UNITS = 15.0
+WARMUP_SCANS = 20
 
 HEADER = [
     "threads",
@@ -250,6 +254,7 @@ def main() -> None:
     ap.add_argument("--max-scans", type=int, default=None, help="stop each run after this many scans")
     ap.add_argument("--out", type=Path, default=None, help="run folders (default: a temporary folder)")
     ap.add_argument("--markdown", type=Path, default=None, help="also write the table here (markdown)")
+    ap.add_argument("--no-warmup", action="store_true", help="skip the warm-up runs (numba cache filled)")
     ap.add_argument(
         "--jobs", type=int, default=1, help="runs at a time (default 1: parallel runs distort times)"
     )
@@ -263,6 +268,13 @@ def main() -> None:
     out = a.out or Path(tempfile.mkdtemp(prefix="slam2d-speed-"))
     out.mkdir(parents=True, exist_ok=True)
 
+    if not a.no_warmup:
+        warm = out / "warmup"
+        for n in names:
+            for e in a.estimators:  # numba's cache filled before any timing (compiling takes minutes)
+                log, _ = available[n]
+                run_case(max(a.threads), n, log, [], e, warm / n / e, WARMUP_SCANS)
+        print(f"numba kernels warmed up ({WARMUP_SCANS} scans of each log with each estimator)", flush=True)
     unit_start = reference_unit()
     print(f"reference unit at the start: {unit_start:.3f} s", flush=True)
     cases = [(t, n, e) for t in a.threads for n in names for e in a.estimators]
