@@ -8,7 +8,14 @@ from scipy import ndimage
 
 from slam2d.config import SimConfig
 from slam2d.errors import SimulationError
-from slam2d.sim.worlds import ROBOT_RADIUS, corridor_world, make_world, office_world, random_world
+from slam2d.sim.worlds import (
+    ROBOT_RADIUS,
+    corridor_world,
+    make_world,
+    office_building,
+    office_world,
+    random_world,
+)
 
 
 def _holes(free: np.ndarray) -> int:
@@ -34,6 +41,26 @@ def test_office_layout() -> None:
     edges = np.flatnonzero(np.diff(np.concatenate([[0], col.astype(np.int8), [0]])))
     runs = (edges[1::2] - edges[::2]) * w.spec.resolution
     assert runs.size >= 4
+
+
+def test_office_building() -> None:
+    one = office_building(np.random.default_rng(0), 1)
+    ref = office_world(np.random.default_rng(0))
+    assert np.array_equal(one.occupied, ref.occupied) and np.array_equal(one.free_space, ref.free_space)
+    w = office_building(np.random.default_rng(0), 2)
+    x0, x1, y0, y1 = w.spec.extent
+    assert (x1 - x0, y1 - y0) == pytest.approx((61.0, 41.0))
+    # the first floor is office_world's (up to the opening into the next floor's corridor at x = 30
+    # m and the door north at y = 20 m, whose surroundings are cleared within 1.5 m), and every
+    # floor is reachable from the start
+    iy, ix = round(18.4 / 0.05), round(29.6 / 0.05)
+    assert np.array_equal(w.occupied[:iy, :ix], ref.occupied[:iy, :ix])
+    for fx, fy in ((0, 0), (1, 0), (0, 1), (1, 1)):
+        c = w.spec.world_to_cell(np.array([30.0 * fx + 15.0, 20.0 * fy + 10.0]))
+        assert w.free_space[c[1] - 10 : c[1] + 10, c[0] - 40 : c[0] + 40].any()
+    assert w.free_space.sum() > 3.5 * ref.free_space.sum()
+    cfg = SimConfig.model_validate({"office_tiles": 2})
+    assert np.array_equal(make_world(cfg, np.random.default_rng(0)).occupied, w.occupied)
 
 
 def test_corridor_and_random() -> None:
