@@ -98,11 +98,13 @@ def run_case(
 ) -> dict[str, Any]:
     """One ``slam2d run`` in a child process; its times, memory, duration and figure."""
     cmd = [sys.executable, "-m", "slam2d.cli", "run", str(log), "--out", str(out), *ESTIMATORS[estimator]]
-    cmd += score
     if max_scans is not None:
         cmd += ["--max-scans", str(max_scans)]
     env = dict(os.environ, NUMBA_NUM_THREADS=str(threads))
-    m = run_measured(cmd, env)
+    m = run_measured([*cmd, *score], env)
+    if m.returncode != 0 and score and "no relation lies within" in m.stderr:
+        m = run_measured(cmd, env)  # a --max-scans run that ends before the first relation: unscored
+        score = []
     row: dict[str, Any] = {
         "threads": threads,
         "log": name,
