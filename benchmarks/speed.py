@@ -306,6 +306,8 @@ def main() -> None:
     )
     table = markdown_table(HEADER, table_rows(rows))
     checks = verdicts(rows)
+    if a.max_scans is not None:
+        checks.append(f"(--max-scans {a.max_scans}: partial logs; the issue's bars are for whole logs)")
     print()
     print(units_line)
     print(table)
