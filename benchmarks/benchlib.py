@@ -4,6 +4,7 @@
 - :data:`ESTIMATORS`: the ``slam2d run`` arguments of each estimator as the benchmarks run it;
 - :func:`figure`: a run's accuracy figure from its report.json;
 - :func:`run_measured`: a child process with its wall time, CPU time and peak RSS (``os.wait4``);
+- :func:`thread_env`: a child's environment for a fixed number of kernel threads;
 - :func:`reference_unit`: the fixed reference workload, timed in a fresh process, that makes
   times comparable between machines and between quiet and busy moments;
 - :func:`markdown_table`: a list of rows as a markdown table.
@@ -120,6 +121,13 @@ def run_measured(cmd: Sequence[str], env: dict[str, str] | None = None) -> Measu
             out.read().decode(errors="replace"),
             err.read().decode(errors="replace"),
         )
+
+
+def thread_env(threads: int) -> dict[str, str]:
+    """The environment for a child whose numba kernels run on exactly ``threads`` threads:
+    ``NUMBA_NUM_THREADS`` (the pool's size) and ``SLAM2D_THREADS`` (the count used; without it,
+    slam2d takes the cores the load average leaves idle, at most the pool's size)."""
+    return dict(os.environ, NUMBA_NUM_THREADS=str(threads), SLAM2D_THREADS=str(threads))
 
 
 def reference_unit() -> float:

@@ -42,7 +42,7 @@ from pathlib import Path
 from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from benchlib import markdown_table, reference_unit, run_measured
+from benchlib import markdown_table, reference_unit, run_measured, thread_env
 
 RATE_HZ = 10.0
 RECORD_EVERY = 100
@@ -119,6 +119,7 @@ def child(log: Path, truth: Path, estimator: str, result: Path) -> None:
                 "score_s": t_end - t_loop_end,
                 "rss_after_read_mb": rss_log,
                 "records": records,
+                "threads_used": getattr(out, "threads", None),
                 "ate_m": metrics["ate"]["trans_rmse_m"],
                 "ate_odometry_m": metrics["ate_odometry"]["trans_rmse_m"],
                 "stats": {k: v for k, v in out.result.stats.items() if isinstance(v, int | float)},
@@ -170,7 +171,7 @@ def run_case(sim: dict[str, Any], estimator: str, threads: int, out: Path) -> di
     res = out / f"run-{d.name}-{estimator}-t{threads}.json"
     cmd = [sys.executable, str(Path(__file__).resolve()), "--child", str(d / "log.clf")]
     cmd += ["--truth", str(d / "truth.tum"), "--estimator", estimator, "--result", str(res)]
-    env = dict(os.environ, NUMBA_NUM_THREADS=str(threads))
+    env = thread_env(threads)
     m = run_measured(cmd, env)
     row: dict[str, Any] = {
         "estimator": estimator,
@@ -192,6 +193,7 @@ def run_case(sim: dict[str, Any], estimator: str, threads: int, out: Path) -> di
     row.update({k: r[k] for k in ("scans", "duration_s", "read_s", "loop_s", "final_s", "ate_m")})
     row["ate_odometry_m"] = r["ate_odometry_m"]
     row["rss_after_read_mb"] = r["rss_after_read_mb"]
+    row["threads_used"] = r.get("threads_used")
     row["estimator_growth_mb"] = max(x[2] for x in rec) - r["rss_after_read_mb"]
     row["ms_per_scan"] = 1000.0 * r["loop_s"] / n
     row["first_ms"] = per_scan_ms(rec, 0, n / WINDOWS)
@@ -317,7 +319,7 @@ def main() -> None:
     ap.add_argument(
         "--estimators", type=lambda s: parse_list(s, str), default=["graph"], help="e.g. graph,rbpf"
     )
-    ap.add_argument("--threads", type=int, default=2, help="NUMBA_NUM_THREADS of the runs")
+    ap.add_argument("--threads", type=int, default=2, help="kernel threads of the runs (benchlib.thread_env)")
     ap.add_argument("--quick", action="store_true", help="60 s and 300 s logs, areas 1,2 at 60 s")
     ap.add_argument("--out", type=Path, default=None, help="simulated logs and results (default: temporary)")
     ap.add_argument("--markdown", type=Path, default=None, help="also write the tables here (markdown)")

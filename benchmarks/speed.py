@@ -4,7 +4,9 @@ Run by hand:  python benchmarks/speed.py [--logs intel mit ...] [--estimators gr
               [--threads 1,2] [--max-scans N] [--out DIR] [--markdown FILE] [--jobs 1]
 
 Each (threads, log, estimator) is one ``slam2d run LOG --estimator E --out DIR`` in a child
-process with ``NUMBA_NUM_THREADS`` set, scored with the log's relations or reference trajectory
+process with ``NUMBA_NUM_THREADS`` and ``SLAM2D_THREADS`` set to the thread count
+(``benchlib.thread_env``: a slam2d that picks its thread count from the idle cores would
+otherwise take fewer on a busy machine), scored with the log's relations or reference trajectory
 (``benchlib.logs``; the rover log has none). Its wall time is the whole process (reading the log,
 compiling or loading the numba kernels, the estimator, writing the outputs); CPU time (user +
 sys) and peak RSS come from ``os.wait4``; report.json's ``wall_time_s`` (the estimator loop
@@ -33,7 +35,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 import sys
 import tempfile
 from concurrent.futures import ThreadPoolExecutor
@@ -50,6 +51,7 @@ from benchlib import (
     markdown_table,
     reference_unit,
     run_measured,
+    thread_env,
 )
 
 DEFAULT_ESTIMATORS = ["graph", "rbpf", "pf", "multiscan"]
@@ -100,7 +102,7 @@ def run_case(
     cmd = [sys.executable, "-m", "slam2d.cli", "run", str(log), "--out", str(out), *ESTIMATORS[estimator]]
     if max_scans is not None:
         cmd += ["--max-scans", str(max_scans)]
-    env = dict(os.environ, NUMBA_NUM_THREADS=str(threads))
+    env = thread_env(threads)
     m = run_measured([*cmd, *score], env)
     if m.returncode != 0 and score and "no relation lies within" in m.stderr:
         m = run_measured(cmd, env)  # a --max-scans run that ends before the first relation: unscored
@@ -120,6 +122,7 @@ def run_case(
         return row
     report = json.loads((out / "report.json").read_text())
     row["estimator_s"] = float(report["wall_time_s"])
+    row["threads_used"] = report.get("threads")  # recorded by slam2d versions that choose the count
     row["processed_scans"] = int(report["processed_scans"])
     row["duration_s"] = log_duration(out / "trajectory.tum")
     row["accuracy_m"] = figure(report)
@@ -251,7 +254,7 @@ def main() -> None:
     )
     ap.add_argument("--estimators", nargs="+", default=DEFAULT_ESTIMATORS, choices=list(ESTIMATORS))
     ap.add_argument(
-        "--threads", type=parse_threads, default=[1, 2], help="NUMBA_NUM_THREADS values, e.g. 1,2 (default)"
+        "--threads", type=parse_threads, default=[1, 2], help="kernel thread counts, e.g. 1,2 (default)"
     )
     ap.add_argument("--max-scans", type=int, default=None, help="stop each run after this many scans")
     ap.add_argument("--out", type=Path, default=None, help="run folders (default: a temporary folder)")
