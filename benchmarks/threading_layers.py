@@ -23,7 +23,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from benchlib import (  # noqa: E402
+from benchlib import (
     ESTIMATORS,
     data_dir,
     logs,
@@ -32,6 +32,8 @@ from benchlib import (  # noqa: E402
     run_measured,
     thread_env,
 )
+
+HEADER = ["log", "estimator", "busy", "layer", "wait policy", "threads", "wall s", "CPU s", "units", "vs 1"]
 
 
 def _spin(stop: mp.Event) -> None:  # type: ignore[type-arg]
