@@ -405,7 +405,7 @@ class GraphSlam:
             p = geometry.transform_points(self._active_world, cells)
             pts = np.vstack([pts, p])
             nrm = np.vstack([nrm, estimate_normals(p, 8, viewpoint=self._active_world[:2])])
-        self._target = _Target(pts, nrm, PointGrid(pts)) if pts.shape[0] else None
+        self._target = _Target(pts, nrm, PointGrid(pts, copy=False)) if pts.shape[0] else None
 
     def _edge_cov(self, res: IcpResult) -> FloatArray:
         cov = self.gc.edge_cov_scale * res.covariance + self._edge_floor

@@ -133,7 +133,7 @@ class LocalMap:
         keep = (np.hypot(pts[:, 0], pts[:, 1]) <= radius) & (counts >= min_hits)
         pts, counts = pts[keep], counts[keep]
         normals = estimate_normals(pts, normal_neighbours) if pts.shape[0] else np.zeros((0, 2))
-        return cls(index, scan_index, pts, counts, normals, PointGrid(pts))
+        return cls(index, scan_index, pts, counts, normals, PointGrid(pts, copy=False))
 
     @classmethod
     def from_points(cls, index: int, points: ArrayLike, cell_size: float, radius: float) -> LocalMap:
@@ -244,7 +244,7 @@ class LocalMapStore:
         pts, nrm = self.cloud(indices, self._poses[center])
         m = self.maps[center]
         counts = np.ones(pts.shape[0], dtype=np.int64)
-        return LocalMap(m.index, m.scan_index, pts, counts, nrm, PointGrid(pts))
+        return LocalMap(m.index, m.scan_index, pts, counts, nrm, PointGrid(pts, copy=False))
 
     def run_around(self, center: int, before: int, after: int) -> LocalMap:
         """:meth:`submap` of the consecutive maps ``center - before .. center + after`` (clipped

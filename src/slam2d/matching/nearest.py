@@ -129,8 +129,13 @@ class PointGrid:
             :func:`grid_query` takes after the query points.
     """
 
-    def __init__(self, points: ArrayLike, bucket: float = DEFAULT_BUCKET) -> None:
-        pts = np.array(points, dtype=np.float64, order="C", copy=True).reshape(-1, 2)
+    def __init__(self, points: ArrayLike, bucket: float = DEFAULT_BUCKET, copy: bool = True) -> None:
+        """``copy=False``: keep ``points`` itself when it is a C-ordered float64 ``(N, 2)`` array
+        (no copy) and make it read-only, for an owner that never changes its points."""
+        if copy:
+            pts = np.array(points, dtype=np.float64, order="C", copy=True).reshape(-1, 2)
+        else:
+            pts = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 2)
         if not bucket > 0.0:
             raise ValueError(f"bucket must be positive, got {bucket}")
         pts.setflags(write=False)
@@ -179,7 +184,7 @@ class PointGrid:
     @classmethod
     def from_state_dict(cls, state: dict[str, Any]) -> PointGrid:
         """The grid of :meth:`state_dict`."""
-        return cls(state["points"], float(state["bucket"]))
+        return cls(state["points"], float(state["bucket"]), copy=False)
 
     def query(self, points: ArrayLike, distance_upper_bound: float = np.inf) -> tuple[FloatArray, IntArray]:
         """Nearest grid point to each of ``points`` ``(M, 2)`` strictly within the bound (m):
