@@ -48,6 +48,6 @@ def choose_threads(requested: int | None = None) -> int:
             if requested < 1:
                 raise ConfigError(ENV_VAR, f"(environment) '{text}' is not a positive number of threads")
     n = idle_cores() if requested is None else requested
-    n = max(1, min(n, int(numba.config.NUMBA_NUM_THREADS)))
+    n = max(1, min(n, int(numba.config.NUMBA_NUM_THREADS)))  # type: ignore[attr-defined]
     numba.set_num_threads(n)
     return n
