@@ -12,18 +12,22 @@ import contextlib
 import os
 import shutil
 import tempfile
-from collections.abc import Iterator
+from array import array
+from collections.abc import Generator, Iterator
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from slam2d.errors import InputError
-from slam2d.io.carmen import GZIP_MAGIC, KNOWN_MESSAGES, read_carmen
+from slam2d.io.carmen import GZIP_MAGIC, KNOWN_MESSAGES
+from slam2d.io.carmen_stream import open_carmen
 from slam2d.io.rosbag import read_rosbag
 from slam2d.io.rover import N_BEAMS, N_HEADER, read_rover
+from slam2d.io.source import Source, whole
 from slam2d.io.tabular import CSV_META, read_tabular
-from slam2d.sensors.odometry_jumps import hold_jumps
-from slam2d.types import Log
+from slam2d.sensors.odometry_jumps import JumpHolder, median_step
+from slam2d.types import CameraFrame, CameraIntrinsics, Frame, Log, Trajectory
 
 MAX_ODOMETRY_M = 1e7
 """An odometry coordinate beyond this (m, 10,000 km) is refused as corrupt."""
@@ -76,31 +80,36 @@ def detect_format(path: str | os.PathLike[str]) -> str:
     raise InputError(p, "unknown log format (expected a ROS bag, CARMEN log or rover .dat file)")
 
 
+def validate_frame(path: str, i: int, f: Frame) -> None:
+    """Check one frame, the ``i``-th of its log: beam count equals angle count, finite angles
+    and stamp, finite odometry within :data:`MAX_ODOMETRY_M`, index ``i``. Raises
+    :class:`InputError` naming the frame."""
+    s = f.scan
+    where = f"frame {i} (stamp {s.stamp!r})"
+    if f.index != i:
+        raise InputError(path, f"{where}: index {f.index} out of sequence")
+    if s.ranges.ndim != 1 or s.angles.shape != s.ranges.shape:
+        raise InputError(path, f"{where}: {s.ranges.shape[0]} ranges but {s.angles.shape[0]} angles")
+    if not np.all(np.isfinite(s.angles)):
+        raise InputError(path, f"{where}: non-finite beam angle")
+    if not np.isfinite(s.stamp):
+        raise InputError(path, f"{where}: non-finite stamp")
+    if f.odom.shape != (3,) or not np.all(np.isfinite(f.odom)):
+        raise InputError(path, f"{where}: odometry pose is not a finite (3,) vector")
+    if np.any(np.abs(f.odom[:2]) > MAX_ODOMETRY_M):
+        raise InputError(path, f"{where}: odometry position {f.odom[:2].tolist()} m is beyond any building")
+    for name, arr in (("time_offsets", s.time_offsets), ("intensities", s.intensities)):
+        if arr is not None and arr.shape != s.ranges.shape:
+            raise InputError(path, f"{where}: {name} has {arr.shape[0]} values for {len(s)} beams")
+
+
 def validate_log(log: Log) -> None:
-    """Check every frame: beam count equals angle count, finite angles and stamps, index order.
+    """Check every frame (:func:`validate_frame`) and their time order.
 
     Scans whose beams are all invalid are allowed. Raises :class:`InputError` naming the frame.
     """
     for i, f in enumerate(log.frames):
-        s = f.scan
-        where = f"frame {i} (stamp {s.stamp!r})"
-        if f.index != i:
-            raise InputError(log.path, f"{where}: index {f.index} out of sequence")
-        if s.ranges.ndim != 1 or s.angles.shape != s.ranges.shape:
-            raise InputError(log.path, f"{where}: {s.ranges.shape[0]} ranges but {s.angles.shape[0]} angles")
-        if not np.all(np.isfinite(s.angles)):
-            raise InputError(log.path, f"{where}: non-finite beam angle")
-        if not np.isfinite(s.stamp):
-            raise InputError(log.path, f"{where}: non-finite stamp")
-        if f.odom.shape != (3,) or not np.all(np.isfinite(f.odom)):
-            raise InputError(log.path, f"{where}: odometry pose is not a finite (3,) vector")
-        if np.any(np.abs(f.odom[:2]) > MAX_ODOMETRY_M):
-            raise InputError(
-                log.path, f"{where}: odometry position {f.odom[:2].tolist()} m is beyond any building"
-            )
-        for name, arr in (("time_offsets", s.time_offsets), ("intensities", s.intensities)):
-            if arr is not None and arr.shape != s.ranges.shape:
-                raise InputError(log.path, f"{where}: {name} has {arr.shape[0]} values for {len(s)} beams")
+        validate_frame(log.path, i, f)
     stamps = np.array([f.stamp for f in log.frames])
     if stamps.shape[0] > 1 and np.any(np.diff(stamps) < 0):
         raise InputError(log.path, "frames are not in time order")
@@ -113,36 +122,168 @@ def read_log(
     odom_topic: str | None = None,
     laser: str = "front",
 ) -> Log:
-    """Read any supported log (see module docstring) and validate it. A pipe or FIFO (``<(cat
+    """Read any supported log (see module docstring) and validate it: the frames of
+    :func:`open_log`, gathered, with the reader's odometry track. A pipe or FIFO (``<(cat
     log)``, ``/dev/stdin``) is read to its end first (every format, gzip included), so nothing
     is lost to a reader that looks at the head and starts again."""
-    p = Path(path)
-    if p.exists() and not p.is_dir() and not p.is_file():
-        with _spooled(p) as (copy, size):
-            log = _read(copy, scan_topic, odom_topic, laser)
-        log.path = str(p)
-        log.notes.append(f"read from a stream ({p}): {size} bytes, then parsed whole")
-    else:
-        log = _read(p, scan_topic, odom_topic, laser)
-    validate_log(log)
-    log.frames, jumps = hold_jumps(log.frames)
-    for k, length in jumps:
-        log.notes.append(
-            f"odometry jumps {length:.3g} m at scan {k} (t={log.frames[k].stamp:.3f}), further than the "
-            "robot could drive: held there, the scans carry the motion"
+    with open_log(path, scan_topic=scan_topic, odom_topic=odom_topic, laser=laser, keep_track=True) as stream:
+        return stream.to_log()
+
+
+def open_log(
+    path: str | os.PathLike[str],
+    *,
+    scan_topic: str | None = None,
+    odom_topic: str | None = None,
+    laser: str = "front",
+    keep_track: bool = False,
+) -> LogStream:
+    """Open any supported log as a :class:`LogStream` of validated frames (reader errors about
+    the log as a whole, such as a missing laser or odometry, are raised here). With
+    ``keep_track`` the stream also keeps the reader's odometry track (32 bytes a sample) for
+    :meth:`LogStream.to_log`."""
+    return LogStream(
+        Path(path), {"scan_topic": scan_topic, "odom_topic": odom_topic, "laser": laser}, keep_track
+    )
+
+
+class LogStream:
+    """The validated frames of a log, one at a time, in time order.
+
+    Each frame is checked as it comes (:func:`validate_frame`, time order against the frame
+    before) and its odometry is held across implausible jumps
+    (:class:`~slam2d.sensors.odometry_jumps.JumpHolder`; only when a step is long enough to be
+    one is the log's median step needed, and the log's odometry is then read once more to get
+    it). ``notes``, ``unknown`` and the camera information grow as the frames are read and
+    equal :func:`read_log`'s once the stream is exhausted. :meth:`odometry_trajectory` holds
+    the stamps and odometry of the frames read so far (32 bytes a frame). What the readers keep
+    whole: tabular logs, ROS bags with IMU or camera topics or scans out of time order, and the
+    rare CARMEN logs of :mod:`slam2d.io.carmen_stream` that need a global re-sort.
+    """
+
+    def __init__(
+        self, path: Path, reader: dict[str, Any], keep_track: bool = False, hold: bool = True
+    ) -> None:
+        self.path = str(path)
+        self._reader = reader
+        self._stack = contextlib.ExitStack()
+        self._stream_note: list[str] = []
+        try:
+            self._file = path
+            if path.exists() and not path.is_dir() and not path.is_file():
+                self._file, size = self._stack.enter_context(_spooled(path))
+                self._stream_note = [f"read from a stream ({path}): {size} bytes, then parsed whole"]
+            self._source = _open(self._file, reader, keep_track)
+        except BaseException:
+            self._stack.close()
+            raise
+        self._holder = JumpHolder(self._median_step) if hold else None
+        self._stamps = array("d")
+        self._odom = array("d")
+        self._frames = self._validated()
+        self.exhausted = False
+
+    def __enter__(self) -> LogStream:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """Stop reading (the spooled copy of a pipe is removed)."""
+        self._frames.close()
+        self._stack.close()
+
+    def __iter__(self) -> Iterator[Frame]:
+        return self._frames
+
+    def __next__(self) -> Frame:
+        return next(self._frames)
+
+    def _validated(self) -> Generator[Frame, None, None]:
+        prev = -np.inf
+        try:
+            for i, f in enumerate(self._source.frames):
+                validate_frame(self.path, i, f)
+                if f.stamp < prev:
+                    raise InputError(self.path, "frames are not in time order")
+                prev = f.stamp
+                if self._holder is not None:
+                    f = self._holder.push(f)
+                self._stamps.append(f.stamp)
+                self._odom.extend(f.odom.tolist())
+                yield f
+            self.exhausted = True
+        finally:
+            self._stack.close()
+
+    def _median_step(self) -> float:
+        """The median moving step (m) of the whole log's unheld odometry, from a second read."""
+        with LogStream(self._file, self._reader, hold=False) as again:
+            for _ in again:
+                pass
+            return median_step(again.odometry_trajectory().poses)
+
+    @property
+    def count(self) -> int | None:
+        """How many frames the log holds, when the reader knows it before reading them."""
+        return self._source.count
+
+    @property
+    def unknown(self) -> dict[str, int]:
+        return self._source.unknown
+
+    @property
+    def camera(self) -> CameraIntrinsics | None:
+        return self._source.camera
+
+    @property
+    def camera_frames(self) -> list[CameraFrame]:
+        return self._source.camera_frames
+
+    @property
+    def notes(self) -> list[str]:
+        """The reader's notes so far, then the stream's and the odometry jumps held."""
+        out = self._source.notes() + self._stream_note
+        if self._holder is not None:
+            for k, length in self._holder.jumps:
+                out.append(
+                    f"odometry jumps {length:.3g} m at scan {k} (t={self._stamps[k]:.3f}), further than "
+                    "the robot could drive: held there, the scans carry the motion"
+                )
+        return out
+
+    def odometry_trajectory(self) -> Trajectory:
+        """Odometry poses at the stamps of the frames read so far (the odometry-only baseline;
+        :meth:`Log.odometry_trajectory` of the log once the stream is exhausted)."""
+        stamps = np.frombuffer(self._stamps, dtype=np.float64).copy()
+        return Trajectory(stamps, np.frombuffer(self._odom, dtype=np.float64).reshape(-1, 3).copy())
+
+    def to_log(self) -> Log:
+        """The rest of the stream gathered into a :class:`Log` (with the reader's odometry
+        track when the stream keeps it)."""
+        frames = list(self)
+        return Log(
+            path=self.path,
+            frames=frames,
+            odometry=self._source.odometry(),
+            unknown=self.unknown,
+            notes=self.notes,
+            camera_frames=self.camera_frames,
+            camera=self.camera,
         )
-    return log
 
 
-def _read(path: Path, scan_topic: str | None, odom_topic: str | None, laser: str) -> Log:
+def _open(path: Path, reader: dict[str, Any], keep_track: bool) -> Source:
+    """The :class:`Source` of the reader for ``path``'s format."""
     fmt = detect_format(path)
     if fmt == "rosbag":
-        return read_rosbag(path, scan_topic=scan_topic, odom_topic=odom_topic)
+        return whole(read_rosbag(path, scan_topic=reader["scan_topic"], odom_topic=reader["odom_topic"]))
     if fmt == "carmen":
-        return read_carmen(path, laser=laser)
+        return open_carmen(path, laser=reader["laser"], keep_track=keep_track)
     if fmt == "tabular":
-        return read_tabular(path)
-    return read_rover(path)
+        return whole(read_tabular(path))
+    return whole(read_rover(path))
 
 
 @contextlib.contextmanager

@@ -100,10 +100,7 @@ def stamps_in_message_order(
         return t, None
     if not np.any(has):
         synth = np.arange(n, dtype=np.float64) * NOMINAL_PERIOD
-        return synth, (
-            f"none of the {n} {what} has a timestamp: processed in message order with stamps "
-            f"synthesised {NOMINAL_PERIOD:g} s apart from 0"
-        )
+        return synth, message_order_note(n, what, None)
     if not np.all(has):
         first = int(ln[int(np.argmin(has))])
         raise InputError(
@@ -111,11 +108,22 @@ def stamps_in_message_order(
         )
     if n >= 2 and np.all(t == t[0]):
         synth = float(t[0]) + np.arange(n, dtype=np.float64) * NOMINAL_PERIOD
-        return synth, (
-            f"all {n} {what} have the same timestamp {float(t[0])!r}: processed in message order "
-            f"with stamps synthesised {NOMINAL_PERIOD:g} s apart from it"
-        )
+        return synth, message_order_note(n, what, float(t[0]))
     return t, None
+
+
+def message_order_note(n: int, what: str, common: float | None) -> str:
+    """The note on ``n`` records taken in message order: none had a timestamp (``common``
+    None) or all had the same one, ``common`` (s)."""
+    if common is None:
+        return (
+            f"none of the {n} {what} has a timestamp: processed in message order with stamps "
+            f"synthesised {NOMINAL_PERIOD:g} s apart from 0"
+        )
+    return (
+        f"all {n} {what} have the same timestamp {common!r}: processed in message order "
+        f"with stamps synthesised {NOMINAL_PERIOD:g} s apart from it"
+    )
 
 
 def make_track(stamps: ArrayLike, poses: ArrayLike, path: object, notes: list[str]) -> OdometryTrack:
@@ -134,16 +142,39 @@ def make_track(stamps: ArrayLike, poses: ArrayLike, path: object, notes: list[st
     keep[1:] = t[1:] > t[:-1]
     dropped = int(np.count_nonzero(~keep))
     if dropped:
-        notes.append(f"{dropped} odometry samples with a repeated timestamp were dropped")
+        notes.append(repeated_note(dropped))
     t, p = t[keep], p[keep]
     good = spike_mask(p)
     spikes = int(np.count_nonzero(~good))
     if spikes:
-        notes.append(
-            f"{spikes} odometry samples that jumped away from their neighbours and back "
-            "(stale messages with new stamps) were dropped"
-        )
+        notes.append(spike_note(spikes))
     return OdometryTrack(stamps=t[good], poses=p[good])
+
+
+def repeated_note(dropped: int) -> str:
+    """The note on ``dropped`` odometry samples whose stamp repeated the one before."""
+    return f"{dropped} odometry samples with a repeated timestamp were dropped"
+
+
+def spike_note(spikes: int) -> str:
+    """The note on ``spikes`` odometry samples dropped by :func:`spike_mask`."""
+    return (
+        f"{spikes} odometry samples that jumped away from their neighbours and back "
+        "(stale messages with new stamps) were dropped"
+    )
+
+
+def clamped_note(clamped: int) -> str:
+    """The note on ``clamped`` scans outside the odometry's time span."""
+    return f"{clamped} scans outside the odometry time span were given the nearest end pose"
+
+
+def held_note(held: int) -> str:
+    """The note on ``held`` scans that repeated the previous embedded odometry pose."""
+    return (
+        f"{held} scans repeated the previous odometry pose (odometry slower than the laser); "
+        "odometry was re-timed to the first report of each pose and interpolated"
+    )
 
 
 def spike_mask(
@@ -187,7 +218,7 @@ def poses_at(track: OdometryTrack, stamps: ArrayLike, notes: list[str]) -> Float
     """:func:`interpolate_poses` that appends a note when scan stamps had to be clamped."""
     poses, clamped = interpolate_poses(track, stamps)
     if clamped:
-        notes.append(f"{clamped} scans outside the odometry time span were given the nearest end pose")
+        notes.append(clamped_note(clamped))
     return poses
 
 
@@ -209,8 +240,5 @@ def drop_held_samples(
         keep[-1] = True
     held = int(np.count_nonzero(~keep))
     if held:
-        notes.append(
-            f"{held} scans repeated the previous odometry pose (odometry slower than the laser); "
-            "odometry was re-timed to the first report of each pose and interpolated"
-        )
+        notes.append(held_note(held))
     return t[keep], p[keep]
