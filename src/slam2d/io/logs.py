@@ -22,7 +22,7 @@ import numpy as np
 from slam2d.errors import InputError
 from slam2d.io.carmen import GZIP_MAGIC, KNOWN_MESSAGES
 from slam2d.io.carmen_stream import open_carmen
-from slam2d.io.rosbag import read_rosbag
+from slam2d.io.rosbag_stream import open_rosbag
 from slam2d.io.rover import N_BEAMS, N_HEADER, read_rover
 from slam2d.io.source import Source, whole
 from slam2d.io.tabular import CSV_META, read_tabular
@@ -174,6 +174,7 @@ class LogStream:
                 self._file, size = self._stack.enter_context(_spooled(path))
                 self._stream_note = [f"read from a stream ({path}): {size} bytes, then parsed whole"]
             self._source = _open(self._file, reader, keep_track)
+            self._stack.callback(self._source.close)
         except BaseException:
             self._stack.close()
             raise
@@ -278,7 +279,9 @@ def _open(path: Path, reader: dict[str, Any], keep_track: bool) -> Source:
     """The :class:`Source` of the reader for ``path``'s format."""
     fmt = detect_format(path)
     if fmt == "rosbag":
-        return whole(read_rosbag(path, scan_topic=reader["scan_topic"], odom_topic=reader["odom_topic"]))
+        return open_rosbag(
+            path, scan_topic=reader["scan_topic"], odom_topic=reader["odom_topic"], keep_track=keep_track
+        )
     if fmt == "carmen":
         return open_carmen(path, laser=reader["laser"], keep_track=keep_track)
     if fmt == "tabular":

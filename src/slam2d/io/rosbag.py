@@ -20,10 +20,11 @@ more) beams than ``angle_min``..``angle_max`` / ``angle_increment`` announce is 
 
 from __future__ import annotations
 
+import contextlib
 import os
 import struct
 from collections import deque
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -160,15 +161,29 @@ def read_rosbag(
     path: str | os.PathLike[str], scan_topic: str | None = None, odom_topic: str | None = None
 ) -> Log:
     """Read LaserScan and Odometry messages of a ROS 1 ``.bag`` or ROS 2 bag into a :class:`Log`."""
-    from rosbags.highlevel import AnyReader, AnyReaderError
-    from rosbags.rosbag1 import ReaderError as Reader1Error
-    from rosbags.rosbag2 import ReaderError as Reader2Error
-    from rosbags.serde import SerdeError
-    from rosbags.typesys import Stores, TypesysError, get_typestore
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
 
     p = Path(path)
     if not p.exists():
         raise InputError(p, "file not found")
+    with (
+        bag_errors(p),
+        AnyReader(_bag_paths(p), default_typestore=get_typestore(Stores.ROS2_HUMBLE)) as reader,
+    ):
+        return _read(reader, p, scan_topic, odom_topic)
+
+
+@contextlib.contextmanager
+def bag_errors(p: Path) -> Iterator[None]:
+    """The bag library's errors (and the struct, OS and value errors a corrupt bag causes) as
+    one-line :class:`InputError` naming the bag; an :class:`InputError` passes unchanged."""
+    from rosbags.highlevel import AnyReaderError
+    from rosbags.rosbag1 import ReaderError as Reader1Error
+    from rosbags.rosbag2 import ReaderError as Reader2Error
+    from rosbags.serde import SerdeError
+    from rosbags.typesys import TypesysError
+
     errors = (
         AnyReaderError,
         Reader1Error,
@@ -184,8 +199,7 @@ def read_rosbag(
         AssertionError,
     )
     try:
-        with AnyReader(_bag_paths(p), default_typestore=get_typestore(Stores.ROS2_HUMBLE)) as reader:
-            return _read(reader, p, scan_topic, odom_topic)
+        yield
     except InputError:
         raise
     except errors as err:

@@ -25,6 +25,7 @@ class Source:
         count: how many frames ``frames`` will give, when the reader knows it up front.
         odometry: the reader's odometry track so far (None where the reader keeps none).
         camera, camera_frames: camera intrinsics and frames (tabular logs and bags read whole).
+        close: releases what the reader holds open.
     """
 
     frames: Iterator[Frame]
@@ -34,6 +35,8 @@ class Source:
     odometry: Callable[[], OdometryTrack | None] = _no_track
     camera: CameraIntrinsics | None = None
     camera_frames: list[CameraFrame] = field(default_factory=list)
+    close: Callable[[], None] = lambda: None
+    """Releases what the reader holds open (a bag reader); called when the stream closes."""
 
 
 def whole(log: Log) -> Source:

@@ -144,13 +144,17 @@ class OdometryWindow(Generic[T]):
     A scan (any item with a stamp) is held until the first sample later than its stamp has
     arrived, then interpolated between it and the sample before; scans before the first sample
     get the first pose, scans after the last one (at :meth:`finish`) the last pose (counted in
-    ``clamped``). Only the samples a later scan can still need are kept.
+    ``clamped``). Only the samples a later scan can still need are kept. Resolved scans are
+    interpolated ``batch`` at a time (one vectorised call), so a scan comes out at most
+    ``batch`` scans after its odometry is known.
     """
 
-    def __init__(self) -> None:
+    def __init__(self, batch: int = 32) -> None:
         self.clamped = 0
+        self._batch = batch
         self._samples: deque[Sample] = deque()
         self._scans: deque[tuple[T, float]] = deque()
+        self._resolved: list[tuple[T, float, Sample, Sample]] = []
 
     def add_scan(self, item: T, stamp: float) -> list[tuple[T, FloatArray]]:
         """Scans resolved now: ``item`` itself when the samples already bracket its stamp."""
@@ -158,48 +162,56 @@ class OdometryWindow(Generic[T]):
             self._scans.append((item, stamp))
             return []
         i1 = next(i for i, s in enumerate(self._samples) if s[0] > stamp)
-        out = [(item, self._pose(i1, stamp))]
-        self._trim(stamp)
-        return out
+        self._resolve(item, stamp, i1)
+        return self._flush(False)
 
     def add_samples(self, samples: Iterable[Sample]) -> list[tuple[T, FloatArray]]:
         """Scans resolved by these new samples, in order."""
-        out: list[tuple[T, FloatArray]] = []
         for sample in samples:
             self._samples.append(sample)
             while self._scans and sample[0] > self._scans[0][1]:
                 item, stamp = self._scans.popleft()
-                out.append((item, self._pose(len(self._samples) - 1, stamp)))
-                self._trim(stamp)
-        return out
+                self._resolve(item, stamp, len(self._samples) - 1)
+        return self._flush(False)
 
     def finish(self) -> list[tuple[T, FloatArray]]:
-        """The scans at or after the last sample: its pose. ``ValueError`` without any sample."""
+        """Every scan still held; those at or after the last sample get its pose.
+        ``ValueError`` without any sample."""
         if self._scans and not self._samples:
             raise ValueError("cannot interpolate an empty odometry track")
-        out = []
         while self._scans:
             item, stamp = self._scans.popleft()
-            last_t, last_p = self._samples[-1]
-            self.clamped += int(stamp > last_t)
-            out.append((item, last_p.copy()))
-        return out
+            last = self._samples[-1]
+            self.clamped += int(stamp > last[0])
+            self._resolved.append((item, stamp, last, last))
+        return self._flush(True)
 
-    def _pose(self, i1: int, stamp: float) -> FloatArray:
-        """The pose at ``stamp`` between samples ``i1 - 1`` and ``i1`` (the first one when
-        ``i1`` is 0: a scan before every sample)."""
-        if i1 == 0:  # before the first sample (the window is only trimmed up to past scans)
+    def _resolve(self, item: T, stamp: float, i1: int) -> None:
+        """Queue ``item`` between samples ``i1 - 1`` and ``i1`` (at the first one when ``i1`` is
+        0: a scan before every sample, since the window is only trimmed up to past scans)."""
+        if i1 == 0:
             self.clamped += 1
-            return self._samples[0][1].copy()
-        (t0, p0), (t1, p1) = self._samples[i1 - 1], self._samples[i1]
-        track = OdometryTrack(np.array([t0, t1]), np.stack([p0, p1]))
-        poses, _ = sync.interpolate_poses(track, [stamp])
-        return poses[0]
-
-    def _trim(self, stamp: float) -> None:
-        """Drop the samples no later scan (stamp at least ``stamp``) can need."""
+            first = self._samples[0]
+            self._resolved.append((item, stamp, first, first))
+        else:
+            self._resolved.append((item, stamp, self._samples[i1 - 1], self._samples[i1]))
         while len(self._samples) >= 2 and self._samples[1][0] <= stamp:
             self._samples.popleft()
+
+    def _flush(self, force: bool) -> list[tuple[T, FloatArray]]:
+        """The queued scans with their poses, once ``batch`` are queued (or with ``force``)."""
+        if not self._resolved or (len(self._resolved) < self._batch and not force):
+            return []
+        res, self._resolved = self._resolved, []
+        t = np.array([r[1] for r in res])
+        t0 = np.array([r[2][0] for r in res])
+        t1 = np.array([r[3][0] for r in res])
+        p0 = np.array([r[2][1] for r in res])
+        p1 = np.array([r[3][1] for r in res])
+        same = t0 == t1  # a clamped scan: the sample's pose itself
+        poses = sync.interpolate_between(t0, p0, np.where(same, t0 + 1.0, t1), p1, t)
+        poses[same] = p0[same]
+        return [(r[0], poses[k]) for k, r in enumerate(res)]
 
     def notes(self) -> list[str]:
         return [sync.clamped_note(self.clamped)] if self.clamped else []

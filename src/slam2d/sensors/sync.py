@@ -33,14 +33,22 @@ def interpolate_poses(track: OdometryTrack, stamps: ArrayLike) -> tuple[FloatArr
         return np.repeat(ps[:1], t.shape[0], axis=0), clamped
     i1 = np.clip(np.searchsorted(ts, t, side="right"), 1, len(track) - 1)
     i0 = i1 - 1
-    dt = ts[i1] - ts[i0]
+    return interpolate_between(ts[i0], ps[i0], ts[i1], ps[i1], t), clamped
+
+
+def interpolate_between(
+    t0: FloatArray, p0: FloatArray, t1: FloatArray, p1: FloatArray, t: FloatArray
+) -> FloatArray:
+    """Poses ``(K, 3)`` at stamps ``t`` ``(K,)`` s, each between its samples ``(t0, p0)`` and
+    ``(t1, p1)`` (``(K,)`` and ``(K, 3)``) by SE(2) geodesic interpolation, clamped to them
+    (the arithmetic of :func:`interpolate_poses`)."""
+    dt = t1 - t0
     with np.errstate(invalid="ignore", divide="ignore"):
-        alpha = np.where(dt > 0, (t - ts[i0]) / np.where(dt > 0, dt, 1.0), 0.0)
+        alpha = np.where(dt > 0, (t - t0) / np.where(dt > 0, dt, 1.0), 0.0)
     alpha = np.clip(alpha, 0.0, 1.0)
-    out = geometry.interpolate(ps[i0], ps[i1], alpha)
-    out = np.where((alpha == 0.0)[:, None], ps[i0], out)
-    out = np.where((alpha == 1.0)[:, None], ps[i1], out)
-    return out, clamped
+    out = geometry.interpolate(p0, p1, alpha)
+    out = np.where((alpha == 0.0)[:, None], p0, out)
+    return np.where((alpha == 1.0)[:, None], p1, out)
 
 
 def nearest_indices(src_stamps: ArrayLike, query_stamps: ArrayLike) -> IntArray:
