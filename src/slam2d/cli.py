@@ -178,7 +178,7 @@ def _run_frames(
         prog(start, None)
         outcome = run_estimator(
             est,
-            frames[start:],
+            frames.iter_from(start) if hasattr(frames, "iter_from") else frames[start:],
             on_progress=lambda n, e: prog(start + n, e),
             on_checkpoint=checkpoint,
             checkpoint_s=30.0,
@@ -335,7 +335,7 @@ class _RunPlan:
     cfg: SlamConfig
     selection: dict[str, Any]
     data: Any
-    frames: list[Any]
+    frames: Any  # a RunFrames: read from the log as the estimator asks for them
     references: tuple[Any, Any]
     estimator: Any = None
     start: int = 0
@@ -375,7 +375,7 @@ def _plan_run(
     rel = _load_relations(relations) if relations else None
     tru = _load_truth(truth) if truth else None
     r = selection
-    data, frames = _read_frames(log, r["reader"], cfg, r["max_scans"], r["beams"], r["scans"])
+    data, frames = _stream_frames(log, r["reader"], cfg, r["max_scans"], r["beams"], r["scans"])
     plan = _RunPlan(log, out_dir, cfg, selection, data, frames, (rel, tru))
     plan.report = source_report(data, log, r["reader"])
     if resume:
@@ -385,7 +385,7 @@ def _plan_run(
         plan.state_extra = {k: saved.meta[k] for k in ("sessions",) if k in saved.meta}
     elif continued is not None:
         _place_session(plan, saved, continued, initial_pose)
-    check_references(frames, rel, relations, tru, truth)
+    check_references(frames.stamps, rel, relations, tru, truth)
     return plan
 
 
@@ -418,7 +418,7 @@ def _execute_run(plan: _RunPlan, texture: bool) -> None:
         if outcome.interrupted or outcome.error is not None:
             signals.ignore()  # the outputs are final: a late signal must not turn the exit into a kill
     rows = [
-        ("scans", f"{start + outcome.processed} / {len(plan.data.frames)}"),
+        ("scans", f"{start + outcome.processed} / {len(plan.data)}"),
         ("wall time", f"{outcome.wall_s:.1f} s"),
         ("scans/s", f"{outcome.scans_per_s:.1f}"),
     ]
@@ -447,7 +447,7 @@ def _place_session(plan: _RunPlan, saved: Any, folder: Path, initial_pose: str |
     global localization puts the first frames in the old map."""
     from slam2d.lifelong import continue_session
 
-    placed = continue_session(saved, folder, plan.frames, plan.cfg, _parse_pose(initial_pose))
+    placed = continue_session(saved, folder, plan.frames.head(), plan.cfg, _parse_pose(initial_pose))
     plan.estimator = placed.estimator
     plan.report["continued_from"] = str(folder.resolve())
     plan.report["session_start"] = placed.report()
@@ -533,11 +533,36 @@ def _read_frames(
         from slam2d.sensors.beams import subsample_frames
 
         frames = subsample_frames(frames, beams)
+    _print_notes(data)
+    return data, frames
+
+
+def _stream_frames(
+    log: Path,
+    reader: dict[str, Any],
+    cfg: SlamConfig,
+    max_scans: int | None,
+    beams: int | None,
+    scans: str | None = None,
+) -> tuple[Any, Any]:
+    """:func:`_read_frames` as a stream: the log's summary and its chosen frames as
+    :class:`~slam2d.io.selection.RunFrames` (a first pass over the log counts, digests and
+    stamps them; iterating reads the log again, frame by frame); prints the reader's notes."""
+    from slam2d.io.selection import Choice, RunFrames
+    from slam2d.sensors.scan_slice import parse_scan_slice
+
+    chosen = parse_scan_slice(scans) if scans is not None else None
+    frames = RunFrames(log, Choice(reader, cfg.perturb, cfg.seed, chosen, max_scans, beams))
+    _print_notes(frames.log)
+    return frames.log, frames
+
+
+def _print_notes(data: Any) -> None:
+    """The reader's notes and skipped message types, as notes on the console."""
     for note in data.notes:
         console.print(f"[yellow]note:[/yellow] {note}", highlight=False)
     if data.unknown:
         console.print(f"[yellow]note:[/yellow] skipped unknown messages: {data.unknown}", highlight=False)
-    return data, frames
 
 
 def _write_texture(out_dir: Path, data: Any, trajectory: Any, cfg: SlamConfig) -> dict[str, Any]:

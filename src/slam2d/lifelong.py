@@ -16,6 +16,7 @@ supported match maps more of the log and tries again.
 from __future__ import annotations
 
 import os
+from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -90,7 +91,7 @@ class PlacedSession:
 def continue_session(
     saved: SavedState,
     folder: str | os.PathLike[str],
-    frames: list[Frame],
+    frames: Sequence[Frame],
     cfg: SlamConfig,
     initial_pose: FloatArray | None,
 ) -> PlacedSession:
@@ -121,7 +122,7 @@ def map_cloud(graph: GraphSlam) -> tuple[FloatArray, FloatArray]:
     return graph.store.cloud(idx)
 
 
-def _probe(frames: list[Frame], cfg: SlamConfig, metres: float) -> tuple[FloatArray, FloatArray, int]:
+def _probe(frames: Sequence[Frame], cfg: SlamConfig, metres: float) -> tuple[FloatArray, FloatArray, int]:
     """The first ``metres`` of ``frames`` mapped on their own: the cloud ``(P, 2)`` and the
     first frame's pose ``(3,)``, both in the probe's frame, and the number of frames used."""
     probe = GraphSlam(cfg)
@@ -150,7 +151,7 @@ def _inlier_ratio(cloud: FloatArray, target: PointGrid, pose: FloatArray) -> flo
     return float(np.mean(np.isfinite(dist))) if len(dist) else 0.0
 
 
-def locate(graph: GraphSlam, frames: list[Frame], cfg: SlamConfig) -> tuple[FloatArray, dict[str, Any]]:
+def locate(graph: GraphSlam, frames: Sequence[Frame], cfg: SlamConfig) -> tuple[FloatArray, dict[str, Any]]:
     """Where the first of ``frames`` lies in ``graph``'s map ``(3,)``, by global localization
     of ever longer probes; :class:`EstimatorError` when no probe is placed unambiguously."""
     from slam2d.matching.global_search import global_match

@@ -20,10 +20,11 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from slam2d.types import Frame, Log, Trajectory
+from slam2d.types import FloatArray, Frame, Log, Trajectory
 
 if TYPE_CHECKING:
     from slam2d.analysis.metrics import Relations
+    from slam2d.io.selection import LogSummary
     from slam2d.maps.world import World
     from slam2d.pipeline import RunOutcome
 
@@ -39,7 +40,10 @@ __all__ = [
 
 
 def source_report(
-    log: Log, path: str | os.PathLike[str], reader: dict[str, Any] | None = None, demo: bool = False
+    log: Log | LogSummary,
+    path: str | os.PathLike[str],
+    reader: dict[str, Any] | None = None,
+    demo: bool = False,
 ) -> dict[str, Any]:
     """The log part of report.json: ``log`` (as given), ``log_path`` (absolute), the reader
     options, the scans in the log, the reader's notes and the skipped message types."""
@@ -47,7 +51,7 @@ def source_report(
     out: dict[str, Any] = {"log": str(p), "log_path": str(p.resolve())}
     if reader is not None:
         out["reader"] = reader
-    out["scans_in_log"] = len(log.frames)
+    out["scans_in_log"] = len(log)
     if demo:
         out["demo"] = True
     else:
@@ -137,20 +141,21 @@ def score_simulation(
 
 
 def check_references(
-    frames: Sequence[Frame],
+    frames: Sequence[Frame] | FloatArray,
     relations: Relations | None,
     relations_path: str | os.PathLike[str] | None,
     truth: Trajectory | None,
     truth_path: str | os.PathLike[str] | None,
 ) -> None:
     """Before the first scan: reference relations must have at least one relation inside the
-    frames' time span, and a truth trajectory a pose at every frame's stamp (within 0.1 ms);
-    otherwise :class:`InputError` names the reference file."""
+    frames' time span (``frames``: the frames, or their stamps ``(K,)`` s), and a truth
+    trajectory a pose at every frame's stamp (within 0.1 ms); otherwise :class:`InputError`
+    names the reference file."""
     from slam2d.errors import InputError
 
-    if not frames:
+    stamps = frames if isinstance(frames, np.ndarray) else np.array([f.stamp for f in frames])
+    if not len(stamps):
         return
-    stamps = np.array([f.stamp for f in frames])
     lo, hi = float(stamps.min()) - 1e-4, float(stamps.max()) + 1e-4
     if relations is not None:
         t1, t2 = np.asarray(relations.t1), np.asarray(relations.t2)

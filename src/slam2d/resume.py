@@ -11,17 +11,16 @@ stopped, a filter with the same one (its random generator's state is saved too).
 
 from __future__ import annotations
 
-import hashlib
 import os
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import yaml
 
 from slam2d.config import SlamConfig, build_config, dump_config
 from slam2d.errors import ConfigError
+from slam2d.io.selection import FrameDigest, RunFrames
 from slam2d.io.state import STATE_FILE, SavedState, StateError, read_state, write_state
 from slam2d.types import Frame
 
@@ -35,7 +34,7 @@ None), ``max_scans`` and ``beams`` (None or an int)."""
 def state_meta(
     cfg: SlamConfig,
     log_path: str | os.PathLike[str],
-    frames: Sequence[Frame],
+    frames: Sequence[Frame] | RunFrames,
     consumed: int,
     selection: Selection,
     status: str,
@@ -50,7 +49,7 @@ def state_meta(
         "status": status,
         "frames_consumed": int(consumed),
         "frames_selected": len(frames),
-        "last_stamp": float(frames[consumed - 1].stamp) if consumed else None,
+        "last_stamp": _stamp_of(frames, consumed - 1) if consumed else None,
         "log": {"name": p.name, "path": str(p.resolve()), "bytes": size},
         "selection": dict(selection),
         "config": dump_config(cfg),
@@ -58,14 +57,19 @@ def state_meta(
     }
 
 
-def frames_digest(frames: Sequence[Frame]) -> str:
-    """SHA-256 of the frames' stamps, odometry and ranges: which frames a run saw."""
-    h = hashlib.sha256()
+def frames_digest(frames: Sequence[Frame] | RunFrames) -> str:
+    """SHA-256 of the frames' stamps, odometry and ranges: which frames a run saw (of a
+    :class:`~slam2d.io.selection.RunFrames`: its digest, taken frame by frame as it was read)."""
+    if isinstance(frames, RunFrames):
+        return frames.digest
+    h = FrameDigest()
     for f in frames:
-        h.update(np.float64(f.stamp).tobytes())
-        h.update(np.ascontiguousarray(f.odom, dtype=np.float64).tobytes())
-        h.update(np.ascontiguousarray(f.scan.ranges, dtype=np.float64).tobytes())
+        h.update(f)
     return h.hexdigest()
+
+
+def _stamp_of(frames: Sequence[Frame] | RunFrames, i: int) -> float:
+    return float(frames.stamps[i]) if isinstance(frames, RunFrames) else float(frames[i].stamp)
 
 
 def save_state(
@@ -73,7 +77,7 @@ def save_state(
     estimator: Any,
     cfg: SlamConfig,
     log_path: str | os.PathLike[str],
-    frames: Sequence[Frame],
+    frames: Sequence[Frame] | RunFrames,
     consumed: int,
     selection: Selection,
     status: str,
@@ -97,7 +101,7 @@ def load_resume(out_dir: str | os.PathLike[str]) -> tuple[SavedState, SlamConfig
     return saved, cfg
 
 
-def check_frames(saved: SavedState, frames: Sequence[Frame], path: str | os.PathLike[str]) -> int:
+def check_frames(saved: SavedState, frames: Sequence[Frame] | RunFrames, path: str | os.PathLike[str]) -> int:
     """The number of frames to skip to resume ``saved`` on ``frames`` (the frames chosen again
     the saved way); :class:`StateError` naming ``path`` when they are not the frames it saw."""
     meta = saved.meta

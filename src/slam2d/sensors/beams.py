@@ -6,6 +6,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterable, Iterator
 from dataclasses import replace
 
 import numpy as np
@@ -13,7 +14,7 @@ import numpy as np
 from slam2d.errors import ConfigError
 from slam2d.types import Frame, LaserScan
 
-__all__ = ["beam_indices", "subsample_frames", "subsample_scan"]
+__all__ = ["beam_indices", "subsample_frames", "subsample_scan", "subsample_stream"]
 
 
 def beam_indices(n_beams: int, n: int) -> np.ndarray:
@@ -41,4 +42,9 @@ def subsample_scan(scan: LaserScan, n: int) -> LaserScan:
 
 def subsample_frames(frames: list[Frame], n: int) -> list[Frame]:
     """Every frame's scan subsampled to ``n`` beams."""
-    return [Frame(f.index, subsample_scan(f.scan, n), f.odom) for f in frames]
+    return list(subsample_stream(frames, n))
+
+
+def subsample_stream(frames: Iterable[Frame], n: int) -> Iterator[Frame]:
+    """Every frame's scan subsampled to ``n`` beams, one frame at a time."""
+    return (Frame(f.index, subsample_scan(f.scan, n), f.odom) for f in frames)

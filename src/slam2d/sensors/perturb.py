@@ -8,6 +8,8 @@ the worst case.
 
 from __future__ import annotations
 
+import itertools
+from collections.abc import Iterable, Iterator
 from dataclasses import replace
 
 import numpy as np
@@ -16,7 +18,7 @@ from slam2d.config import PerturbConfig
 from slam2d.errors import ConfigError
 from slam2d.types import Frame
 
-__all__ = ["ROBUSTNESS_PERTURBATIONS", "perturb_frames"]
+__all__ = ["ROBUSTNESS_PERTURBATIONS", "perturb_frames", "perturb_stream"]
 
 ROBUSTNESS_PERTURBATIONS: dict[str, list[str]] = {
     "base": ["seed=0"],
@@ -36,17 +38,23 @@ def perturb_frames(frames: list[Frame], cfg: PerturbConfig, run_seed: int) -> li
     """
     if cfg.skip_scans == 0 and cfg.range_jitter == 0.0:
         return frames
-    if cfg.skip_scans >= len(frames):
-        raise ConfigError("perturb.skip_scans", f"{cfg.skip_scans} skips all {len(frames)} scans")
-    kept = frames[cfg.skip_scans :]
+    return list(perturb_stream(frames, cfg, run_seed, len(frames)))
+
+
+def perturb_stream(frames: Iterable[Frame], cfg: PerturbConfig, run_seed: int, n: int) -> Iterator[Frame]:
+    """:func:`perturb_frames` of a stream of ``n`` frames, one frame at a time (the same frames,
+    the same random draws); the stream itself when every perturbation is off."""
+    if cfg.skip_scans == 0 and cfg.range_jitter == 0.0:
+        yield from frames
+        return
+    if cfg.skip_scans >= n:
+        raise ConfigError("perturb.skip_scans", f"{cfg.skip_scans} skips all {n} scans")
     rng = np.random.default_rng(run_seed if cfg.seed is None else cfg.seed)
-    out: list[Frame] = []
-    for f in kept:
+    for f in itertools.islice(frames, cfg.skip_scans, None):
         scan = f.scan
         if cfg.range_jitter > 0.0:
             valid = scan.valid()
             noise = rng.normal(0.0, cfg.range_jitter, size=scan.ranges.shape[0])
             ranges = np.where(valid, np.maximum(scan.ranges + noise, 0.0), scan.ranges)
             scan = replace(scan, ranges=ranges)
-        out.append(Frame(f.index, scan, f.odom))
-    return out
+        yield Frame(f.index, scan, f.odom)

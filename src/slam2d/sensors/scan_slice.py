@@ -3,7 +3,8 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import itertools
+from collections.abc import Iterable, Iterator, Sequence
 from typing import TypeVar
 
 from slam2d.errors import ConfigError
@@ -40,3 +41,14 @@ def take_scans(items: Sequence[T], scans: slice, what: str = "log") -> list[T]:
         b = "" if scans.stop is None else scans.stop
         raise ConfigError("--scans", f"{a}:{b} selects no scan of the {what}'s {len(items)}")
     return out
+
+
+def slice_stream(items: Iterable[T], scans: slice, n: int, what: str = "log") -> Iterator[T]:
+    """:func:`take_scans` of a stream of ``n`` items, one at a time (``n`` resolves negative
+    bounds); an empty slice is the same :class:`ConfigError`, raised before any item is read."""
+    picked = range(n)[scans]
+    if not picked:
+        a = "" if scans.start is None else scans.start
+        b = "" if scans.stop is None else scans.stop
+        raise ConfigError("--scans", f"{a}:{b} selects no scan of the {what}'s {n}")
+    return itertools.islice(items, picked.start, picked.stop)
