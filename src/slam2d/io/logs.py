@@ -23,7 +23,7 @@ from slam2d.errors import InputError
 from slam2d.io.carmen import GZIP_MAGIC, KNOWN_MESSAGES
 from slam2d.io.carmen_stream import open_carmen
 from slam2d.io.rosbag_stream import open_rosbag
-from slam2d.io.rover import N_BEAMS, N_HEADER, read_rover
+from slam2d.io.rover import N_BEAMS, N_HEADER, open_rover
 from slam2d.io.source import Source, whole
 from slam2d.io.tabular import CSV_META, read_tabular
 from slam2d.sensors.odometry_jumps import JumpHolder, median_step
@@ -286,7 +286,7 @@ def _open(path: Path, reader: dict[str, Any], keep_track: bool) -> Source:
         return open_carmen(path, laser=reader["laser"], keep_track=keep_track)
     if fmt == "tabular":
         return whole(read_tabular(path))
-    return whole(read_rover(path))
+    return open_rover(path, keep_track=keep_track)
 
 
 @contextlib.contextmanager

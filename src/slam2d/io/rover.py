@@ -13,15 +13,21 @@ occurs in the data, so none is handled.
 
 from __future__ import annotations
 
+import itertools
+import math
 import os
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
 
 from slam2d.errors import InputError
 from slam2d.io.carmen import parse_numbers, read_text
+from slam2d.io.carmen_stream import text_lines
+from slam2d.io.source import Source, whole
 from slam2d.motion.differential import WheelGeometry, dead_reckon
 from slam2d.sensors import sync
+from slam2d.sensors.stream_sync import TrackFilter
 from slam2d.types import FloatArray, Frame, LaserScan, Log, OdometryTrack
 
 N_HEADER = 24
@@ -105,3 +111,115 @@ def read_rover(path: str | os.PathLike[str]) -> Log:
         for i in range(data.shape[0])
     ]
     return Log(path=spath, frames=frames, odometry=OdometryTrack(track.stamps, track.poses), notes=notes)
+
+
+_BLOCK = 64
+"""Rover lines parsed and dead-reckoned together (one vectorised step) while streaming."""
+
+
+def _rows(spath: str, path: str | os.PathLike[str]) -> Iterator[tuple[int, FloatArray]]:
+    """``(line number, row)`` of every scan line: the header fields and ranges as float64."""
+    names = ["timestamp", "unused", "left_ticks", "right_ticks"] + [f"field{i}" for i in range(4, N_HEADER)]
+    names += [f"range[{i}]" for i in range(N_BEAMS)]
+    for lineno, raw in enumerate(text_lines(path), start=1):
+        tokens = raw.split()
+        if not tokens or tokens[0].startswith("#"):
+            continue
+        if len(tokens) not in (N_HEADER + N_BEAMS, N_HEADER + N_BEAMS + 1):
+            raise InputError(
+                spath,
+                f"expected {N_HEADER + N_BEAMS} fields ({N_BEAMS} ranges), got {len(tokens)}",
+                line=lineno,
+            )
+        yield lineno, parse_numbers(spath, lineno, tokens[: N_HEADER + N_BEAMS], names)
+
+
+def _stamps_in_order(path: str | os.PathLike[str]) -> tuple[int, bool]:
+    """Pass 1: the number of scan lines and whether their timestamps are finite and in order
+    (from the first field of each line only)."""
+    n, top, ok = 0, -math.inf, True
+    for raw in text_lines(path):
+        head = raw.split(None, 1)
+        if not head or head[0].startswith("#"):
+            continue
+        n += 1
+        try:
+            t = float(head[0])
+        except ValueError:
+            t = math.nan
+        ok = ok and math.isfinite(t) and t >= top
+        top = max(top, t) if math.isfinite(t) else top
+    return n, ok
+
+
+class _Reckoner:
+    """:func:`wheel_odometry` block by block, bit for bit: the running sums of the heading and
+    of the position steps carry over from one block to the next."""
+
+    def __init__(self) -> None:
+        self.last: FloatArray | None = None  # the previous row's (left, right) ticks
+        self.sums = np.zeros(3)  # heading, x and y sums so far
+
+    def poses(self, left: FloatArray, right: FloatArray) -> FloatArray:
+        """Poses ``(B, 3)`` of the block's rows (the first row of the log at ``(0, 0, 0)``)."""
+        first = self.last is None
+        lt = left if first else np.concatenate([[self.last[0]], left])  # type: ignore[index]
+        rt = right if first else np.concatenate([[self.last[1]], right])  # type: ignore[index]
+        self.last = np.array([left[-1], right[-1]])
+        dl, dr = ROVER_WHEELS.distances(lt, rt)
+        ds, dth = 0.5 * (dl + dr), (dr - dl) / ROVER_WHEELS.wheel_base
+        th = np.cumsum(np.concatenate([[self.sums[0]], dth]))
+        mid = 0.0 + th[:-1] + 0.5 * dth
+        x = np.cumsum(np.concatenate([[self.sums[1]], ds * np.cos(mid)]))
+        y = np.cumsum(np.concatenate([[self.sums[2]], ds * np.sin(mid)]))
+        self.sums = np.array([th[-1], x[-1], y[-1]])
+        keep = slice(0, None) if first else slice(1, None)
+        th, x, y = th[keep], 0.0 + x[keep], 0.0 + y[keep]
+        return np.stack([x, y, np.arctan2(np.sin(0.0 + th), np.cos(0.0 + th))], axis=-1)
+
+
+def _frames(spath: str, path: str | os.PathLike[str], track: TrackFilter) -> Iterator[Frame]:
+    """Pass 2: the frames, ``_BLOCK`` lines at a time."""
+    angles = np.linspace(-FOV / 2, FOV / 2, N_BEAMS)
+    reckon = _Reckoner()
+    index = 0
+    rows = _rows(spath, path)
+    while block := [row for _, row in itertools.islice(rows, _BLOCK)]:
+        data = np.array(block)
+        stamps = data[:, 0] * 1e-6
+        poses = reckon.poses(data[:, 2], data[:, 3])
+        mm = data[:, N_HEADER:]
+        ranges = np.where(mm == 0.0, np.inf, mm * 1e-3)
+        for i in range(data.shape[0]):
+            track.push(float(stamps[i]), poses[i])
+            scan = LaserScan(
+                stamp=float(stamps[i]),
+                ranges=ranges[i].copy(),
+                angles=angles.copy(),
+                range_min=RANGE_MIN,
+                range_max=RANGE_MAX,
+                T_robot_laser=np.array(T_ROBOT_LASER),
+            )
+            yield Frame(index=index, scan=scan, odom=poses[i].copy())
+            index += 1
+    track.finish()
+
+
+def open_rover(path: str | os.PathLike[str], keep_track: bool = False) -> Source:
+    """A rover ``.dat`` log as a :class:`Source` of frames, read line by line: the frames, odometry
+    track (with ``keep_track``) and notes of :func:`read_rover`. A first pass reads only each
+    line's timestamp; a log out of time order (a global re-sort) is read whole by
+    :func:`read_rover`."""
+    spath = str(path)
+    n, in_order = _stamps_in_order(path)
+    if n == 0:
+        raise InputError(spath, "empty file: no scans")
+    if not in_order:
+        return whole(read_rover(path))
+    track = TrackFilter(keep=keep_track)
+    return Source(
+        frames=_frames(spath, path, track),
+        notes=track.notes,
+        count=n,
+        odometry=track.track if keep_track else lambda: None,
+    )
