@@ -168,7 +168,13 @@ def test_bags_stream_like_the_whole_reader(tmp_path: Path, data_dir: Path) -> No
     odom_ns = [10**18 + k * 2 * 10**8 + 10**7 for k in range(2)]
     for ros1 in (True, False):
         bag = write_bag(
-            tmp_path / f"b{ros1}", scans, ns, np.zeros((2, 3)), odom_ns, (0.1, 0.0, 0.0), ros1=ros1
+            tmp_path / ("b.bag" if ros1 else "b2"),
+            scans,
+            ns,
+            np.zeros((2, 3)),
+            odom_ns,
+            (0.1, 0.0, 0.0),
+            ros1=ros1,
         )
         _check_stream(bag, read_rosbag)
     _check_stream(data_dir / "intel.bag", read_rosbag)
@@ -184,29 +190,35 @@ def test_real_logs_stream_like_the_whole_readers(tmp_path: Path, data_dir: Path)
     _check_stream(write_text(tmp_path / "r.dat", rover), read_rover)
 
 
-def _peak_while_streaming(path: Path) -> int:
-    """Peak bytes traced while iterating ``path``'s stream, every frame discarded."""
+def _peak_while_streaming(path: Path, trajectory: bool = False) -> tuple[int, int]:
+    """``(bytes held once the stream is open, peak bytes while iterating it)``, traced, every
+    frame discarded (with ``trajectory``: the stream keeps the odometry trajectory)."""
     tracemalloc.start()
     try:
         tracemalloc.reset_peak()
         base = tracemalloc.get_traced_memory()[0]
         n = 0
-        with open_log(path) as stream:
+        with open_log(path, trajectory=trajectory) as stream:
+            opened = tracemalloc.get_traced_memory()[0] - base
             for _ in stream:
                 n += 1
         assert n > 0
-        return tracemalloc.get_traced_memory()[1] - base
+        return opened, tracemalloc.get_traced_memory()[1] - base
     finally:
         tracemalloc.stop()
 
 
 def test_carmen_stream_memory_does_not_grow_with_the_log(tmp_path: Path) -> None:
-    """2,000 and 8,000 FLASER+ODOM lines: the peak while streaming stays within 1.5x (the
-    per-frame odometry trajectory, 32 bytes a frame, is the only thing that grows)."""
-    short = _peak_while_streaming(_flaser_odom_log(tmp_path / "short.clf", 1000))
-    long = _peak_while_streaming(_flaser_odom_log(tmp_path / "long.clf", 4000))
+    """2,000 and 8,000 FLASER+ODOM lines: the peak while streaming stays within 1.5x; the
+    odometry trajectory a stream keeps by default is the only thing that grows, by about 32
+    bytes a frame."""
+    paths = _flaser_odom_log(tmp_path / "short.clf", 1000), _flaser_odom_log(tmp_path / "long.clf", 4000)
+    short, long = (_peak_while_streaming(p)[1] for p in paths)
+    short_t, long_t = (_peak_while_streaming(p, trajectory=True)[1] for p in paths)
     print(f"CARMEN peak: 2,000 lines {short / 1e3:.0f} kB, 8,000 lines {long / 1e3:.0f} kB")
+    print(f"  keeping the trajectory: {short_t / 1e3:.0f} kB, {long_t / 1e3:.0f} kB")
     assert long < 1.5 * short
+    assert long_t - short_t < 3000 * 50  # 32 bytes a frame, and the arrays' spare room
     tracemalloc.start()
     try:
         whole = read_log(tmp_path / "long.clf")
@@ -224,10 +236,15 @@ def test_bag_stream_memory_does_not_grow_with_the_log(tmp_path: Path) -> None:
             f.odom[:] = [0.01 * f.index, 0.0, 0.0]
         return write_rosbag(tmp_path / name, frames)
 
-    short = _peak_while_streaming(bag("short.bag", 500))
-    long = _peak_while_streaming(bag("long.bag", 2000))
-    print(f"bag peak: 500 scans {short / 1e3:.0f} kB, 2,000 scans {long / 1e3:.0f} kB")
-    assert long < 1.5 * short
+    paths = bag("short.bag", 1500), bag("long.bag", 6000)  # both longer than a bag chunk (1 MB)
+    _peak_while_streaming(paths[0])  # the first bag read imports and caches the message types
+    (index_s, short), (index_l, long) = (_peak_while_streaming(p) for p in paths)
+    print(f"bag peak: 1,500 scans {short / 1e3:.0f} kB, 6,000 scans {long / 1e3:.0f} kB; of which the")
+    print(f"  rosbags message index: {index_s / 1e3:.0f} kB, {index_l / 1e3:.0f} kB")
+    # rosbags holds the bag's index (an entry per message) while the bag is open; the frames,
+    # the messages and the odometry window add a constant on top of it
+    assert long - index_l < 1.5 * (short - index_s)
+    assert index_l - index_s < 2 * 4500 * 200  # two messages a scan, under 200 bytes each
 
 
 def test_corrupt_line_in_the_middle_of_a_stream(tmp_path: Path) -> None:

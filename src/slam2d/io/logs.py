@@ -137,14 +137,16 @@ def open_log(
     odom_topic: str | None = None,
     laser: str = "front",
     keep_track: bool = False,
+    trajectory: bool = True,
 ) -> LogStream:
     """Open any supported log as a :class:`LogStream` of validated frames (reader errors about
     the log as a whole, such as a missing laser or odometry, are raised here). With
     ``keep_track`` the stream also keeps the reader's odometry track (32 bytes a sample) for
-    :meth:`LogStream.to_log`."""
-    return LogStream(
-        Path(path), {"scan_topic": scan_topic, "odom_topic": odom_topic, "laser": laser}, keep_track
-    )
+    :meth:`LogStream.to_log`; without ``trajectory`` it keeps no odometry trajectory either
+    (:meth:`LogStream.odometry_trajectory` is then empty) and its memory does not grow at all
+    with the length of the log."""
+    reader = {"scan_topic": scan_topic, "odom_topic": odom_topic, "laser": laser}
+    return LogStream(Path(path), reader, keep_track, trajectory=trajectory)
 
 
 class LogStream:
@@ -156,13 +158,19 @@ class LogStream:
     one is the log's median step needed, and the log's odometry is then read once more to get
     it). ``notes``, ``unknown`` and the camera information grow as the frames are read and
     equal :func:`read_log`'s once the stream is exhausted. :meth:`odometry_trajectory` holds
-    the stamps and odometry of the frames read so far (32 bytes a frame). What the readers keep
+    the stamps and odometry of the frames read so far (32 bytes a frame; none are kept without
+    ``trajectory``). What the readers keep
     whole: tabular logs, ROS bags with IMU or camera topics or scans out of time order, and the
     rare CARMEN logs of :mod:`slam2d.io.carmen_stream` that need a global re-sort.
     """
 
     def __init__(
-        self, path: Path, reader: dict[str, Any], keep_track: bool = False, hold: bool = True
+        self,
+        path: Path,
+        reader: dict[str, Any],
+        keep_track: bool = False,
+        hold: bool = True,
+        trajectory: bool = True,
     ) -> None:
         self.path = str(path)
         self._reader = reader
@@ -179,8 +187,10 @@ class LogStream:
             self._stack.close()
             raise
         self._holder = JumpHolder(self._median_step) if hold else None
+        self._trajectory = trajectory
         self._stamps = array("d")
         self._odom = array("d")
+        self._jump_stamps: list[float] = []
         self._frames = self._validated()
         self.exhausted = False
 
@@ -211,8 +221,11 @@ class LogStream:
                 prev = f.stamp
                 if self._holder is not None:
                     f = self._holder.push(f)
-                self._stamps.append(f.stamp)
-                self._odom.extend(f.odom.tolist())
+                    if len(self._holder.jumps) > len(self._jump_stamps):
+                        self._jump_stamps.append(f.stamp)
+                if self._trajectory:
+                    self._stamps.append(f.stamp)
+                    self._odom.extend(f.odom.tolist())
                 yield f
             self.exhausted = True
         finally:
@@ -247,9 +260,9 @@ class LogStream:
         """The reader's notes so far, then the stream's and the odometry jumps held."""
         out = self._source.notes() + self._stream_note
         if self._holder is not None:
-            for k, length in self._holder.jumps:
+            for (k, length), stamp in zip(self._holder.jumps, self._jump_stamps, strict=True):
                 out.append(
-                    f"odometry jumps {length:.3g} m at scan {k} (t={self._stamps[k]:.3f}), further than "
+                    f"odometry jumps {length:.3g} m at scan {k} (t={stamp:.3f}), further than "
                     "the robot could drive: held there, the scans carry the motion"
                 )
         return out

@@ -139,8 +139,9 @@ class RunFrames:
         return self.iter_from(0)
 
     def iter_from(self, start: int) -> Iterator[Frame]:
-        """The chosen frames from the ``start``-th on, read from the log as they are asked for."""
-        with self._open() as stream:
+        """The chosen frames from the ``start``-th on, read from the log as they are asked for
+        (keeping nothing of the frames given)."""
+        with open_log(self.path, **self.choice.reader, trajectory=False) as stream:
             chosen = self.choice.apply(stream, self.n_log, str(self.path))
             yield from itertools.islice(chosen, start, None)
 
