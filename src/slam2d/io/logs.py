@@ -180,7 +180,9 @@ class LogStream:
             self._file = path
             if path.exists() and not path.is_dir() and not path.is_file():
                 self._file, size = self._stack.enter_context(_spooled(path))
-                self._stream_note = [f"read from a stream ({path}): {size} bytes, then parsed whole"]
+                self._stream_note = [
+                    f"read from a stream ({path}): {size} bytes spooled to a temporary file, then parsed"
+                ]
             self._source = _open(self._file, reader, keep_track)
             self._stack.callback(self._source.close)
         except BaseException:
