@@ -1,9 +1,11 @@
-"""Format dispatch for sensor logs and whole-log validation.
+"""Format dispatch for sensor logs, streaming and validation.
 
-``read_log`` picks a reader by extension or content: ROS bags (``.bag``, ``.db3``, ``.mcap`` or a
+``open_log`` picks a reader by extension or content: ROS bags (``.bag``, ``.db3``, ``.mcap`` or a
 folder with ``metadata.yaml``), CARMEN logs (``.clf``, ``.log``, ``.gz`` or text starting with
 ``#``/a CARMEN message name), rover ``.dat`` logs and multi-sensor tabular logs (``.npz`` or a
-folder with ``meta.yaml``); every log is checked by :func:`validate_log`.
+folder with ``meta.yaml``), and gives a :class:`LogStream`: the log's frames one at a time, each
+checked by :func:`validate_frame` as it comes, with a memory that does not grow with the log.
+``read_log`` gathers the stream into a :class:`~slam2d.types.Log` (every frame in memory).
 """
 
 from __future__ import annotations
@@ -159,9 +161,10 @@ class LogStream:
     it). ``notes``, ``unknown`` and the camera information grow as the frames are read and
     equal :func:`read_log`'s once the stream is exhausted. :meth:`odometry_trajectory` holds
     the stamps and odometry of the frames read so far (32 bytes a frame; none are kept without
-    ``trajectory``). What the readers keep
-    whole: tabular logs, ROS bags with IMU or camera topics or scans out of time order, and the
-    rare CARMEN logs of :mod:`slam2d.io.carmen_stream` that need a global re-sort.
+    ``trajectory``). What the readers keep whole: tabular logs (``.npz`` or CSV folders: numpy
+    archives are read whole), ROS bags with Imu, Image or CameraInfo messages or with scans or
+    odometry out of time order, rover and CARMEN logs out of time order
+    (:mod:`slam2d.io.carmen_stream`, :func:`slam2d.io.rover.open_rover`): a global re-sort.
     """
 
     def __init__(
