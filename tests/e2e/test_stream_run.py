@@ -3,6 +3,8 @@ frames the whole-log path chose, with the same digest, stamps and log summary.""
 
 from __future__ import annotations
 
+import os
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -73,3 +75,18 @@ def test_run_frames_refuse_an_empty_choice_before_any_work(log: Path) -> None:
         RunFrames(log, Choice(READER, PerturbConfig(), 0, slice(70, 80)))
     with pytest.raises(ConfigError, match=r"perturb\.skip_scans.*60 skips all 60 scans"):
         RunFrames(log, Choice(READER, PerturbConfig(skip_scans=60), 0))
+
+
+def test_run_frames_of_a_pipe_read_it_once(log: Path, tmp_path: Path) -> None:
+    """A FIFO delivers its log once: it is spooled, and every pass reads the copy."""
+    fifo = tmp_path / "fifo"
+    os.mkfifo(fifo)
+    writer = threading.Thread(target=lambda: fifo.write_bytes(log.read_bytes()))
+    writer.start()
+    choice = Choice(READER, PerturbConfig(), 0, slice(2, 9))
+    frames = RunFrames(fifo, choice)
+    writer.join()
+    want = _listed(log, choice)
+    assert frames_digest(list(frames)) == frames_digest(want) == frames_digest(frames)
+    assert frames_digest(list(frames)) == frames.digest  # a second pass over the copy
+    assert frames.log.path == str(fifo) and "read from a stream" in frames.log.notes[-1]

@@ -140,15 +140,40 @@ def open_log(
     laser: str = "front",
     keep_track: bool = False,
     trajectory: bool = True,
+    spool: Spool | None = None,
 ) -> LogStream:
     """Open any supported log as a :class:`LogStream` of validated frames (reader errors about
     the log as a whole, such as a missing laser or odometry, are raised here). With
     ``keep_track`` the stream also keeps the reader's odometry track (32 bytes a sample) for
     :meth:`LogStream.to_log`; without ``trajectory`` it keeps no odometry trajectory either
     (:meth:`LogStream.odometry_trajectory` is then empty) and its memory does not grow at all
-    with the length of the log."""
+    with the length of the log. A pipe or FIFO is spooled to a temporary file first (or read
+    from ``spool``, its :class:`Spool` made earlier, to read it more than once)."""
     reader = {"scan_topic": scan_topic, "odom_topic": odom_topic, "laser": laser}
-    return LogStream(Path(path), reader, keep_track, trajectory=trajectory)
+    return LogStream(Path(path), reader, keep_track, trajectory=trajectory, spool=spool)
+
+
+class Spool:
+    """A pipe or FIFO copied to a temporary regular file (``file``, ``size`` bytes), so that it
+    can be read (more than once); removed by :meth:`close`."""
+
+    def __init__(self, stream: Path) -> None:
+        self.stream = stream
+        self._stack = contextlib.ExitStack()
+        self.file, self.size = self._stack.enter_context(_spooled(stream))
+
+    @staticmethod
+    def needed(path: Path) -> bool:
+        """Whether ``path`` is a pipe, FIFO or device (not a regular file or a folder)."""
+        return path.exists() and not path.is_dir() and not path.is_file()
+
+    def note(self) -> str:
+        return (
+            f"read from a stream ({self.stream}): {self.size} bytes spooled to a temporary file, then parsed"
+        )
+
+    def close(self) -> None:
+        self._stack.close()
 
 
 class LogStream:
@@ -174,18 +199,18 @@ class LogStream:
         keep_track: bool = False,
         hold: bool = True,
         trajectory: bool = True,
+        spool: Spool | None = None,
     ) -> None:
         self.path = str(path)
         self._reader = reader
         self._stack = contextlib.ExitStack()
-        self._stream_note: list[str] = []
         try:
-            self._file = path
-            if path.exists() and not path.is_dir() and not path.is_file():
-                self._file, size = self._stack.enter_context(_spooled(path))
-                self._stream_note = [
-                    f"read from a stream ({path}): {size} bytes spooled to a temporary file, then parsed"
-                ]
+            if spool is None and Spool.needed(path):
+                spool = Spool(path)
+                self._stack.callback(spool.close)
+            self._spool = spool
+            self._file = path if spool is None else spool.file
+            self._stream_note = [] if spool is None else [spool.note()]
             self._source = _open(self._file, reader, keep_track)
             self._stack.callback(self._source.close)
         except BaseException:

@@ -14,6 +14,7 @@ from __future__ import annotations
 import hashlib
 import itertools
 import os
+import weakref
 from array import array
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
@@ -23,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from slam2d.config import PerturbConfig
-from slam2d.io.logs import LogStream, open_log
+from slam2d.io.logs import LogStream, Spool, open_log
 from slam2d.sensors.beams import subsample_stream
 from slam2d.sensors.perturb import perturb_stream
 from slam2d.sensors.scan_slice import slice_stream
@@ -102,6 +103,10 @@ class RunFrames:
     def __init__(self, path: str | os.PathLike[str], choice: Choice) -> None:
         self.path = Path(path)
         self.choice = choice
+        # a pipe can be read once: it is spooled to a temporary file, read by every pass
+        self._spool = Spool(self.path) if Spool.needed(self.path) else None
+        if self._spool is not None:
+            weakref.finalize(self, self._spool.close)
         digest, stamps = FrameDigest(), array("d")
         with self._open() as stream:
             n_log = self._n_log(stream)
@@ -123,8 +128,8 @@ class RunFrames:
         self.stamps: FloatArray = np.frombuffer(stamps, dtype=np.float64).copy()
         self.digest = digest.hexdigest()
 
-    def _open(self) -> LogStream:
-        return open_log(self.path, **self.choice.reader)
+    def _open(self, trajectory: bool = True) -> LogStream:
+        return open_log(self.path, **self.choice.reader, trajectory=trajectory, spool=self._spool)
 
     def _n_log(self, stream: LogStream) -> int:
         if stream.count is not None:
@@ -141,7 +146,7 @@ class RunFrames:
     def iter_from(self, start: int) -> Iterator[Frame]:
         """The chosen frames from the ``start``-th on, read from the log as they are asked for
         (keeping nothing of the frames given)."""
-        with open_log(self.path, **self.choice.reader, trajectory=False) as stream:
+        with self._open(trajectory=False) as stream:
             chosen = self.choice.apply(stream, self.n_log, str(self.path))
             yield from itertools.islice(chosen, start, None)
 

@@ -43,12 +43,16 @@ def perturb_frames(frames: list[Frame], cfg: PerturbConfig, run_seed: int) -> li
 
 def perturb_stream(frames: Iterable[Frame], cfg: PerturbConfig, run_seed: int, n: int) -> Iterator[Frame]:
     """:func:`perturb_frames` of a stream of ``n`` frames, one frame at a time (the same frames,
-    the same random draws); the stream itself when every perturbation is off."""
+    the same random draws); the stream itself when every perturbation is off. A skip of every
+    frame is refused at once."""
     if cfg.skip_scans == 0 and cfg.range_jitter == 0.0:
-        yield from frames
-        return
+        return iter(frames)
     if cfg.skip_scans >= n:
         raise ConfigError("perturb.skip_scans", f"{cfg.skip_scans} skips all {n} scans")
+    return _perturbed(frames, cfg, run_seed)
+
+
+def _perturbed(frames: Iterable[Frame], cfg: PerturbConfig, run_seed: int) -> Iterator[Frame]:
     rng = np.random.default_rng(run_seed if cfg.seed is None else cfg.seed)
     for f in itertools.islice(frames, cfg.skip_scans, None):
         scan = f.scan
