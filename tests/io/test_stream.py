@@ -247,15 +247,18 @@ def test_bag_stream_memory_does_not_grow_with_the_log(tmp_path: Path) -> None:
     assert index_l - index_s < 2 * 4500 * 200  # two messages a scan, under 200 bytes each
 
 
-def test_corrupt_line_in_the_middle_of_a_stream(tmp_path: Path) -> None:
+@pytest.mark.parametrize(("line", "field", "value"), [(502, 2, "x"), (801, 4, "fast")])
+def test_corrupt_line_in_the_middle_of_a_stream(tmp_path: Path, line: int, field: int, value: str) -> None:
+    """A range (FLASER line 502) or a velocity (ODOM line 801) that is no number: the frames
+    before it come, then the one-line error naming the file and line."""
     path = _flaser_odom_log(tmp_path / "c.clf", 400)
     lines = path.read_text().splitlines()
-    lines[500] = (
-        lines[500].replace(" ", " x", 3) if lines[500].startswith("FLASER") else "ODOM 1 2 3 x 0 0 1 h 1"
-    )
+    tokens = lines[line - 1].split()
+    tokens[field] = value
+    lines[line - 1] = " ".join(tokens)
     write_text(path, lines)
     got = 0
-    with pytest.raises(InputError, match=r"c\.clf:line 501: non-numeric field") as err:
+    with pytest.raises(InputError, match=rf"c\.clf:line {line}: non-numeric field .*'{value}'") as err:
         for _ in open_log(path):
             got += 1
     assert got > 100 and "\n" not in str(err.value)  # frames came before the error: a stream
