@@ -33,14 +33,22 @@ def interpolate_poses(track: OdometryTrack, stamps: ArrayLike) -> tuple[FloatArr
         return np.repeat(ps[:1], t.shape[0], axis=0), clamped
     i1 = np.clip(np.searchsorted(ts, t, side="right"), 1, len(track) - 1)
     i0 = i1 - 1
-    dt = ts[i1] - ts[i0]
+    return interpolate_between(ts[i0], ps[i0], ts[i1], ps[i1], t), clamped
+
+
+def interpolate_between(
+    t0: FloatArray, p0: FloatArray, t1: FloatArray, p1: FloatArray, t: FloatArray
+) -> FloatArray:
+    """Poses ``(K, 3)`` at stamps ``t`` ``(K,)`` s, each between its samples ``(t0, p0)`` and
+    ``(t1, p1)`` (``(K,)`` and ``(K, 3)``) by SE(2) geodesic interpolation, clamped to them
+    (the arithmetic of :func:`interpolate_poses`)."""
+    dt = t1 - t0
     with np.errstate(invalid="ignore", divide="ignore"):
-        alpha = np.where(dt > 0, (t - ts[i0]) / np.where(dt > 0, dt, 1.0), 0.0)
+        alpha = np.where(dt > 0, (t - t0) / np.where(dt > 0, dt, 1.0), 0.0)
     alpha = np.clip(alpha, 0.0, 1.0)
-    out = geometry.interpolate(ps[i0], ps[i1], alpha)
-    out = np.where((alpha == 0.0)[:, None], ps[i0], out)
-    out = np.where((alpha == 1.0)[:, None], ps[i1], out)
-    return out, clamped
+    out = geometry.interpolate(p0, p1, alpha)
+    out = np.where((alpha == 0.0)[:, None], p0, out)
+    return np.where((alpha == 1.0)[:, None], p1, out)
 
 
 def nearest_indices(src_stamps: ArrayLike, query_stamps: ArrayLike) -> IntArray:
@@ -100,10 +108,7 @@ def stamps_in_message_order(
         return t, None
     if not np.any(has):
         synth = np.arange(n, dtype=np.float64) * NOMINAL_PERIOD
-        return synth, (
-            f"none of the {n} {what} has a timestamp: processed in message order with stamps "
-            f"synthesised {NOMINAL_PERIOD:g} s apart from 0"
-        )
+        return synth, message_order_note(n, what, None)
     if not np.all(has):
         first = int(ln[int(np.argmin(has))])
         raise InputError(
@@ -111,11 +116,22 @@ def stamps_in_message_order(
         )
     if n >= 2 and np.all(t == t[0]):
         synth = float(t[0]) + np.arange(n, dtype=np.float64) * NOMINAL_PERIOD
-        return synth, (
-            f"all {n} {what} have the same timestamp {float(t[0])!r}: processed in message order "
-            f"with stamps synthesised {NOMINAL_PERIOD:g} s apart from it"
-        )
+        return synth, message_order_note(n, what, float(t[0]))
     return t, None
+
+
+def message_order_note(n: int, what: str, common: float | None) -> str:
+    """The note on ``n`` records taken in message order: none had a timestamp (``common``
+    None) or all had the same one, ``common`` (s)."""
+    if common is None:
+        return (
+            f"none of the {n} {what} has a timestamp: processed in message order with stamps "
+            f"synthesised {NOMINAL_PERIOD:g} s apart from 0"
+        )
+    return (
+        f"all {n} {what} have the same timestamp {common!r}: processed in message order "
+        f"with stamps synthesised {NOMINAL_PERIOD:g} s apart from it"
+    )
 
 
 def make_track(stamps: ArrayLike, poses: ArrayLike, path: object, notes: list[str]) -> OdometryTrack:
@@ -134,16 +150,39 @@ def make_track(stamps: ArrayLike, poses: ArrayLike, path: object, notes: list[st
     keep[1:] = t[1:] > t[:-1]
     dropped = int(np.count_nonzero(~keep))
     if dropped:
-        notes.append(f"{dropped} odometry samples with a repeated timestamp were dropped")
+        notes.append(repeated_note(dropped))
     t, p = t[keep], p[keep]
     good = spike_mask(p)
     spikes = int(np.count_nonzero(~good))
     if spikes:
-        notes.append(
-            f"{spikes} odometry samples that jumped away from their neighbours and back "
-            "(stale messages with new stamps) were dropped"
-        )
+        notes.append(spike_note(spikes))
     return OdometryTrack(stamps=t[good], poses=p[good])
+
+
+def repeated_note(dropped: int) -> str:
+    """The note on ``dropped`` odometry samples whose stamp repeated the one before."""
+    return f"{dropped} odometry samples with a repeated timestamp were dropped"
+
+
+def spike_note(spikes: int) -> str:
+    """The note on ``spikes`` odometry samples dropped by :func:`spike_mask`."""
+    return (
+        f"{spikes} odometry samples that jumped away from their neighbours and back "
+        "(stale messages with new stamps) were dropped"
+    )
+
+
+def clamped_note(clamped: int) -> str:
+    """The note on ``clamped`` scans outside the odometry's time span."""
+    return f"{clamped} scans outside the odometry time span were given the nearest end pose"
+
+
+def held_note(held: int) -> str:
+    """The note on ``held`` scans that repeated the previous embedded odometry pose."""
+    return (
+        f"{held} scans repeated the previous odometry pose (odometry slower than the laser); "
+        "odometry was re-timed to the first report of each pose and interpolated"
+    )
 
 
 def spike_mask(
@@ -187,7 +226,7 @@ def poses_at(track: OdometryTrack, stamps: ArrayLike, notes: list[str]) -> Float
     """:func:`interpolate_poses` that appends a note when scan stamps had to be clamped."""
     poses, clamped = interpolate_poses(track, stamps)
     if clamped:
-        notes.append(f"{clamped} scans outside the odometry time span were given the nearest end pose")
+        notes.append(clamped_note(clamped))
     return poses
 
 
@@ -209,8 +248,5 @@ def drop_held_samples(
         keep[-1] = True
     held = int(np.count_nonzero(~keep))
     if held:
-        notes.append(
-            f"{held} scans repeated the previous odometry pose (odometry slower than the laser); "
-            "odometry was re-timed to the first report of each pose and interpolated"
-        )
+        notes.append(held_note(held))
     return t[keep], p[keep]
