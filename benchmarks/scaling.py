@@ -10,16 +10,16 @@ The logs come from ``slam2d simulate`` in the office building of ``sim.office_ti
 default 0.5 m/s with scans at 10 Hz (``sim.steps`` = length x 10), one simulation per (tiles,
 length), kept under ``--out`` and reused when the folder is given again.
 
-Each run is a child process (``--child``) that reads the log as ``slam2d run`` does (the whole log
-in memory), runs the estimator over its first ``WARMUP_SCANS`` scans once and throws that away
-(numba's kernels load outside the timing), then feeds the whole log to a fresh estimator through
-:func:`slam2d.pipeline.run_estimator` with an ``on_progress`` callback that notes
+Each run is a child process (``--child``) that streams the log as ``slam2d run`` does (frames
+read as the estimator asks for them), runs the estimator over its first ``WARMUP_SCANS`` scans
+once and throws that away (numba's kernels load outside the timing), then streams the whole log
+to a fresh estimator through :func:`slam2d.pipeline.run_estimator` with an ``on_progress`` callback that notes
 ``time.perf_counter()`` and the resident memory every ``RECORD_EVERY`` scans; ``result()`` (the
 graph's final optimisation) is timed apart. The parent takes the child's wall time, CPU time and
 peak RSS from ``os.wait4``. Reported per run: time per scan in the first and the last tenth of the
 log (and in the first and the last simulated hour for logs of 2 h or more), the process's peak
-RSS, the RSS after reading the log and the warm-up, and the most the RSS grew while the timed
-estimator ran (the estimator's own memory; the log's frames are in the RSS after reading). Times
+RSS, the RSS after the warm-up, and the most the RSS grew while the timed
+estimator ran (the estimator's own memory). Times
 are also given in units of the reference workload (``benchlib.UNIT_CODE``, timed at the start and
 the end; their mean is the unit).
 
@@ -76,42 +76,58 @@ def release_freed_memory() -> None:
 
 def child(log: Path, truth: Path, estimator: str, result: Path) -> None:
     """Run ``estimator`` over ``log`` in this process and write the records to ``result``."""
-    from slam2d.api import config, open_log
+    import itertools
+
+    from slam2d.api import config
     from slam2d.estimators import make_estimator
+    from slam2d.io.logs import open_log
     from slam2d.io.trajectory import read_tum
     from slam2d.pipeline import run_estimator
     from slam2d.reporting import score
 
-    t0 = time.perf_counter()
-    data = open_log(log)
-    t_read = time.perf_counter() - t0
-    frames = data.frames
     cfg = config([f"estimator={estimator}"])
     t0 = time.perf_counter()
-    run_estimator(make_estimator(cfg), frames[:WARMUP_SCANS])
+    run_estimator(make_estimator(cfg), itertools.islice(open_log(log, trajectory=False), WARMUP_SCANS))
     t_warmup = time.perf_counter() - t0
+    t_read = 0.0  # the log is streamed: read as the estimator asks for frames
     release_freed_memory()
     rss_log = rss_mb()
+    data = open_log(log)
     est = make_estimator(cfg)
-    every = max(1, min(RECORD_EVERY, len(frames) // 100))
+    every = RECORD_EVERY
     records: list[tuple[int, float, float]] = [(0, time.perf_counter(), rss_mb())]
+    stamps: list[float] = []
+
+    def frames() -> Any:
+        for f in data:
+            if not stamps:
+                stamps.append(f.stamp)
+            yield f
+        stamps.append(f.stamp)
+
+    last = [0, time.perf_counter()]
 
     def on_progress(n: int, _est: Any) -> None:
-        if n % every == 0 or n == len(frames):
-            records.append((n, time.perf_counter(), rss_mb()))
+        last[0], last[1] = n, time.perf_counter()
+        if n % every == 0:
+            records.append((n, last[1], rss_mb()))
 
-    out = run_estimator(est, frames, on_progress=on_progress)
+    out = run_estimator(est, frames(), on_progress=on_progress)
+    n_frames = out.processed
+    if records[-1][0] != n_frames:
+        records.append((n_frames, float(last[1]), rss_mb()))
     t_loop_end = time.perf_counter()
     assert out.result is not None
     # run_estimator calls result() after the loop: the time from the last frame to its return
-    t_final = time.perf_counter() - records[-1][1] if records[-1][0] == len(frames) else float("nan")
+    # run_estimator calls result() after the loop: the time from the last frame to its return
+    t_final = t_loop_end - float(last[1])
     metrics = score(out.result.trajectory, data.odometry_trajectory(), None, read_tum(truth))
     t_end = time.perf_counter()
     result.write_text(
         json.dumps(
             {
-                "scans": len(frames),
-                "duration_s": frames[-1].stamp - frames[0].stamp,
+                "scans": n_frames,
+                "duration_s": stamps[-1] - stamps[0],
                 "read_s": t_read,
                 "warmup_s": t_warmup,
                 "loop_s": out.wall_s,
@@ -232,7 +248,7 @@ HEADER = [
     "last h / first h",
     "final s",
     "peak RSS MB",
-    "RSS after reading MB",
+    "RSS after warm-up MB",
     "estimator growth MB",
     "ATE m (odometry)",
 ]
