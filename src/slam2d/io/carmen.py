@@ -117,6 +117,13 @@ class _Record:
     stamped: bool = True
 
 
+def add_param(spath: str, lineno: int, tokens: list[str], params: dict[str, tuple[int, str]]) -> None:
+    """Keep a PARAM line's ``name value`` in ``params`` (with its line); a truncated one is refused."""
+    if len(tokens) < 3:
+        raise InputError(spath, f"truncated PARAM line: expected 6 fields, got {len(tokens)}", line=lineno)
+    params[tokens[1]] = (lineno, tokens[2])
+
+
 def _check_len(path: object, line: int, name: str, tokens: list[str], need: int) -> None:
     if len(tokens) < need:
         raise InputError(path, f"truncated {name} line: expected {need} fields, got {len(tokens)}", line=line)
@@ -295,11 +302,7 @@ def _group_lines(
         tokens = s.split()
         name = tokens[0]
         if name == "PARAM":
-            if len(tokens) < 3:
-                raise InputError(
-                    spath, f"truncated PARAM line: expected 6 fields, got {len(tokens)}", line=lineno
-                )
-            params[tokens[1]] = (lineno, tokens[2])
+            add_param(spath, lineno, tokens, params)
         elif name in KNOWN_MESSAGES:
             groups.setdefault(name, []).append((lineno, tokens))
         else:

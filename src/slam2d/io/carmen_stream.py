@@ -136,11 +136,7 @@ def survey(spath: str, path: str | os.PathLike[str]) -> Survey:
         tokens = s.split()
         name = tokens[0]
         if name == "PARAM":
-            if len(tokens) < 3:
-                raise InputError(
-                    spath, f"truncated PARAM line: expected 6 fields, got {len(tokens)}", line=lineno
-                )
-            out.params[tokens[1]] = (lineno, tokens[2])
+            c.add_param(spath, lineno, tokens, out.params)
         elif name in c.KNOWN_MESSAGES:
             out.counts[name] = out.counts.get(name, 0) + 1
             out.stamps.setdefault(name, _Stamps()).add(_stamp_token(tokens))

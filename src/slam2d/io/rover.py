@@ -17,12 +17,11 @@ import itertools
 import math
 import os
 from collections.abc import Iterator
-from pathlib import Path
 
 import numpy as np
 
 from slam2d.errors import InputError
-from slam2d.io.carmen import parse_numbers, read_text
+from slam2d.io.carmen import parse_numbers
 from slam2d.io.carmen_stream import text_lines
 from slam2d.io.source import Source, whole
 from slam2d.motion.differential import WheelGeometry, dead_reckon
@@ -63,24 +62,7 @@ def wheel_odometry(left_ticks: FloatArray, right_ticks: FloatArray) -> FloatArra
 def read_rover(path: str | os.PathLike[str]) -> Log:
     """Read a rover ``.dat`` log: ranges in metres, stamps in seconds, odometry from wheel ticks."""
     spath = str(path)
-    rows: list[FloatArray] = []
-    lines: list[int] = []
-    for lineno, raw in enumerate(read_text(Path(path)).splitlines(), start=1):
-        tokens = raw.split()
-        if not tokens or tokens[0].startswith("#"):
-            continue
-        if len(tokens) not in (N_HEADER + N_BEAMS, N_HEADER + N_BEAMS + 1):
-            raise InputError(
-                spath,
-                f"expected {N_HEADER + N_BEAMS} fields ({N_BEAMS} ranges), got {len(tokens)}",
-                line=lineno,
-            )
-        names = ["timestamp", "unused", "left_ticks", "right_ticks"] + [
-            f"field{i}" for i in range(4, N_HEADER)
-        ]
-        names += [f"range[{i}]" for i in range(N_BEAMS)]
-        rows.append(parse_numbers(spath, lineno, tokens[: N_HEADER + N_BEAMS], names))
-        lines.append(lineno)
+    rows = [row for _, row in _rows(spath, path)]
     if not rows:
         raise InputError(spath, "empty file: no scans")
     data = np.array(rows)
