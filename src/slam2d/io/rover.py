@@ -59,6 +59,18 @@ def wheel_odometry(left_ticks: FloatArray, right_ticks: FloatArray) -> FloatArra
     return dead_reckon(0.5 * (dl + dr), (dr - dl) / ROVER_WHEELS.wheel_base)
 
 
+def _scan(stamp: float, ranges: FloatArray, angles: FloatArray) -> LaserScan:
+    """One rover scan: ``ranges`` (m, copied) at ``angles`` (rad, copied), stamp in seconds."""
+    return LaserScan(
+        stamp=stamp,
+        ranges=ranges.copy(),
+        angles=angles.copy(),
+        range_min=RANGE_MIN,
+        range_max=RANGE_MAX,
+        T_robot_laser=np.array(T_ROBOT_LASER),
+    )
+
+
 def read_rover(path: str | os.PathLike[str]) -> Log:
     """Read a rover ``.dat`` log: ranges in metres, stamps in seconds, odometry from wheel ticks."""
     spath = str(path)
@@ -78,18 +90,7 @@ def read_rover(path: str | os.PathLike[str]) -> Log:
     angles = np.linspace(-FOV / 2, FOV / 2, N_BEAMS)
     track = sync.make_track(stamps, poses, spath, notes)
     frames = [
-        Frame(
-            index=i,
-            scan=LaserScan(
-                stamp=float(stamps[i]),
-                ranges=ranges[i].copy(),
-                angles=angles.copy(),
-                range_min=RANGE_MIN,
-                range_max=RANGE_MAX,
-                T_robot_laser=np.array(T_ROBOT_LASER),
-            ),
-            odom=poses[i].copy(),
-        )
+        Frame(index=i, scan=_scan(float(stamps[i]), ranges[i], angles), odom=poses[i].copy())
         for i in range(data.shape[0])
     ]
     return Log(path=spath, frames=frames, odometry=OdometryTrack(track.stamps, track.poses), notes=notes)
@@ -174,15 +175,7 @@ def _frames(spath: str, path: str | os.PathLike[str], track: TrackFilter) -> Ite
         ranges = np.where(mm == 0.0, np.inf, mm * 1e-3)
         for i in range(data.shape[0]):
             track.push(float(stamps[i]), poses[i])
-            scan = LaserScan(
-                stamp=float(stamps[i]),
-                ranges=ranges[i].copy(),
-                angles=angles.copy(),
-                range_min=RANGE_MIN,
-                range_max=RANGE_MAX,
-                T_robot_laser=np.array(T_ROBOT_LASER),
-            )
-            yield Frame(index=index, scan=scan, odom=poses[i].copy())
+            yield Frame(index=index, scan=_scan(float(stamps[i]), ranges[i], angles), odom=poses[i].copy())
             index += 1
     track.finish()
 
