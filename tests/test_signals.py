@@ -106,3 +106,45 @@ def test_sigint_at_start_up_is_one_line(long_log: Path, tmp_path: Path) -> None:
     assert proc.returncode == 130, err
     assert "Traceback" not in err
     assert len([ln for ln in err.splitlines() if ln.strip() and "━" not in ln]) <= 1, err
+
+
+def test_a_signal_recorded_before_a_run_loop_stops_the_loop_nested_in_it() -> None:
+    """The CLI defers from before the run loop to the end of its final write; a signal in that
+    span before the loop starts must still stop the loop (the nested deferral inherits it), and
+    one after the loop must only be recorded (no gap in which it would raise)."""
+    import os
+
+    from slam2d import signals
+    from slam2d.pipeline import run_estimator
+
+    class Counting:
+        def __init__(self) -> None:
+            self.seen = 0
+
+        def update(self, frame: object) -> object:
+            self.seen += 1
+            return None
+
+        def result(self) -> object:
+            return "result"
+
+        def snapshot(self) -> object:
+            return None
+
+    signals.install()
+    try:
+        with signals.deferred() as outer:
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(0.05)
+            assert outer.signum == signal.SIGINT
+            est = Counting()
+            outcome = run_estimator(est, iter(range(10)))  # type: ignore[arg-type]
+            assert outcome.interrupted and outcome.processed == 0 and est.seen == 0
+        with signals.deferred() as outer:
+            outcome = run_estimator(Counting(), iter(range(3)))  # type: ignore[arg-type]
+            assert not outcome.interrupted and outcome.processed == 3
+            os.kill(os.getpid(), signal.SIGINT)  # between the loop and the write: recorded only
+            time.sleep(0.05)
+            assert outer.signum == signal.SIGINT
+    finally:
+        signal.signal(signal.SIGINT, signal.default_int_handler)

@@ -405,8 +405,12 @@ def _execute_run(plan: _RunPlan, texture: bool) -> None:
     saver = _StateSaver(out_dir, cfg, plan.log, plan.frames, plan.selection, plan.state_extra)
     label = f"{cfg.estimator} {plan.log.name}"
     shape = plan.shape
-    outcome, est = _run_frames(cfg, plan.frames, out_dir, report, label, saver, plan.estimator, start, shape)
-    with signals.deferred():  # a second signal must not cut the final write short
+    # one deferral from the run loop to the end of the final write: a second signal between them
+    # must not cut the write short (the loop's own deferral nests in this one)
+    with signals.deferred():
+        outcome, est = _run_frames(
+            cfg, plan.frames, out_dir, report, label, saver, plan.estimator, start, shape
+        )
         saver(est, start + outcome.processed, outcome.status)
         outcome.result = shape(outcome.result) if shape is not None else outcome.result
         report.update(outcome_report(outcome))
@@ -694,11 +698,11 @@ def demo(
     truth = read_tum(paths["truth"])
     report = source_report(log, paths["log"], demo=True)
     saver = _StateSaver(out_dir, cfg, paths["log"], log.frames, {"reader": {}})
-    outcome, est = _run_frames(
-        cfg, log.frames, out_dir, report, f"{cfg.estimator} simulated {cfg.sim.world}", saver
-    )
-    res = outcome.result
-    with signals.deferred():  # a second signal must not cut the final write short
+    with signals.deferred():  # from the run loop to the end of the final write, with no gap
+        outcome, est = _run_frames(
+            cfg, log.frames, out_dir, report, f"{cfg.estimator} simulated {cfg.sim.world}", saver
+        )
+        res = outcome.result
         saver(est, outcome.processed, outcome.status)
         m = score_simulation(res.trajectory, log.odometry_trajectory(), truth, res.grid, sim.world)
         report.update(outcome_report(outcome), metrics=m)
@@ -872,9 +876,10 @@ def localize(
     data, frames = _read_frames(log, reader, cfg, None, None, scans)
     check_references(frames, rel, relations, tru, truth)
     report = {**source_report(data, log, reader), **map_info, "scans": scans, "initial_pose": pose0}
-    res, how = _localize_frames(frames, state, spec, cfg, pose0, log.name, _saved_graph(map_arg, cfg))
-    report["localization_path"] = how
-    with signals.deferred():  # a second signal must not cut the final write short
+    graph = _saved_graph(map_arg, cfg)
+    with signals.deferred():  # from the localization loop to the end of the final write, with no gap
+        res, how = _localize_frames(frames, state, spec, cfg, pose0, log.name, graph)
+        report["localization_path"] = how
         metrics = _write_localization(out_dir, res, data, state, spec, cfg, report, rel, tru)
         if res.interrupted:
             signals.ignore()  # the outputs are final: a late signal must not turn the exit into a kill

@@ -32,7 +32,7 @@ class Stopped(KeyboardInterrupt):
         self.signum = signum
 
 
-@dataclass
+@dataclass(eq=False)  # flags are told apart by identity: nested ones may hold the same signal
 class StopFlag:
     """The first stop signal received while deferred (None: none yet)."""
 
@@ -92,8 +92,11 @@ def ignore() -> None:
 def deferred() -> Iterator[StopFlag]:
     """While active, stop signals are recorded in the yielded flag instead of raised. The
     previous handlers are restored afterwards; a recorded signal is not re-raised (the caller
-    reads the flag and decides)."""
-    flag = StopFlag()
+    reads the flag and decides). Deferrals nest: a signal already recorded by an enclosing one
+    is pending in the new flag too, so a command can defer from before its run loop to the end
+    of its final write with no gap, and a signal that came before the loop still stops it."""
+    pending = next((f.signum for f in _flags if f.signum is not None), None)
+    flag = StopFlag(pending)
     if not _main_thread():
         yield flag
         return
