@@ -558,7 +558,8 @@ def _stream_frames(
 ) -> tuple[Any, Any]:
     """:func:`_read_frames` as a stream: the log's summary and its chosen frames as
     :class:`~slam2d.io.selection.RunFrames` (a first pass over the log counts, digests and
-    stamps them; iterating reads the log again, frame by frame); prints the reader's notes."""
+    stamps them and keeps them in a temporary file; iterating reads them back, frame by frame);
+    prints the reader's notes."""
     from slam2d.io.selection import Choice, RunFrames
     from slam2d.sensors.scan_slice import parse_scan_slice
 

@@ -59,7 +59,7 @@ def test_run_frames_are_the_listed_frames(log: Path, choice: Choice) -> None:
     assert len(frames) == len(want) and frames.log.n_frames == 60
     assert frames_digest(frames) == frames_digest(want)
     np.testing.assert_array_equal(frames.stamps, [f.stamp for f in want])
-    for it in (list(frames), list(frames.iter_from(0))):  # every iteration reads the log again
+    for it in (list(frames), list(frames.iter_from(0))):  # every iteration reads them back
         assert frames_digest(it) == frames_digest(want)
         assert [f.index for f in it] == [f.index for f in want]
     assert frames_digest(list(frames.iter_from(4))) == frames_digest(want[4:])
@@ -68,6 +68,23 @@ def test_run_frames_are_the_listed_frames(log: Path, choice: Choice) -> None:
     np.testing.assert_array_equal(frames.log.odometry_trajectory().poses, whole.odometry_trajectory().poses)
     head = frames.head()
     assert head[0].stamp == want[0].stamp and [f.stamp for f in head] == [f.stamp for f in want]
+
+
+@pytest.mark.parametrize("limit", [0, 2_000])
+def test_frames_past_the_frame_files_limit_are_read_from_the_log_again(
+    log: Path, limit: int, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import slam2d.io.selection as selection
+
+    monkeypatch.setattr(selection, "FRAME_FILE_BYTES", limit)
+    choice = Choice(READER, PerturbConfig(skip_scans=2, range_jitter=0.01), 3, slice(1, -1), None, 9)
+    want = _listed(log, choice)
+    frames = RunFrames(log, choice)
+    assert frames._kept.full and len(frames._kept) < len(want)
+    for start in (0, 3, len(frames._kept), len(frames._kept) + 2):
+        got = list(frames.iter_from(start))
+        assert frames_digest(got) == frames_digest(want[start:])
+        assert [f.index for f in got] == [f.index for f in want[start:]]
 
 
 def test_run_frames_refuse_an_empty_choice_before_any_work(log: Path) -> None:

@@ -4,9 +4,13 @@ A run picks frames from a log (``perturb.*``, ``--scans A:B``, ``--max-scans``, 
 and must know a few things about them before the first scan is processed: how many there are
 (progress, ``state.npz``), their digest (``state.npz``, ``--resume``), their stamps (the
 reference checks), and the log's notes and odometry. :class:`RunFrames` learns these in a
-first streaming pass over the log (frames discarded as they are summarised: 8 bytes a chosen
-frame and 32 a log frame are kept) and reads the log again, one frame at a time, whenever the
-frames are iterated; the estimator so never sees a whole log in memory.
+first streaming pass over the log (frames discarded from memory as they are summarised: 16 bytes
+a chosen frame and 32 a log frame are kept). The pass writes the chosen frames to an unnamed
+temporary file (:class:`FrameFile`, up to :data:`FRAME_FILE_BYTES`), from which the run reads them
+back one at a time: parsing a log (bz2 chunks, message deserialisation, odometry
+interpolation) costs far more than reading its frames back (Intel's bag: 8 s a pass against
+about 1 s). Frames past the file's limit are read from the log again. The estimator so never
+sees a whole log in memory.
 """
 
 from __future__ import annotations
@@ -14,6 +18,8 @@ from __future__ import annotations
 import hashlib
 import itertools
 import os
+import pickle
+import tempfile
 import weakref
 from array import array
 from collections.abc import Iterable, Iterator
@@ -29,6 +35,50 @@ from slam2d.sensors.beams import subsample_stream
 from slam2d.sensors.perturb import perturb_stream
 from slam2d.sensors.scan_slice import slice_stream
 from slam2d.types import CameraFrame, CameraIntrinsics, FloatArray, Frame, Trajectory
+
+FRAME_FILE_BYTES = 1 << 30
+"""The most bytes of chosen frames :class:`RunFrames` keeps in its temporary file (1 GiB: Intel's
+13,631 scans of 180 beams take 46 MB); the frames after it are read from the log again."""
+
+
+class FrameFile:
+    """Frames written one after another to an unnamed temporary file (removed when closed or
+    when the process ends) and read back by index, up to ``limit`` bytes (default
+    :data:`FRAME_FILE_BYTES`; :attr:`full` once a
+    frame was refused). The records are pickles of frames this process made, in a file no
+    other process can open by name, read back by this process only: never a file from outside.
+    Reads use ``os.pread``, so several iterations may read at once."""
+
+    def __init__(self, limit: int | None = None) -> None:
+        self._file = tempfile.TemporaryFile()
+        self._fd = self._file.fileno()
+        self._ends = array("q", [0])
+        self.limit = FRAME_FILE_BYTES if limit is None else limit
+        self.full = False
+
+    def __len__(self) -> int:
+        return len(self._ends) - 1
+
+    def add(self, frame: Frame) -> None:
+        """Append ``frame`` unless the file already holds ``limit`` bytes."""
+        if self.full or self._ends[-1] >= self.limit:
+            self.full = True
+            return
+        self._file.write(pickle.dumps(frame, protocol=pickle.HIGHEST_PROTOCOL))
+        self._ends.append(self._file.tell())
+
+    def finish(self) -> None:
+        """Flush the writes (before the first read)."""
+        self._file.flush()
+
+    def frame(self, i: int) -> Frame:
+        """The ``i``-th frame added."""
+        start, end = self._ends[i], self._ends[i + 1]
+        frame: Frame = pickle.loads(os.pread(self._fd, end - start, start))
+        return frame
+
+    def close(self) -> None:
+        self._file.close()
 
 
 class FrameDigest:
@@ -96,9 +146,9 @@ class LogSummary:
 
 
 class RunFrames:
-    """The chosen frames of a log, re-read from the log on every iteration (see the module
-    docstring). ``len`` is their number, :attr:`stamps` ``(K,)`` s their stamps,
-    :attr:`digest` their :class:`FrameDigest`, :attr:`log` the :class:`LogSummary`."""
+    """The chosen frames of a log, read back from the first pass's :class:`FrameFile` on every
+    iteration (see the module docstring). ``len`` is their number, :attr:`stamps` ``(K,)`` s
+    their stamps, :attr:`digest` their :class:`FrameDigest`, :attr:`log` the :class:`LogSummary`."""
 
     def __init__(self, path: str | os.PathLike[str], choice: Choice) -> None:
         self.path = Path(path)
@@ -108,11 +158,15 @@ class RunFrames:
         if self._spool is not None:
             weakref.finalize(self, self._spool.close)
         digest, stamps = FrameDigest(), array("d")
+        self._kept = FrameFile()
+        weakref.finalize(self, self._kept.close)
         with self._open() as stream:
             n_log = self._n_log(stream)
             for f in choice.apply(stream, n_log, str(self.path)):
                 digest.update(f)
                 stamps.append(f.stamp)
+                self._kept.add(f)
+            self._kept.finish()
             for _ in stream:  # the rest of the log: its notes, its odometry
                 pass
             self.log = LogSummary(
@@ -144,11 +198,17 @@ class RunFrames:
         return self.iter_from(0)
 
     def iter_from(self, start: int) -> Iterator[Frame]:
-        """The chosen frames from the ``start``-th on, read from the log as they are asked for
-        (keeping nothing of the frames given)."""
+        """The chosen frames from the ``start``-th on, as they are asked for (keeping nothing of
+        the frames given): from the temporary file of the first pass, then, past its limit, from
+        the log read again."""
+        kept = len(self._kept)
+        for i in range(start, kept):
+            yield self._kept.frame(i)
+        if not self._kept.full:
+            return
         with self._open(trajectory=False) as stream:
             chosen = self.choice.apply(stream, self.n_log, str(self.path))
-            yield from itertools.islice(chosen, start, None)
+            yield from itertools.islice(chosen, max(start, kept), None)
 
     def head(self) -> HeadFrames:
         """The frames as a sequence that reads (and keeps) only as many as are looked at."""
