@@ -13,6 +13,7 @@ CPU's float rounding does no more) or where the log starts is luck, not accuracy
 | seed1 | ``seed=1``, ``perturb.range_jitter=0.001`` (1 mm Gaussian jitter drawn from seed 1) |
 | seed2 | ``seed=2``, ``perturb.range_jitter=0.001`` |
 | late | ``perturb.skip_scans=7`` (the log started 7 scans late) |
+| nano | ``seed=13``, ``perturb.range_jitter=1e-9`` (1 nm: float rounding's size) |
 
 Relations logs (Intel, MIT CSAIL) are scored by the mean translational / rotational relations
 error (Kümmerle et al. 2009); keyframe logs (radish/*.log.gz) by the SE(2)-aligned ATE RMSE

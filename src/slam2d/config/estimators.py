@@ -210,6 +210,12 @@ class GraphConfig(Section):
     track_turn_search: bool = Field(
         True, description="when that fails too, search every heading (the odometry missed a turn)"
     )
+    max_turn_rate_deg: float = Field(
+        360.0,
+        ge=0.0,
+        description="... looking no further than the robot can turn at this rate (deg/s) in the time since "
+        "the last tracked scan (0: every heading; stamps that do not advance: every heading)",
+    )
     track_turn_ambiguity: float = Field(
         0.75,
         gt=0.0,

@@ -127,6 +127,7 @@ class _TrackProblem:
     predicted: FloatArray
     pred_cov: FloatArray
     prior: tuple[FloatArray, FloatArray] | None
+    turn_limit: float = np.pi  # the most the robot can have turned since the last tracked scan (rad)
 
     def run(self, start: FloatArray, distance: float) -> IcpResult:
         """Point-to-line ICP of the scan on the target from ``start``, pairs within ``distance`` m."""
@@ -192,6 +193,7 @@ class GraphSlam:
     """
 
     _session_first = 0  # index of the first local map of the current session
+    _track_dt = 0.0  # (state files written before it was kept)
     _session_pose: FloatArray | None = None  # world pose of the next session's first frame
     _session_sigma = (0.5, float(np.deg2rad(10.0)))  # its std (m, rad), for a joining edge
 
@@ -247,6 +249,7 @@ class GraphSlam:
         self._track_ok = True  # the last scan was tracked (else its prediction's error carries on)
         self._track_cov = np.zeros((3, 3))  # the last tracking ICP's covariance (world frame)
         self._pred_cov = np.zeros((3, 3))
+        self._track_dt = 0.0  # seconds since the last tracked scan (as of the scan being tracked)
         self._monitor = OdometryMonitor(g) if g.odometry_check else None
 
     # -- pieces ---------------------------------------------------------------------------
@@ -278,7 +281,7 @@ class GraphSlam:
                 [g.track_prior_min_std_xy, g.track_prior_min_std_xy, np.deg2rad(g.track_prior_min_std_deg)]
             )
             prior = (predicted, g.track_point_std**2 * np.linalg.inv(pred_cov + lo**2))
-        p = _TrackProblem(self, src, t, predicted, pred_cov, prior)
+        p = _TrackProblem(self, src, t, predicted, pred_cov, prior, self._turn_limit())
         res, v = self._track_fit(p)
         if not v.ok:
             self.n_track_fail += 1
@@ -288,6 +291,15 @@ class GraphSlam:
         self._track_cov = res.covariance
         self._last_corr = geometry.between(predicted, res.pose)
         return res.pose
+
+    def _turn_limit(self) -> float:
+        """The most (rad) the robot can have turned since the last tracked scan, at
+        ``graph.max_turn_rate_deg``; pi when unbounded (rate 0, or stamps that did not advance)."""
+        rate = np.deg2rad(self.gc.max_turn_rate_deg)
+        dt = self._track_dt
+        if rate <= 0.0 or not np.isfinite(dt) or dt <= 0.0:
+            return float(np.pi)
+        return float(min(np.pi, rate * dt))
 
     def _track_fit(self, p: _TrackProblem) -> tuple[IcpResult, Verdict]:
         """ICP from the prediction; failing that, a wide pass, then a correlative search over the
@@ -307,12 +319,14 @@ class GraphSlam:
             syaw = min(max(np.deg2rad(g.track_search_deg), sd_yaw), np.deg2rad(g.max_correction_deg))
             res, _ = p.search(syaw)
             v = p.check(res)
-            if not v.ok and g.track_turn_search:
+            if not v.ok and g.track_turn_search and p.turn_limit > syaw:
                 # The odometry may have missed a turn altogether (a wheel off the floor, a stale
-                # odometry message): every heading, accepted only when the fit is good and no
-                # other heading explains the scan nearly as well.
-                res, ambiguity = p.search(np.pi)
-                v = p.check(res, 180.0)
+                # odometry message): every heading the robot can have reached since the last
+                # tracked scan (a scan 10 ms after the last cannot be 50 degrees off, however
+                # well a symmetric room fits it there), accepted only when the fit is good and
+                # no other heading explains the scan nearly as well.
+                res, ambiguity = p.search(p.turn_limit)
+                v = p.check(res, min(180.0, float(np.rad2deg(p.turn_limit)) + 2.0))
                 if v.ok and (
                     ambiguity > g.track_turn_ambiguity or res.inlier_ratio < g.track_turn_min_inliers
                 ):
@@ -904,6 +918,7 @@ class GraphSlam:
         )
         # the prediction's uncertainty grows over scans the tracking had to skip
         carried = 0.0 if self._track_ok else self._pred_cov
+        self._track_dt = dt if self._track_ok else self._track_dt + dt
         self._pred_cov = step_cov + floor + carried
         counts = self._track_counts() if try_cv else None
         last_corr = self._last_corr

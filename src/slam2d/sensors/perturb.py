@@ -25,9 +25,12 @@ ROBUSTNESS_PERTURBATIONS: dict[str, list[str]] = {
     "seed1": ["seed=1", "perturb.range_jitter=0.001"],
     "seed2": ["seed=2", "perturb.range_jitter=0.001"],
     "late": ["perturb.skip_scans=7"],
+    "nano": ["seed=13", "perturb.range_jitter=1e-9"],
 }
 """The perturbations (``--set`` overrides) a whole-log result is judged over, worst case: seed 0;
-seeds 1 and 2 with a seeded 1 mm range jitter; the log started 7 scans late."""
+seeds 1 and 2 with a seeded 1 mm range jitter; the log started 7 scans late; a 1 nm jitter (no
+more than another CPU's float rounding; this draw turned Intel's graph result from 0.018 m into
+0.645 m before the tracking's turn search was bounded by the robot's turn rate)."""
 
 
 def perturb_frames(frames: list[Frame], cfg: PerturbConfig, run_seed: int) -> list[Frame]:
