@@ -13,6 +13,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial import cKDTree
 
+from slam2d.kernels import transform_pose_points
+
 FloatArray = NDArray[np.float64]
 
 _TWO_PI = 2.0 * math.pi
@@ -96,12 +98,9 @@ def transform_points(pose: ArrayLike, points: ArrayLike) -> FloatArray:
     if _single(pose):
         pts = np.asarray(points, dtype=np.float64)
         if pts.ndim == 2 and pts.shape[1] == 2:
-            p0, p1, p2 = pose.tolist()  # type: ignore[union-attr]
-            co, si = math.cos(p2), math.sin(p2)
-            out = np.empty_like(pts)
-            out[:, 0] = p0 + co * pts[:, 0] - si * pts[:, 1]
-            out[:, 1] = p1 + si * pts[:, 0] + co * pts[:, 1]
-            return out
+            # compiled: the same sums in the same order (bit for bit), without numpy's per-call
+            # overhead (about 25 us against 3 for a scan; called ~200,000 times on Intel)
+            return transform_pose_points(pose, pts)  # type: ignore[arg-type]
     p = _as_poses(pose)
     pts = np.asarray(points, dtype=np.float64)
     c = np.cos(p[..., 2])
