@@ -82,3 +82,53 @@ def test_a_small_correction_is_not_checked_again() -> None:
     res = _fake(true)
     out = est._second_start(src, res, predicted, _runner(est, src, calls), lambda r: Verdict(True))
     assert out is res and not calls
+
+
+def _turned(gap_s: float, previous_deg: float) -> tuple[GraphSlam, np.ndarray, np.ndarray, np.ndarray]:
+    """A scan 60 deg from its prediction, ``gap_s`` after the last tracked scan, whose pose had
+    heading ``previous_deg`` (deg)."""
+    est, src, true = _setup()
+    est._active_world = np.array([0.3, -0.2, np.deg2rad(previous_deg)])
+    est._rel = np.zeros(3)
+    est._track_dt = gap_s
+    predicted = np.array([0.32, -0.18, true[2] + np.deg2rad(60.0)])
+    return est, src, true, predicted
+
+
+PRED_COV = np.diag([0.02**2, 0.02**2, np.deg2rad(1.0) ** 2])
+
+
+def test_a_missed_turn_is_found_by_the_turn_search() -> None:
+    """The odometry missed a 60 deg turn over the second since the last tracked scan: the search
+    over every heading the robot can have reached finds it."""
+    est, src, true, predicted = _turned(1.0, 4.0 + 60.0)
+    out = est._track(src, predicted, PRED_COV)
+    assert est._track_ok and est.n_track_turns == 1
+    assert np.hypot(*(out[:2] - true[:2])) < 0.01 and abs(out[2] - true[2]) < np.deg2rad(0.3)
+
+
+def test_the_turn_search_looks_no_further_than_the_robot_can_turn() -> None:
+    """10 ms after the last tracked scan (whose heading the prediction keeps) the robot cannot be
+    60 deg round (at most 3.6 deg at graph.max_turn_rate_deg 360 deg/s), however well the scan
+    fits there: the prediction is kept, as the tracking failed."""
+    est, src, _, predicted = _turned(0.01, 4.0 + 60.0)
+    assert np.isclose(est._turn_limit(), np.deg2rad(3.6))
+    out = est._track(src, predicted, PRED_COV)
+    assert not est._track_ok and est.n_track_turns == 0
+    np.testing.assert_array_equal(out, predicted)
+    # stamps that do not advance tell nothing: every heading, as with the rate check off
+    est._track_dt = 0.0
+    assert est._turn_limit() == np.pi
+    est, src, true, predicted = _turned(0.01, 4.0 + 60.0)
+    est.gc = est.gc.model_copy(update={"max_turn_rate_deg": 0.0})
+    out = est._track(src, predicted, PRED_COV)
+    assert est._track_ok and abs(out[2] - true[2]) < np.deg2rad(0.3)
+
+
+def test_an_odometry_glitch_is_searched_around_the_previous_heading() -> None:
+    """The odometry made up a 60 deg turn 50 ms after the last tracked scan, whose heading was
+    the truth's: the turn search looks around that heading (+-18 deg) and finds the scan there."""
+    est, src, true, predicted = _turned(0.05, 4.0)
+    out = est._track(src, predicted, PRED_COV)
+    assert est._track_ok and est.n_track_turns == 1
+    assert np.hypot(*(out[:2] - true[:2])) < 0.01 and abs(out[2] - true[2]) < np.deg2rad(0.3)

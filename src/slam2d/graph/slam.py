@@ -127,7 +127,10 @@ class _TrackProblem:
     predicted: FloatArray
     pred_cov: FloatArray
     prior: tuple[FloatArray, FloatArray] | None
-    turn_limit: float = np.pi  # the most the robot can have turned since the last tracked scan (rad)
+    # where a turn search is centred (the prediction's position at the previous scan's heading)
+    # and how far it may look: the most the robot can have turned since the last tracked scan
+    turn_center: FloatArray | None = None
+    turn_limit: float = np.pi
 
     def run(self, start: FloatArray, distance: float) -> IcpResult:
         """Point-to-line ICP of the scan on the target from ``start``, pairs within ``distance`` m."""
@@ -145,14 +148,16 @@ class _TrackProblem:
             prior_ratio=g.track_prior_ratio,
         )
 
-    def check(self, res: IcpResult, max_deg: float | None = None) -> Verdict:
-        """Is ``res`` a fit (inliers, residual, correction within ``max_deg``, default
-        ``graph.max_correction_deg``)?"""
+    def check(
+        self, res: IcpResult, max_deg: float | None = None, reference: FloatArray | None = None
+    ) -> Verdict:
+        """Is ``res`` a fit (inliers, residual, correction of ``reference``, default the
+        prediction, within ``max_deg``, default ``graph.max_correction_deg``)?"""
         g = self.slam.gc
         deg = g.max_correction_deg if max_deg is None else max_deg
         return verify(
             res,
-            self.predicted,
+            self.predicted if reference is None else reference,
             g.min_inlier_ratio,
             g.track_max_residual,
             g.max_correction,
@@ -160,18 +165,25 @@ class _TrackProblem:
             require_converged=False,
         )
 
-    def search(self, syaw: float) -> tuple[IcpResult, float]:
-        """A correlative search over the prediction's uncertainty, then ICP from its optimum;
-        returns the result and the search's heading ambiguity (the best score at a heading 10 deg
-        or more from the optimum, over the optimum's: a corridor's axis is no doubt about the
-        heading)."""
+    def turn_reach(self, syaw: float) -> bool:
+        """Whether the turn search reaches headings beyond the prediction's ``syaw`` (rad)."""
+        if self.turn_center is None:
+            return False
+        off = abs(geometry.wrap_angle(float(self.turn_center[2]) - float(self.predicted[2])))
+        return bool(off + self.turn_limit > syaw)
+
+    def search(self, syaw: float, center: FloatArray | None = None) -> tuple[IcpResult, float]:
+        """A correlative search over the prediction's uncertainty (``syaw`` rad either side of
+        ``center``'s heading, default the prediction), then ICP from its optimum; returns the
+        result and the search's heading ambiguity (the best score at a heading 10 deg or more
+        from the optimum, over the optimum's: a corridor's axis is no doubt about the heading)."""
         g = self.slam.gc
         sd = np.sqrt(np.maximum(np.diag(self.pred_cov), 0.0))
         sxy = min(max(g.track_search_xy, 3.0 * float(max(sd[0], sd[1]))), g.max_correction)
         match = correlative_search(
             self.src,
             self.target.points,
-            self.predicted,
+            self.predicted if center is None else center,
             sxy,
             syaw,
             0.05,
@@ -281,7 +293,9 @@ class GraphSlam:
                 [g.track_prior_min_std_xy, g.track_prior_min_std_xy, np.deg2rad(g.track_prior_min_std_deg)]
             )
             prior = (predicted, g.track_point_std**2 * np.linalg.inv(pred_cov + lo**2))
-        p = _TrackProblem(self, src, t, predicted, pred_cov, prior, self._turn_limit())
+        previous = geometry.compose(self._active_world, self._rel)
+        center = np.array([predicted[0], predicted[1], previous[2]])
+        p = _TrackProblem(self, src, t, predicted, pred_cov, prior, center, self._turn_limit())
         res, v = self._track_fit(p)
         if not v.ok:
             self.n_track_fail += 1
@@ -319,14 +333,15 @@ class GraphSlam:
             syaw = min(max(np.deg2rad(g.track_search_deg), sd_yaw), np.deg2rad(g.max_correction_deg))
             res, _ = p.search(syaw)
             v = p.check(res)
-            if not v.ok and g.track_turn_search and p.turn_limit > syaw:
+            if not v.ok and g.track_turn_search and p.turn_center is not None and p.turn_reach(syaw):
                 # The odometry may have missed a turn altogether (a wheel off the floor, a stale
-                # odometry message): every heading the robot can have reached since the last
-                # tracked scan (a scan 10 ms after the last cannot be 50 degrees off, however
-                # well a symmetric room fits it there), accepted only when the fit is good and
-                # no other heading explains the scan nearly as well.
-                res, ambiguity = p.search(p.turn_limit)
-                v = p.check(res, min(180.0, float(np.rad2deg(p.turn_limit)) + 2.0))
+                # odometry message) or made one up (a glitch): every heading the robot can have
+                # reached from the previous scan's since the last tracked scan (10 ms after it
+                # the robot cannot be 50 degrees round, however well a symmetric room fits the
+                # scan there), accepted only when the fit is good and no other heading explains
+                # the scan nearly as well.
+                res, ambiguity = p.search(p.turn_limit, p.turn_center)
+                v = p.check(res, min(180.0, float(np.rad2deg(p.turn_limit)) + 2.0), p.turn_center)
                 if v.ok and (
                     ambiguity > g.track_turn_ambiguity or res.inlier_ratio < g.track_turn_min_inliers
                 ):
