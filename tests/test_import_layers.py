@@ -15,7 +15,7 @@ SRC = Path(__file__).resolve().parents[1] / "src" / "slam2d"
 
 #: lowest first; a package may import its own package and the packages of lower layers only
 LAYERS: list[list[str]] = [
-    ["errors", "geometry", "kernels", "signals", "threads"],
+    ["errors", "geometry", "kernels", "signals", "threads", "timing"],
     ["config"],
     ["types"],
     ["sensors", "motion"],
@@ -28,8 +28,8 @@ LAYERS: list[list[str]] = [
     ["io"],
     ["sim"],
     ["analysis"],
-    ["reporting", "pipeline"],
-    ["remap", "api", "resume", "lifelong"],
+    ["reporting", "pipeline", "report_html", "live_view"],
+    ["remap", "api", "resume", "lifelong", "compare", "viz_commands"],
     ["cli"],
     ["entry"],
 ]

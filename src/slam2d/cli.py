@@ -7,6 +7,7 @@ stderr with exit code 2; Ctrl-C during a run keeps what was done and exits with 
 from __future__ import annotations
 
 import functools
+import shlex
 import signal
 import sys
 import time
@@ -25,6 +26,7 @@ from slam2d import signals
 from slam2d.config import SlamConfig, dump_config, load_config
 from slam2d.errors import ConfigError, InputError, Slam2dError
 from slam2d.estimators import estimator_help
+from slam2d.viz_commands import compare_cmd, report_cmd
 
 app = typer.Typer(
     add_completion=False,
@@ -160,6 +162,7 @@ def _run_frames(
     estimator: Any = None,
     start: int = 0,
     shape: Callable[[Any], Any] | None = None,
+    watch: Any = None,
 ) -> Any:
     """Run the configured estimator (or the resumed ``estimator``, from frame ``start``) with
     progress and checkpoints (after 1 s, then every 30 s or 20 times the last one's cost; with
@@ -171,6 +174,8 @@ def _run_frames(
     from slam2d.reporting import checkpoint_report
 
     est = estimator if estimator is not None else make_estimator(cfg)
+    if watch is not None:
+        watch.attach(est, cfg)
 
     def checkpoint(result: Any, n: int) -> None:
         if saver is not None:
@@ -189,6 +194,7 @@ def _run_frames(
             first_checkpoint_s=1.0,
             checkpoint_share=CHECKPOINT_SHARE,
             keep_on_error=True,
+            on_frame=watch,
         )
     if outcome.result is None:
         assert outcome.error is not None
@@ -312,9 +318,19 @@ def run(
         str | None,
         typer.Option(help="with --continue: where LOG's first scan lies in the old map, x,y,yaw (m, m, rad)"),
     ] = None,
+    view: Annotated[
+        bool, typer.Option(help="show the map, trajectory and scan in a window while mapping")
+    ] = False,
+    record: Annotated[
+        Path | None,
+        typer.Option(help="write a ROS 2 MCAP recording of the run (scans, odometry, tf, map, path)"),
+    ] = None,
 ) -> None:
-    """Run SLAM on a log and write map.png, map.pgm/yaml, trajectory.tum, config.yaml, report.json
-    and state.npz (the estimator's state, to resume or continue from)."""
+    """Run SLAM on a log and write map.png, map.pgm/yaml, trajectory.tum, config.yaml, report.json,
+    report.html and state.npz (the estimator's state, to resume or continue from)."""
+    from slam2d.viz_commands import open_watch
+
+    watch = open_watch(view, record)
     reader = {"laser": laser, "scan_topic": scan_topic, "odom_topic": odom_topic}
     selection: dict[str, Any] = {"reader": reader, "scans": scans, "max_scans": max_scans, "beams": beams}
     plan = _plan_run(
@@ -327,7 +343,7 @@ def run(
     )
     if texture and not plan.data.camera_frames:
         raise InputError(str(log), "no camera frames in the log: --texture needs RGB-D or stereo images")
-    _execute_run(plan, texture)
+    _execute_run(plan, texture, watch)
 
 
 @dataclass
@@ -385,6 +401,10 @@ def _plan_run(
     data, frames = _stream_frames(log, r["reader"], cfg, r["max_scans"], r["beams"], r["scans"])
     plan = _RunPlan(log, out_dir, cfg, selection, data, frames, (rel, tru))
     plan.report = source_report(data, log, r["reader"])
+    plan.report["command_line"] = shlex.join(["slam2d", *sys.argv[1:]])
+    plan.report["references"] = {
+        k: str(v.resolve()) if v else None for k, v in zip(("relations", "truth"), references, strict=True)
+    }
     if resume:
         assert saved is not None
         plan.estimator, plan.start = saved.estimator, _resume_start(saved, frames, out_dir)
@@ -396,20 +416,24 @@ def _plan_run(
     return plan
 
 
-def _execute_run(plan: _RunPlan, texture: bool) -> None:
-    """Run the plan's estimator over its frames and write the final outputs."""
+def _execute_run(plan: _RunPlan, texture: bool, watch: Any = None) -> None:
+    """Run the plan's estimator over its frames and write the final outputs (with ``watch``, a
+    :class:`slam2d.viz_commands.RunWatch`: the live view and the recording too)."""
     from slam2d.io.run_output import write_run
     from slam2d.reporting import failed_report, outcome_report, score
+    from slam2d.viz_commands import finish_watch, write_visuals
 
     cfg, out_dir, start, report = plan.cfg, plan.out_dir, plan.start, plan.report
     saver = _StateSaver(out_dir, cfg, plan.log, plan.frames, plan.selection, plan.state_extra)
     label = f"{cfg.estimator} {plan.log.name}"
     shape = plan.shape
-    outcome, est = _run_frames(cfg, plan.frames, out_dir, report, label, saver, plan.estimator, start, shape)
+    outcome, est = _run_frames(
+        cfg, plan.frames, out_dir, report, label, saver, plan.estimator, start, shape, watch
+    )
     with signals.deferred():  # a second signal must not cut the final write short
         saver(est, start + outcome.processed, outcome.status)
         outcome.result = shape(outcome.result) if shape is not None else outcome.result
-        report.update(outcome_report(outcome))
+        report.update(outcome_report(outcome, est))
         report["processed_scans"] = start + outcome.processed
         report["state_saved"] = saver.failed is None
         metrics: dict[str, Any] = {}
@@ -421,7 +445,9 @@ def _execute_run(plan: _RunPlan, texture: bool) -> None:
         except Slam2dError as exc:
             report = failed_report(report, exc)
             outcome.error = outcome.error or exc
+        finish_watch(watch, outcome.result, report)
         write_run(out_dir, outcome.result, cfg, report)
+        write_visuals(out_dir, plan.data, est)
         if outcome.interrupted or outcome.error is not None:
             signals.ignore()  # the outputs are final: a late signal must not turn the exit into a kill
     rows = [
@@ -701,7 +727,7 @@ def demo(
     with signals.deferred():  # a second signal must not cut the final write short
         saver(est, outcome.processed, outcome.status)
         m = score_simulation(res.trajectory, log.odometry_trajectory(), truth, res.grid, sim.world)
-        report.update(outcome_report(outcome), metrics=m)
+        report.update(outcome_report(outcome, est), metrics=m)
         write_run(out_dir, res, cfg, report)
         if outcome.interrupted:
             signals.ignore()  # the outputs are final: a late signal must not turn the exit into a kill
@@ -823,6 +849,12 @@ def remap(
         )
     _print_table(f"slam2d remap {method}", rows)
     out.print(f"outputs in {summary['out_dir']}")
+
+
+# --- slam2d report, slam2d compare (slam2d.viz_commands) ------------------------------------
+
+app.command("report")(_clean_errors(report_cmd))
+app.command("compare")(_clean_errors(compare_cmd))
 
 
 # --- slam2d localize (Monte Carlo localization in a fixed map) -----------------------------

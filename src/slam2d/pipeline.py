@@ -18,12 +18,14 @@ from slam2d.errors import Slam2dError
 from slam2d.estimator import Estimate, Estimator, SlamResult
 from slam2d.estimators import make_estimator
 from slam2d.threads import choose_threads
+from slam2d.timing import timed, timed_iter
 from slam2d.types import Frame
 
 __all__ = ["RunOutcome", "make_estimator", "run_estimator"]
 
 ProgressFn = Callable[[int, Estimate], None]
 CheckpointFn = Callable[[SlamResult, int], None]
+FrameFn = Callable[[int, Frame, Estimate], None]
 
 
 @dataclass
@@ -39,6 +41,7 @@ class RunOutcome:
     signum: int | None = None
     error: Slam2dError | None = None
     threads: int = 1
+    phase_s: dict[str, float] | None = None
 
     @property
     def scans_per_s(self) -> float:
@@ -60,6 +63,7 @@ def run_estimator(
     first_checkpoint_s: float | None = None,
     keep_on_error: bool = False,
     checkpoint_share: float = 0.0,
+    on_frame: FrameFn | None = None,
 ) -> RunOutcome:
     """Feed ``frames`` to ``estimator`` in order.
 
@@ -75,6 +79,9 @@ def run_estimator(
     current frame and the outcome is marked interrupted. The compiled kernels use the idle cores'
     worth of threads (:func:`slam2d.threads.choose_threads`). With ``keep_on_error`` a
     :class:`Slam2dError` from the estimator ends the loop too and is returned in the outcome.
+    ``on_frame(i, frame, estimate)`` (a live view, a recorder) is called after every frame too.
+    The outcome's ``phase_s`` holds the wall time (s) spent reading frames, in the estimator's
+    updates, in checkpoints, in ``on_frame`` and in the final result.
     """
     threads = choose_threads()
     t0 = time.perf_counter()
@@ -82,13 +89,15 @@ def run_estimator(
     n = 0
     interrupted = False
     error: Slam2dError | None = None
+    phases: dict[str, float] = {"reading": 0.0, "updates": 0.0}
     with signals.deferred() as stop:
         try:
-            for frame in frames:
+            for frame in timed_iter(frames, phases, "reading"):
                 if stop or (max_frames is not None and n >= max_frames):
                     break
                 try:
-                    est = estimator.update(frame)
+                    with timed(phases, "updates"):
+                        est = estimator.update(frame)
                 except Slam2dError as exc:
                     if not keep_on_error:
                         raise
@@ -97,18 +106,23 @@ def run_estimator(
                 n += 1
                 if on_progress is not None:
                     on_progress(n, est)
+                if on_frame is not None:
+                    with timed(phases, "view_and_record"):
+                        on_frame(n, frame, est)
                 if on_checkpoint is not None and checkpoint_s > 0 and time.perf_counter() >= next_ckpt:
                     started = time.perf_counter()
                     on_checkpoint(estimator.snapshot(), n)
                     done = time.perf_counter()
+                    phases["checkpoints"] = phases.get("checkpoints", 0.0) + (done - started)
                     spent = (done - started) / checkpoint_share if checkpoint_share > 0 else 0.0
                     next_ckpt = done + max(checkpoint_s, spent)
         except KeyboardInterrupt:
             interrupted = True
         interrupted = interrupted or bool(stop)
         wall = time.perf_counter() - t0
-        result = _final_result(estimator, n, error)
-    return RunOutcome(result, n, wall, interrupted, stop.signum, error, threads)
+        with timed(phases, "final_result"):
+            result = _final_result(estimator, n, error)
+    return RunOutcome(result, n, wall, interrupted, stop.signum, error, threads, phases)
 
 
 def _final_result(estimator: Estimator, processed: int, error: Slam2dError | None) -> SlamResult | None:

@@ -65,9 +65,12 @@ def checkpoint_report(source: dict[str, Any], processed: int) -> dict[str, Any]:
     return {**source, "status": "running", "complete": False, "processed_scans": processed}
 
 
-def outcome_report(outcome: RunOutcome) -> dict[str, Any]:
+def outcome_report(outcome: RunOutcome, estimator: Any = None) -> dict[str, Any]:
     """Completion and timing of a finished run: ``status`` is ``complete``, ``interrupted``
-    (``stop_signal`` names the signal) or ``failed`` (``error`` says why)."""
+    (``stop_signal`` names the signal) or ``failed`` (``error`` says why); ``phase_s`` the wall
+    time (s) per phase of the pipeline (reading, updates, checkpoints, view_and_record,
+    final_result) and, under ``estimator``, the estimator's own phases where it times them (the
+    graph's tracking, local_registration, loop_closure, optimisation, polish, map_rendering)."""
     from slam2d.signals import signal_name
 
     out: dict[str, Any] = {
@@ -79,6 +82,12 @@ def outcome_report(outcome: RunOutcome) -> dict[str, Any]:
         "scans_per_s": outcome.scans_per_s,
         "threads": outcome.threads,
     }
+    phases: dict[str, Any] = dict(outcome.phase_s or {})
+    own = getattr(estimator, "__dict__", {}).get("phase_s")
+    if isinstance(own, dict) and own:
+        phases["estimator"] = {str(k): float(v) for k, v in own.items()}
+    if phases:
+        out["phase_s"] = phases
     if outcome.interrupted:
         out["stop_signal"] = (
             signal_name(outcome.signum) if outcome.signum is not None else "KeyboardInterrupt"

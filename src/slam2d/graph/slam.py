@@ -43,6 +43,7 @@ from __future__ import annotations
 from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -64,6 +65,7 @@ from slam2d.matching.verify import Verdict, verify
 from slam2d.motion.covariance import RelativePoseAccumulator, compound
 from slam2d.motion.odometry import odometry_pose_covariance
 from slam2d.sensors.preprocess import prepare_scan
+from slam2d.timing import timed
 from slam2d.types import Frame
 
 FloatArray = NDArray[np.float64]
@@ -699,7 +701,8 @@ class GraphSlam:
         if a.index == 0 or len(lm) < MIN_MATCH_POINTS:
             accepted: list[tuple[int, IcpResult]] = []
         else:
-            pose, accepted, reg_cov = self._register_local(lm, pose)
+            with timed(self._phases(), "local_registration"):
+                pose, accepted, reg_cov = self._register_local(lm, pose)
         k = self.graph.add_node(pose)
         assert k == a.index
         self.store.add(lm, pose)
@@ -739,18 +742,21 @@ class GraphSlam:
                 self._chain_pose, self._chain_cov, geometry.between(prev, pose), step_cov
             )
         try_loops = k > 0 and k % g.loop_every == 0 and len(lm) >= MIN_MATCH_POINTS and g.loop_candidates > 0
-        loops = self._close_loops(lm, pose) if try_loops else 0
+        with timed(self._phases(), "loop_closure"):
+            loops = self._close_loops(lm, pose) if try_loops else 0
         # Between loop-closure attempts only the recent maps' poses are read (tracking and
         # local registration look no further back); every pose is read afresh after a closure
         # and before the next attempt.
         full = loops > 0 or (k + 1) % g.loop_every == 0
         window = max(g.track_gap, g.loop_gap) + 1
-        poses = self.graph.update(iterations=2 if loops else 1, recent=None if full else window)
-        if full and g.loop_prune_xy > 0.0 and self._prune_loops(poses, k):
-            poses = self.graph.update()
-        if full and g.loop_check_every > 0 and self._unchecked and k - self._last_check >= g.loop_check_every:
-            poses = self._check_loops(poses)
-            self._last_check = k
+        with timed(self._phases(), "optimisation"):
+            poses = self.graph.update(iterations=2 if loops else 1, recent=None if full else window)
+            if full and g.loop_prune_xy > 0.0 and self._prune_loops(poses, k):
+                poses = self.graph.update()
+            check = g.loop_check_every > 0 and self._unchecked and k - self._last_check >= g.loop_check_every
+            if full and check:
+                poses = self._check_loops(poses)
+                self._last_check = k
         self.store.set_poses(poses)
 
     def _retire_covered(self, lm: LocalMap, accepted: list[tuple[int, IcpResult]]) -> None:
@@ -869,7 +875,9 @@ class GraphSlam:
             else:
                 self._start_active(k_scan, odom)
         else:
-            self._advance(k_scan, self._predict_and_track(frame, odom, src, k_scan))
+            with timed(self._phases(), "tracking"):
+                world = self._predict_and_track(frame, odom, src, k_scan)
+            self._advance(k_scan, world)
         assert self._active is not None
         self._active.cells.add(geometry.transform_points(self._rel, hits))
         if len(self.store) == 0:
@@ -1084,6 +1092,29 @@ class GraphSlam:
         final_loops = 0
         loops_rejected = 0
         if final and self.gc.final_batch and self.graph.n_nodes > 1:
+            node_poses, final_loops, loops_rejected = self._final_solve()
+        nodes = self._node_poses(node_poses)
+        idx = np.array(self._scan_node, dtype=np.int64)
+        rel = np.array(self._scan_rel, dtype=np.float64).reshape(-1, 3)
+        poses = geometry.compose(nodes[idx], rel)
+        n_polished = 0
+        if final and self.gc.polish:
+            with timed(self._phases(), "polish"):
+                poses, n_polished = self._polish(nodes, poses)
+        with timed(self._phases(), "map_rendering"):
+            grid = self._render(poses)
+        if self.gc.relocalize:
+            with timed(self._phases(), "polish"):
+                poses = self._relocalize(grid, poses)
+        stats = self._stats(final_loops, loops_rejected, n_polished)
+        return SlamResult(self._scans.trajectory(poses), grid, stats)
+
+    def _final_solve(self) -> tuple[FloatArray, int, int]:
+        """The final batch solve (with the final loop edges and the GNC pass): the node poses,
+        the final loop edges added and the loop edges GNC rejected."""
+        with timed(self._phases(), "optimisation"):
+            final_loops = 0
+            loops_rejected = 0
             node_poses = self.graph.solve()
             extra = self._final_loop_edges(node_poses) if self.gc.final_loops else []
             final_loops = len(extra)
@@ -1094,16 +1125,31 @@ class GraphSlam:
                 # is solved again without them
                 node_poses, kept = self.graph.solve_gnc(extra, node_poses, self.gc.loop_gnc)
                 loops_rejected = int((~kept).sum())
-        nodes = self._node_poses(node_poses)
-        idx = np.array(self._scan_node, dtype=np.int64)
-        rel = np.array(self._scan_rel, dtype=np.float64).reshape(-1, 3)
-        poses = geometry.compose(nodes[idx], rel)
-        n_polished = 0
-        if final and self.gc.polish:
-            poses, n_polished = self._polish(nodes, poses)
-        grid = self._render(poses)
-        if self.gc.relocalize:
-            poses = self._relocalize(grid, poses)
+        return node_poses, final_loops, loops_rejected
+
+    def _phases(self) -> dict[str, float]:
+        """Wall time (s) per phase so far: tracking, local_registration, loop_closure,
+        optimisation, polish, map_rendering (a state saved before phases were timed has none)."""
+        phases: dict[str, float] = self.__dict__.setdefault("phase_s", {})
+        return phases
+
+    def graph_view(self) -> dict[str, list[int] | list[list[int]]]:
+        """The graph's shape for drawing: ``node_scans`` (the index of each node's first scan
+        in the trajectory; a node's origin is that scan's pose) and ``loops`` (node pairs
+        ``[i, j]`` of the loop-closure edges still in the graph)."""
+        nodes = [int(m.scan_index) for m in self.store.maps]
+        if self._active is not None:
+            nodes.append(int(self._active.scan_index))
+        removed = self.graph.removed
+        loops = [
+            [int(e.i), int(e.j)]
+            for k, e in enumerate(self.graph.edges)
+            if e.kind == "loop" and k not in removed
+        ]
+        return {"node_scans": nodes, "loops": loops}
+
+    def _stats(self, final_loops: int, loops_rejected: int, n_polished: int) -> dict[str, Any]:
+        """The run statistics of a result (counts of edges, closures, tracking outcomes)."""
         stats = {
             "scans": len(self._scans.stamps),
             "skipped_scans": self.n_skipped,
@@ -1136,4 +1182,4 @@ class GraphSlam:
         }
         if self._monitor is not None:
             stats.update(self._monitor.stats())
-        return SlamResult(self._scans.trajectory(poses), grid, stats)
+        return stats

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import os
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -34,7 +35,8 @@ def write_run(
     ``report`` is merged with the estimator statistics and the library versions into report.json.
     The trajectory holds the robot base pose at each processed scan's stamp. report.json is
     written first with ``status: writing`` and again last, so a folder whose writing was cut
-    short (a SIGKILL) says so; temporary files left by such a cut are removed first.
+    short (a SIGKILL) says so; temporary files left by such a cut are removed first. The time
+    (s) the map and trajectory files took goes into report.json's ``phase_s.map_writing``.
     """
     d = Path(out_dir)
     d.mkdir(parents=True, exist_ok=True)
@@ -42,6 +44,7 @@ def write_run(
     full = {**report, "estimator_stats": result.stats, "versions": versions()}
     status = full.get("status")
     write_report(d / "report.json", {**full, "status": "writing", "status_after_writing": status})
+    t0 = time.perf_counter()
     grid = result.grid
     prob = grid.probability_with_unknown()
     write_tum(d / "trajectory.tum", result.trajectory)
@@ -52,6 +55,7 @@ def write_run(
 
         write_tsdf_files(d, result.tsdf)
     atomic_write_text(d / "config.yaml", dump_config(cfg))
+    full["phase_s"] = {**(full.get("phase_s") or {}), "map_writing": time.perf_counter() - t0}
     write_report(d / "report.json", full)
     return d
 
