@@ -75,12 +75,27 @@ def write_run_visuals(
     odometry frame), ``graph.json`` (the graph estimator's node scans and loop edges) and
     ``report.html`` into the run folder ``out_dir``; all atomically. Returns report.html's path."""
     d = Path(out_dir)
-    if odometry is not None and len(odometry):
-        write_tum(d / ODOMETRY_FILE, odometry)
+    if odometry is not None and len(odometry) and (d / "trajectory.tum").is_file():
+        odo = odometry_at(odometry, read_tum(d / "trajectory.tum"))
+        if len(odo):
+            write_tum(d / ODOMETRY_FILE, odo)
     view = getattr(estimator, "graph_view", None)
     if callable(view):
         atomic_write_text(d / GRAPH_FILE, json.dumps(view()) + "\n")
     return build_report(d)
+
+
+def odometry_at(odometry: Trajectory, traj: Trajectory) -> Trajectory:
+    """The odometry poses at the trajectory's stamps (those it has within 0.1 ms)."""
+    if not len(traj):
+        return Trajectory(np.zeros(0), np.zeros((0, 3)))
+    idx = np.clip(np.searchsorted(odometry.stamps, traj.stamps), 0, len(odometry) - 1)
+    left = np.clip(idx - 1, 0, len(odometry) - 1)
+    pick = np.where(
+        np.abs(odometry.stamps[left] - traj.stamps) <= np.abs(odometry.stamps[idx] - traj.stamps), left, idx
+    )
+    ok = np.abs(odometry.stamps[pick] - traj.stamps) <= 1e-4
+    return Trajectory(odometry.stamps[pick[ok]], odometry.poses[pick[ok]])
 
 
 def read_view(run_dir: str | os.PathLike[str]) -> RunView:
