@@ -65,7 +65,9 @@ def _run(log: Path, out: Path, env: dict[str, str]) -> subprocess.CompletedProce
     return subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
 
 
-def test_view_under_xvfb_draws_the_map_and_the_scans(sim_log: Path, xvfb_display: str, tmp_path: Path) -> None:
+def test_view_under_xvfb_draws_the_map_and_the_scans(
+    sim_log: Path, xvfb_display: str, tmp_path: Path
+) -> None:
     env = {k: v for k, v in os.environ.items() if k != "WAYLAND_DISPLAY"}
     env["DISPLAY"] = xvfb_display
     res = _run(sim_log, tmp_path / "out", env)

@@ -65,6 +65,13 @@ def test_message_counts_match_the_run_in_rosbags_and_mcap(recorded: tuple[Path, 
         ch.topic: summary.statistics.channel_message_counts[cid] for cid, ch in summary.channels.items()
     }
     assert by_topic == counts
+    from mcap_ros2.decoder import DecoderFactory  # a second, independent CDR decoder (Foxglove's)
+
+    with mcap.open("rb") as f:
+        decoded = list(make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages())
+    assert len(decoded) == sum(counts.values())
+    last_map = [m for _, ch, _, m in decoded if ch.topic == "/map"][-1]
+    np.testing.assert_array_equal(np.asarray(last_map.data, dtype=np.int8), msgs["/map"][-1].data)
     assert {s.name for s in summary.schemas.values()} >= {
         "sensor_msgs/msg/LaserScan",
         "nav_msgs/msg/OccupancyGrid",
@@ -102,7 +109,7 @@ def test_last_map_is_map_pgm_and_last_path_is_trajectory_tum(recorded: tuple[Pat
 def test_scans_odometry_and_tf_are_the_logs(recorded: tuple[Path, Path, Path]) -> None:
     from slam2d.io.carmen import read_carmen
 
-    sim, out, mcap = recorded
+    sim, _, mcap = recorded
     log = read_carmen(sim / "log.clf")
     msgs = _rosbags_messages(mcap)
     first, scan = log.frames[0], msgs["/scan"][0]
