@@ -711,6 +711,7 @@ def demo(
     from slam2d.reporting import outcome_report, score_simulation, source_report
     from slam2d.sim.simulate import simulate as run_sim
     from slam2d.sim.simulate import write_simulation
+    from slam2d.viz_commands import write_visuals
 
     out_dir = check_out_dir(out_arg)
     cfg = _config(config, set_)
@@ -728,7 +729,10 @@ def demo(
         saver(est, outcome.processed, outcome.status)
         m = score_simulation(res.trajectory, log.odometry_trajectory(), truth, res.grid, sim.world)
         report.update(outcome_report(outcome, est), metrics=m)
+        report["references"] = {"relations": None, "truth": str(paths["truth"].resolve())}
+        report["command_line"] = shlex.join(["slam2d", *sys.argv[1:]])
         write_run(out_dir, res, cfg, report)
+        write_visuals(out_dir, log, est)
         if outcome.interrupted:
             signals.ignore()  # the outputs are final: a late signal must not turn the exit into a kill
     est_ate, odo_ate, ratio = m["ate"], m["ate_odometry"], m["ate_ratio"]

@@ -52,7 +52,9 @@ def open_view(say: Callable[[str], None], fps: float = 4.0) -> LiveView | None:
         plt.show(block=False)
         fig.canvas.flush_events()
     except Exception as exc:  # no X server behind DISPLAY, no Tk: the run goes on
-        say(f"--view: cannot open a window ({' '.join(str(exc).split())}): running without the live view")
+        why = " ".join(str(exc).split())
+        where = os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")
+        say(f"--view: cannot open a window on display {where} ({why}): running without the live view")
         return None
     return LiveView(fig, fps)
 

@@ -142,3 +142,24 @@ def test_bad_record_paths_are_one_line_errors(recorded: tuple[Path, Path, Path],
         line = one_line_error(runner.invoke(app, args))
         assert str(target) in line and words in line, line
     assert not (tmp_path / "o" / "report.json").exists()  # checked before any work
+
+
+def test_an_interrupted_run_leaves_a_complete_recording(
+    recorded: tuple[Path, Path, Path], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from slam2d import pipeline
+    from tests.cli_helpers import failing_after
+
+    monkeypatch.setattr(
+        pipeline, "make_estimator", failing_after(pipeline.make_estimator, 50, KeyboardInterrupt())
+    )
+    sim, _, _ = recorded
+    mcap, out = tmp_path / "cut.mcap", tmp_path / "out"
+    res = runner.invoke(app, ["run", str(sim / "log.clf"), "--out", str(out), "--record", str(mcap)])
+    assert res.exit_code == 130, res.output
+    msgs = _rosbags_messages(mcap)
+    assert len(msgs["/scan"]) == 50 and "/graph" not in msgs  # the stand-in estimator has no graph
+    state, spec = read_ros_map(out / "map.yaml")
+    cells = np.asarray(msgs["/map"][-1].data, dtype=np.int8).reshape(spec.height, spec.width)
+    np.testing.assert_array_equal(cells, np.select([state == 1, state == 0], [100, 0], -1))
+    assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == []  # no temporary bag left
