@@ -160,21 +160,34 @@ def draw_map(ax: Any, state: NDArray[np.int8], spec: GridSpec) -> None:
 
 
 def map_figure(view: RunView) -> str:
-    """The map with the trajectory (red), the odometry (grey, dashed) and, for a graph run, the
-    graph's nodes and loop-closure edges (blue)."""
-    fig, ax = new_figure(8.0, 8.0)
+    """Left: the map with the trajectory (red) and, for a graph run, the graph's nodes and
+    loop-closure edges (blue). Right: the trajectory beside the raw odometry (grey, dashed; the
+    odometry frame, which the estimators start in)."""
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(13.0, 6.5), dpi=100)
+    ax, ax_odo = fig.subplots(1, 2)
+    p = view.folder.trajectory.poses
     if view.state is not None and view.spec is not None:
         draw_map(ax, view.state, view.spec)
-    p = view.folder.trajectory.poses
+    _draw_graph(ax, view.graph, p)
+    ax.plot(p[:, 0], p[:, 1], "-", color="red", lw=0.8, label="trajectory", zorder=3)
+    if view.spec is not None:
+        sp = view.spec
+        ax.set_xlim(sp.origin_x, sp.origin_x + sp.width * sp.resolution)
+        ax.set_ylim(sp.origin_y, sp.origin_y + sp.height * sp.resolution)
+    ax.set_title("map, trajectory and loop closures")
     if view.odometry is not None:
         o = view.odometry.poses
-        ax.plot(o[:, 0], o[:, 1], "--", color="0.45", lw=0.8, label="odometry")
-    ax.plot(p[:, 0], p[:, 1], "-", color="red", lw=1.0, label="trajectory")
-    _draw_graph(ax, view.graph, p)
-    ax.set_aspect("equal")
-    ax.set_xlabel("x (m)")
-    ax.set_ylabel("y (m)")
-    ax.legend(loc="upper right", fontsize=8)
+        ax_odo.plot(o[:, 0], o[:, 1], "--", color="0.45", lw=0.8, label="odometry")
+    ax_odo.plot(p[:, 0], p[:, 1], "-", color="red", lw=0.8, label="trajectory")
+    ax_odo.set_title("trajectory and raw odometry")
+    for a in (ax, ax_odo):
+        a.set_aspect("equal")
+        a.set_xlabel("x (m)")
+        a.set_ylabel("y (m)")
+        a.legend(loc="upper right", fontsize=8)
+    fig.tight_layout()
     return figure_png(fig)
 
 
@@ -185,7 +198,9 @@ def _draw_graph(ax: Any, graph: dict[str, Any] | None, poses: FloatArray) -> Non
     scans = np.asarray(graph.get("node_scans") or [], dtype=np.int64)
     scans = scans[(scans >= 0) & (scans < len(poses))]
     if len(scans):
-        ax.plot(poses[scans, 0], poses[scans, 1], ".", color="tab:blue", ms=2.5, label="graph nodes")
+        ax.plot(
+            poses[scans, 0], poses[scans, 1], ".", color="tab:blue", ms=1.5, label="graph nodes", zorder=2
+        )
     loops = np.asarray(graph.get("loops") or [], dtype=np.int64).reshape(-1, 2)
     all_scans = np.asarray(graph.get("node_scans") or [], dtype=np.int64)
     ok = (loops < len(all_scans)).all(axis=1) if len(loops) else np.zeros(0, dtype=bool)
@@ -195,7 +210,7 @@ def _draw_graph(ax: Any, graph: dict[str, Any] | None, poses: FloatArray) -> Non
         keep = (a < len(poses)) & (b < len(poses))
         xs = np.stack([poses[a[keep], 0], poses[b[keep], 0]])
         ys = np.stack([poses[a[keep], 1], poses[b[keep], 1]])
-        ax.plot(xs, ys, "-", color="tab:blue", lw=0.6, alpha=0.7)
+        ax.plot(xs, ys, "-", color="tab:blue", lw=0.4, alpha=0.35, zorder=2)
         ax.plot([], [], "-", color="tab:blue", lw=0.6, label=f"loop closures ({int(keep.sum())})")
 
 
@@ -243,8 +258,10 @@ def error_figures(errors: dict[str, Any]) -> tuple[str, str]:
     ax.grid(alpha=0.3)
     over_time = figure_png(fig)
     fig, ax = new_figure(8.0, 2.8)
-    ax.hist(errors["e"], bins=60, color="tab:red")
-    ax.set_xlabel(f"{what} (m)")
+    e = np.asarray(errors["e"], dtype=np.float64)
+    top = float(np.percentile(e, 99)) if len(e) else 1.0
+    ax.hist(np.minimum(e, top), bins=60, color="tab:red")
+    ax.set_xlabel(f"{what} (m; the last bin holds the 1 % above {top:.3f} m)")
     ax.set_ylabel("count")
     return over_time, figure_png(fig)
 
