@@ -421,9 +421,10 @@ def _execute_run(plan: _RunPlan, texture: bool, watch: Any = None) -> None:
     :class:`slam2d.viz_commands.RunWatch`: the live view and the recording too)."""
     from slam2d.io.run_output import write_run
     from slam2d.reporting import failed_report, outcome_report, score
-    from slam2d.viz_commands import finish_watch, write_visuals
+    from slam2d.viz_commands import clear_visuals, finish_watch, write_visuals
 
     cfg, out_dir, start, report = plan.cfg, plan.out_dir, plan.start, plan.report
+    clear_visuals(out_dir)
     saver = _StateSaver(out_dir, cfg, plan.log, plan.frames, plan.selection, plan.state_extra)
     label = f"{cfg.estimator} {plan.log.name}"
     shape = plan.shape

@@ -62,7 +62,7 @@ def open_view(say: Callable[[str], None], fps: float = 4.0) -> LiveView | None:
 class LiveView:
     """The window's figure and what it shows; call :meth:`update` after every scan."""
 
-    def __init__(self, fig: Any, fps: float = 4.0, draw_share: float = 0.04, map_share: float = 0.04) -> None:
+    def __init__(self, fig: Any, fps: float = 4.0, draw_share: float = 0.03, map_share: float = 0.03) -> None:
         self.fig = fig
         self.ax = fig.add_subplot(1, 1, 1)
         self.ax.set_aspect("equal")

@@ -15,7 +15,15 @@ import typer
 
 from slam2d.errors import Slam2dError
 
-__all__ = ["RunWatch", "compare_cmd", "finish_watch", "open_watch", "report_cmd", "write_visuals"]
+__all__ = [
+    "RunWatch",
+    "clear_visuals",
+    "compare_cmd",
+    "finish_watch",
+    "open_watch",
+    "report_cmd",
+    "write_visuals",
+]
 
 
 def _say(line: str) -> None:
@@ -99,8 +107,17 @@ def write_visuals(out_dir: Path, data: Any, estimator: Any) -> None:
     try:
         odo = data.odometry_trajectory() if data is not None else None
         write_run_visuals(out_dir, odo, estimator)
-    except (Slam2dError, OSError, ValueError, KeyError) as exc:
-        _say(f"report.html not written: {exc}")
+    except Exception as exc:  # the run's own outputs are complete: a failed page is a note
+        _say(f"report.html not written: {' '.join(str(exc).split())}")
+
+
+def clear_visuals(out_dir: Path) -> None:
+    """Before a run: remove report.html, odometry.tum and graph.json of an earlier run in
+    ``out_dir`` (they are written at the end; a run killed outright must not leave old ones)."""
+    from slam2d.report_html import GRAPH_FILE, ODOMETRY_FILE, REPORT_FILE
+
+    for name in (REPORT_FILE, ODOMETRY_FILE, GRAPH_FILE):
+        (out_dir / name).unlink(missing_ok=True)
 
 
 def report_cmd(
