@@ -7,7 +7,9 @@ Runs ``slam2d run`` on the first ``--max-scans`` scans of the log without and wi
 so that a busy machine slows both alike, each in a fresh child process with one kernel thread.
 The time compared is the run loop's wall time from report.json (``wall_time_s``: reading,
 estimating, the view's drawing or the recording; not the process start or the final writes).
-Prints the median of each and the ratio. Without a ``DISPLAY`` it starts its own Xvfb.
+Prints the median of each, the share of its run loop that the drawing or recording took
+(``phase_s.view_and_record``, measured inside the run, so it holds on a busy machine too) and
+the ratio of the medians (which a busy machine blurs). Without a ``DISPLAY`` it starts its own Xvfb.
 """
 
 from __future__ import annotations
@@ -89,7 +91,8 @@ def main() -> None:
     for mode in modes:
         med = statistics.median(t["wall"] for t in times[mode])
         own = statistics.median(t["view"] for t in times[mode])
-        rows.append([mode, f"{med:.2f}", f"{own:.2f}", f"{med / base:.3f}"])
+        share = statistics.median(t["view"] / t["wall"] for t in times[mode])
+        rows.append([mode, f"{med:.2f}", f"{own:.2f}", f"{100 * share:.1f} %", f"{med / base:.3f}"])
     print(f"\n{args.log}, first {args.max_scans} scans, median of {args.repeats} interleaved runs:\n")
     print(
         markdown_table(

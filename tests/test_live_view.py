@@ -77,6 +77,7 @@ def test_view_under_xvfb_draws_the_map_and_the_scans(
     assert rep["complete"] and rep["processed_scans"] == 150
     assert rep["view"]["frames_drawn"] >= 1 and rep["view"]["maps_drawn"] >= 1
     assert rep["phase_s"]["view_and_record"] > 0
+    assert (tmp_path / "out" / "report.html").stat().st_size > 10_000  # Agg pages after a Tk window
 
 
 def test_without_a_display_the_run_says_so_in_one_line_and_goes_on(
