@@ -84,7 +84,7 @@ class McapRecorder:
     """Writes the recording; ``frame()`` after every scan, ``due()``/``state()`` for the map,
     path and graph, ``close()`` at the end (see the module doc)."""
 
-    def __init__(self, target: Path, graph: bool, period_s: float = 5.0, cost_share: float = 0.05) -> None:
+    def __init__(self, target: Path, graph: bool, period_s: float = 5.0, cost_share: float = 0.03) -> None:
         from rosbags.rosbag2 import StoragePlugin, Writer
         from rosbags.typesys import Stores, get_typestore
 
