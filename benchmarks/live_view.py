@@ -96,7 +96,8 @@ def main() -> None:
     print(f"\n{args.log}, first {args.max_scans} scans, median of {args.repeats} interleaved runs:\n")
     print(
         markdown_table(
-            ["run", "run loop wall time (s)", "of it drawing / recording (s)", "ratio to plain"], rows
+            ["run", "run loop wall time (s)", "of it drawing / recording (s)", "share", "ratio to plain"],
+            rows,
         )
     )
 
