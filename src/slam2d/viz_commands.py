@@ -74,6 +74,13 @@ class RunWatch:
         if self.view is not None:
             self.view.update(frame, est, self.estimator)
 
+    def checkpoint(self, result: Any) -> None:
+        """A checkpoint's snapshot (already paid for): the recording's map, path and graph, when
+        due by log time."""
+        rec = self.recorder
+        if rec is not None and result is not None and rec.due(rec.last_stamp):
+            rec.state(rec.last_stamp, result, self._graph())
+
     def finish(self, result: Any) -> dict[str, Any]:
         """Close the window and the recording (its final map, path and graph from ``result``);
         returns report.json's ``view`` / ``recording`` fields."""

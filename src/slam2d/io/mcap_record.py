@@ -10,9 +10,10 @@ Topics (ROS 2 Humble message definitions, CDR; stamps are the log's times):
 - ``/map`` ``nav_msgs/msg/OccupancyGrid``, ``/trajectory`` ``nav_msgs/msg/Path`` and, for the
   graph estimator, ``/graph`` ``visualization_msgs/msg/MarkerArray`` (nodes, loop edges):
   every ``period_s`` seconds of log time (further apart where taking the estimator's snapshot
-  costs more than ``cost_share`` of the run's wall time), and once more at the end from the
-  final result. So the last ``/map`` is the run's map.pgm cell for cell (row-major from the
-  lower-left cell at ``info.origin``; -1 unknown, 0 free, 100 occupied) and the last
+  costs more than ``cost_share`` of the run's wall time; the run's checkpoints, which take a
+  snapshot anyway, add one each when due), and once more at the end from the final result.
+  So the last ``/map`` is the run's map.pgm cell for cell (row-major from the lower-left cell
+  at ``info.origin``; -1 unknown, 0 free, 100 occupied) and the last
   ``/trajectory`` is trajectory.tum.
 
 The bag is written into a temporary folder beside the target; at the end (also at the end of an
