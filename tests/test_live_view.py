@@ -108,3 +108,44 @@ def test_scan_points_are_placed_in_the_map_frame() -> None:
     est = Estimate(1.0, np.array([1.0, 2.0, np.pi / 2]))
     pts = scan_points_world(frame, est.pose)  # the invalid beams are left out
     np.testing.assert_allclose(pts, [[1.0, 3.5], [-1.0, 2.5]], atol=1e-12)
+
+
+class _Clock:
+    """A stand-in for ``time.perf_counter``: ``step`` seconds pass at every reading."""
+
+    def __init__(self, step: float) -> None:
+        self.t, self.step = 0.0, step
+
+    def __call__(self) -> float:
+        self.t += self.step
+        return self.t
+
+
+def test_the_view_draws_at_most_fps_times_a_second_and_refreshes_the_map(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    from matplotlib.figure import Figure
+
+    from slam2d import live_view
+    from slam2d.config import GridConfig
+    from slam2d.estimator import SlamResult
+    from slam2d.maps.occupancy import OccupancyGrid
+    from slam2d.types import Trajectory
+
+    clock = _Clock(0.005)  # every reading of the clock: 5 ms later
+    monkeypatch.setattr(live_view.time, "perf_counter", clock)
+
+    class Snap:
+        def snapshot(self) -> SlamResult:
+            return SlamResult(Trajectory(np.zeros(1), np.zeros((1, 3))), OccupancyGrid(GridConfig()))
+
+    view = live_view.LiveView(Figure(), fps=4.0)
+    scan = LaserScan(1.0, np.ones(8), np.linspace(-1, 1, 8), 0.1, 10.0)
+    for k in range(1000):  # one clock reading a scan (a few when it draws): about 5 s
+        view.update(Frame(k, scan, np.zeros(3)), Estimate(float(k), np.array([0.01 * k, 0.0, 0.0])), Snap())
+    elapsed = clock.t
+    assert 3.0 < elapsed < 10.0
+    assert 1 <= view.frames_drawn <= 1 + 4.0 * elapsed  # never more than 4 a second
+    assert view.frames_drawn >= 5 and view.maps_drawn >= 1  # and it does draw, map too
+    x, _ = view.path_line.get_data()
+    assert len(x) >= 2
