@@ -30,7 +30,7 @@ LAYERS: list[list[str]] = [
     ["analysis"],
     ["reporting", "pipeline"],
     ["remap", "api", "resume", "lifelong"],
-    ["cli"],
+    ["cli", "sweep"],
     ["entry"],
 ]
 RANK = {name: i for i, layer in enumerate(LAYERS) for name in layer}

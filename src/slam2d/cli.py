@@ -25,6 +25,7 @@ from slam2d import signals
 from slam2d.config import SlamConfig, dump_config, load_config
 from slam2d.errors import ConfigError, InputError, Slam2dError
 from slam2d.estimators import estimator_help
+from slam2d.sweep.commands import register as register_sweep_commands
 
 app = typer.Typer(
     add_completion=False,
@@ -1142,6 +1143,9 @@ def bound(
         ("laser-normalized time", f"{lnt:.4g}" if np.isfinite(lnt) else "inf (no convergence)"),
     ]
     _print_table("slam2d bound", [(escape(k), escape(v)) for k, v in rows])
+
+
+register_sweep_commands(app, _clean_errors)  # slam2d sweep, slam2d benchmark
 
 
 def main() -> None:

@@ -37,3 +37,7 @@ class MapError(Slam2dError):
 
 class SimulationError(Slam2dError):
     """The simulator was asked for something it cannot produce."""
+
+
+class SweepError(Slam2dError):
+    """A sweep or benchmark cannot run as asked (a bad sweep file, a missing log, no backend)."""
