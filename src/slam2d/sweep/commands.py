@@ -92,10 +92,12 @@ def _run(spec: Any, out_dir: Path, backend: Any, label: str) -> Any:
 
 def _backend(local_processes: int, address: str | None, num_cpus: int | None, retries: int) -> Any:
     from slam2d.errors import SweepError
-    from slam2d.sweep.runner import Backend
+    from slam2d.sweep.runner import Backend, import_ray
 
     if local_processes and address:
         raise SweepError("--local-processes and --address exclude each other")
+    if not local_processes:
+        import_ray()  # no Ray: one line before anything starts
     return Backend(processes=local_processes, address=address, num_cpus=num_cpus, retries=retries)
 
 

@@ -25,7 +25,7 @@ from slam2d.sweep.results import read_results, write_outputs, write_results
 from slam2d.sweep.spec import SweepSpec
 from slam2d.sweep.tasks import Task, expand
 
-__all__ = ["WORKER_ENV", "Backend", "SweepOutcome", "run_sweep"]
+__all__ = ["WORKER_ENV", "Backend", "SweepOutcome", "import_ray", "run_sweep"]
 
 WORKER_ENV = ("NUMBA_NUM_THREADS", "SLAM2D_THREADS")
 """Thread settings every worker gets (1 each unless this process's environment sets them): one
@@ -201,7 +201,7 @@ def _run_pool(
 # --- Ray ---------------------------------------------------------------------------------------
 
 
-def _import_ray() -> Any:
+def import_ray() -> Any:
     try:
         import ray
     except ImportError:
@@ -253,7 +253,7 @@ def _run_ray(
     on_row: Callable[[dict[str, Any]], None],
     tick: Callable[[int], None],
 ) -> None:
-    ray = _import_ray()
+    ray = import_ray()
     started = _ray_init(ray, backend)
     try:
         fn = _ray_remote(ray, backend.retries)
