@@ -105,6 +105,10 @@ def benchmark_table(rows: list[dict[str, Any]], spec: SweepSpec, command: str) -
         metric = "relations" if log.relations else "ATE vs reference"
         cells = [_cell([r for r in rows if r["log"] == log.label and r["estimator"] == e]) for e in ests]
         lines.append(f"| {log.label} | {metric} | " + " | ".join(cells) + " |")
+    failed = {(r["log"], r["estimator"]): r.get("error", "") for r in rows if r.get("status") != "ok"}
+    if failed:
+        lines += ["", "Failed runs (the one line `slam2d run` prints):", ""]
+        lines += [f"- {log} `{est}`: {err}" for (log, est), err in sorted(failed.items())]
     return "\n".join(lines) + "\n"
 
 
