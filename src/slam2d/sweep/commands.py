@@ -1,4 +1,4 @@
-"""The ``slam2d sweep`` and ``slam2d benchmark`` commands, registered on the CLI's app by
+"""The ``slam2d sweep``, ``slam2d benchmark`` and ``slam2d tune`` commands, registered on the CLI's app by
 :func:`register` (the heavy modules are imported when a command runs)."""
 
 from __future__ import annotations
@@ -63,17 +63,17 @@ class _SweepProgress:
         self.progress.update(self.task, completed=done, running=running, failed=failed)
 
 
-def _run(spec: Any, out_dir: Path, backend: Any, label: str) -> Any:
+def _run(spec: Any, out_dir: Path, backend: Any, label: str, tasks: Any = None, grid_keys: Any = None) -> Any:
     """Run the sweep with a progress bar; Ctrl-C: one line, results.csv kept, exit 130."""
     from slam2d import signals
     from slam2d.sweep.results import RESULTS, read_results
     from slam2d.sweep.runner import run_sweep
     from slam2d.sweep.tasks import expand
 
-    tasks = expand(spec)
+    tasks = expand(spec) if tasks is None else tasks
     try:
         with _SweepProgress(len({t.key for t in tasks}), label) as prog:
-            outcome = run_sweep(spec, out_dir, backend, prog, tasks)
+            outcome = run_sweep(spec, out_dir, backend, prog, tasks, grid_keys)
     except KeyboardInterrupt as exc:
         signum = getattr(exc, "signum", int(signal.SIGINT))
         done = len(read_results(out_dir))
@@ -191,7 +191,44 @@ def _benchmark_args(data_dir: Path, estimators: str | None, max_scans: int | Non
     return args
 
 
+def tune(
+    tune_file: Annotated[Path, typer.Argument(help="tune file: a sweep file with 'space' instead of 'grid'")],
+    out_dir: Annotated[Path, typer.Option("--out", "-o", help="output folder (tune.md, results.csv, ...)")],
+    trials: Annotated[
+        int | None, typer.Option(min=1, help="random points to draw (default: the file's)")
+    ] = None,
+    address: AddressOpt = None,
+    local_processes: ProcessesOpt = 0,
+    num_cpus: CpusOpt = None,
+    retries: RetriesOpt = 3,
+) -> None:
+    """Random search over a parameter space (seeded) for the lowest worst case, over the file's
+    logs, seeds and perturbations, of the error relative to the defaults; writes tune.md (the
+    trials ranked) beside the sweep's files. Check the winner on held-out logs (docs/sweeps.md)."""
+    from slam2d.io.run_output import check_out_dir
+    from slam2d.sweep.tune import draw_points, load_tune, rank_trials, trial_tasks, tune_markdown, write_tune
+
+    backend = _backend(local_processes, address, num_cpus, retries)
+    spec = load_tune(tune_file)
+    if trials is not None:
+        spec = spec.model_copy(update={"trials": trials})
+    points = draw_points(spec)
+    per_trial = trial_tasks(spec, points, str(tune_file))
+    out = check_out_dir(out_dir)
+    flat = [t for trial in per_trial for t in trial]
+    outcome = _run(spec.sweep, out, backend, f"tune {tune_file.name}", flat, list(spec.space))
+    ranked = rank_trials(points, per_trial, {r["key"]: r for r in outcome.rows})
+    write_tune(out, tune_markdown(points, ranked, list(spec.space)))
+    score, best = ranked[0]
+    typer.echo(
+        f"best: trial {best} {points[best] or '(the defaults)'}, worst ratio to the defaults {score:.4f}"
+    )
+    _check_failures(outcome, out)
+
+
 def register(app: typer.Typer, clean_errors: Callable[[Any], Any]) -> None:
-    """Add ``sweep`` and ``benchmark`` to ``app``, their errors made one line by ``clean_errors``."""
+    """Add ``sweep``, ``benchmark`` and ``tune`` to ``app``, their errors made one line by
+    ``clean_errors``."""
     app.command("sweep")(clean_errors(sweep))
     app.command("benchmark")(clean_errors(benchmark))
+    app.command("tune")(clean_errors(tune))

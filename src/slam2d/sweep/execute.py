@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import os
 import shutil
+import signal
 import socket
 import time
 from pathlib import Path
@@ -110,6 +111,7 @@ def _run_like_cli(task: Task, run_dir: Path) -> str | None:
     refs = (Path(task.relations) if task.relations else None, Path(task.truth) if task.truth else None)
     quiet = cli.console.quiet, cli.out.quiet
     cli.console.quiet = cli.out.quiet = True
+    handlers = _signal_handlers()
     try:
         plan = cli._plan_run(
             Path(task.log),
@@ -128,7 +130,29 @@ def _run_like_cli(task: Task, run_dir: Path) -> str | None:
         return f"{exc.filename or ''}: {exc.strerror or exc}".lstrip(": ")
     finally:
         cli.console.quiet, cli.out.quiet = quiet
+        _restore_signal_handlers(handlers)
     return None
+
+
+def _signal_handlers() -> dict[int, Any]:
+    """The stop signals' handlers of this worker (main thread only; else none)."""
+    import threading
+
+    from slam2d import signals
+
+    if threading.current_thread() is not threading.main_thread():
+        return {}
+    return {s: signal.getsignal(s) for s in signals.STOP_SIGNALS}
+
+
+def _restore_signal_handlers(handlers: dict[int, Any]) -> None:
+    """Undo what the run did to the stop signals (``slam2d run`` ignores them once its outputs
+    are final, as its process exits; a worker goes on to its next task)."""
+    from slam2d import signals
+
+    signals._ignoring[0] = False
+    for s, h in handlers.items():
+        signal.signal(s, h)
 
 
 def _report(run_dir: Path) -> dict[str, Any]:

@@ -93,19 +93,22 @@ def run_sweep(
     backend: Backend,
     progress: Progress | None = None,
     tasks: list[Task] | None = None,
+    grid_keys: list[str] | None = None,
 ) -> SweepOutcome:
     """Run every unfinished task of ``spec`` (or the given ``tasks``) and write results.csv,
-    summary.md and the plots into ``out_root``."""
+    summary.md and the plots into ``out_root`` (``grid_keys``: the parameter columns, default
+    the grid's keys)."""
     tasks = _unique(tasks if tasks is not None else expand(spec))
     out_root.mkdir(parents=True, exist_ok=True)
     previous = {r["key"]: r for r in read_results(out_root)}
     rows: dict[str, dict[str, Any]] = {}
     for t in tasks:
         if t.key in previous and _finished(previous[t.key], out_root):
-            rows[t.key] = previous[t.key]
+            same = {"log": t.label, "estimator": t.estimator, "seed": t.seed, "perturbation": t.perturbation}
+            rows[t.key] = {**previous[t.key], **same, "params": dict(t.params)}
     pending = [t for t in tasks if t.key not in rows]
     outcome = SweepOutcome(skipped=len(rows))
-    grid_keys = list(spec.grid or {})
+    grid_keys = list(spec.grid or {}) if grid_keys is None else grid_keys
     failed = [0]
 
     def on_row(row: dict[str, Any]) -> None:
