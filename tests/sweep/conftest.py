@@ -41,3 +41,16 @@ grid:
 {grid}
 seeds: {seeds}
 {extra}"""
+
+
+def office_yaml(office: Path, grid: str, seeds: str = "[0, 1]") -> str:
+    """A sweep of the simulated office alone (truth): the cheapest real tasks."""
+    return f"""\
+logs:
+  - path: {office / "log.clf"}
+    truth: {office / "truth.tum"}
+    name: office
+grid:
+{grid}
+seeds: {seeds}
+"""

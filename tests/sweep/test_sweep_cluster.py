@@ -14,9 +14,9 @@ from typer.testing import CliRunner
 
 from slam2d.cli import app
 from slam2d.sweep.results import read_results
-from tests.sweep.conftest import sweep_yaml
+from tests.sweep.conftest import office_yaml
 
-pytestmark = pytest.mark.xdist_group("ray")
+pytestmark = pytest.mark.xdist_group("ray-cluster")
 
 runner = CliRunner()
 STORE = 100 * 1024 * 1024
@@ -40,11 +40,11 @@ def cluster() -> Iterator[Cluster]:
 
 
 def test_a_sweep_joins_a_two_node_cluster_and_uses_both_nodes(
-    cluster: Cluster, data_dir: Path, office: Path, tmp_path: Path
+    cluster: Cluster, office: Path, tmp_path: Path
 ) -> None:
     assert not ray.is_initialized()
     f = tmp_path / "sweep.yaml"
-    f.write_text(sweep_yaml(data_dir, office, "  graph.node_distance: [0.25, 0.3]", "[0]"))
+    f.write_text(office_yaml(office, "  graph.node_distance: [0.25, 0.3]"))
     out = tmp_path / "out"
     res = runner.invoke(app, ["sweep", str(f), "--out", str(out), "--address", cluster.address])
     assert res.exit_code == 0, res.output

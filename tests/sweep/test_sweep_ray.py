@@ -25,7 +25,7 @@ from slam2d.sweep.results import read_results
 from slam2d.sweep.runner import Backend, run_sweep
 from slam2d.sweep.spec import load_sweep
 from slam2d.sweep.tasks import expand
-from tests.sweep.conftest import MIT_SCANS, sweep_yaml
+from tests.sweep.conftest import MIT_SCANS, office_yaml, sweep_yaml
 
 pytestmark = pytest.mark.xdist_group("ray")
 
@@ -135,11 +135,9 @@ def test_a_failed_task_is_run_again_on_the_rerun(swept: Path) -> None:
     assert read_results(out)[3]["trans_mean_m"] == victim["trans_mean_m"]
 
 
-def test_a_killed_worker_loses_only_its_task(
-    local_ray: None, data_dir: Path, office: Path, tmp_path: Path
-) -> None:
+def test_a_killed_worker_loses_only_its_task(local_ray: None, office: Path, tmp_path: Path) -> None:
     f = tmp_path / "sweep.yaml"
-    f.write_text(sweep_yaml(data_dir, office, "  graph.node_distance: [0.25, 0.3]", "[0]"))
+    f.write_text(office_yaml(office, "  graph.node_distance: [0.25, 0.3]"))
     spec = load_sweep(f)
     tasks = expand(spec)
     victim = tasks[1]
