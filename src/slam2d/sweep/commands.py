@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import signal
 from collections.abc import Callable
+from contextlib import nullcontext
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -67,12 +68,15 @@ def _run(spec: Any, out_dir: Path, backend: Any, label: str, tasks: Any = None, 
     """Run the sweep with a progress bar; Ctrl-C: one line, results.csv kept, exit 130."""
     from slam2d import signals
     from slam2d.sweep.results import RESULTS, read_results
-    from slam2d.sweep.runner import run_sweep
+    from slam2d.sweep.runner import ray_session, run_sweep
     from slam2d.sweep.tasks import expand
 
     tasks = expand(spec) if tasks is None else tasks
     try:
-        with _SweepProgress(len({t.key for t in tasks}), label) as prog:
+        with (
+            nullcontext() if backend.processes else ray_session(backend),
+            _SweepProgress(len({t.key for t in tasks}), label) as prog,
+        ):
             outcome = run_sweep(spec, out_dir, backend, prog, tasks, grid_keys)
     except KeyboardInterrupt as exc:
         signum = getattr(exc, "signum", int(signal.SIGINT))

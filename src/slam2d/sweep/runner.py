@@ -12,9 +12,11 @@ from __future__ import annotations
 import json
 import logging
 import os
+import socket
 from collections.abc import Callable, Iterator
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -25,7 +27,7 @@ from slam2d.sweep.results import read_results, write_outputs, write_results
 from slam2d.sweep.spec import SweepSpec
 from slam2d.sweep.tasks import Task, expand
 
-__all__ = ["WORKER_ENV", "Backend", "SweepOutcome", "import_ray", "run_sweep"]
+__all__ = ["WORKER_ENV", "Backend", "SweepOutcome", "import_ray", "ray_session", "run_sweep"]
 
 WORKER_ENV = ("NUMBA_NUM_THREADS", "SLAM2D_THREADS")
 """Thread settings every worker gets (1 each unless this process's environment sets them): one
@@ -214,10 +216,37 @@ def import_ray() -> Any:
     return ray
 
 
+def _check_reachable(address: str) -> None:
+    """A ``HOST:PORT`` address must accept a connection (Ray itself retries for minutes)."""
+    host, sep, port = address.rpartition(":")
+    if not sep or not port.isdigit() or "://" in address:
+        return  # auto, ray://..., or a form Ray resolves itself
+    try:
+        with socket.create_connection((host or "127.0.0.1", int(port)), timeout=5.0):
+            pass
+    except OSError as exc:
+        raise SweepError(f"cannot reach the Ray head at {address}: {exc.strerror or exc}") from None
+
+
+@contextmanager
+def ray_session(backend: Backend) -> Iterator[Any]:
+    """Ray for ``backend``: this process's session if it has one, else a new one (a local Ray,
+    or the cluster at ``backend.address``), shut down at the end."""
+    ray = import_ray()
+    started = _ray_init(ray, backend)
+    try:
+        yield ray
+    finally:
+        if started:
+            ray.shutdown()
+
+
 def _ray_init(ray: Any, backend: Backend) -> bool:
     """Start or join Ray unless this process is already connected; True when started here."""
     if ray.is_initialized():
         return False
+    if backend.address:
+        _check_reachable(backend.address)
     kw: dict[str, Any] = {
         "include_dashboard": False,
         "log_to_driver": False,
@@ -230,6 +259,7 @@ def _ray_init(ray: Any, backend: Backend) -> bool:
         kw.update(num_cpus=backend.num_cpus or os.cpu_count() or 1, _node_ip_address="127.0.0.1")
         kw["object_store_memory"] = OBJECT_STORE_MB * 1024 * 1024
     os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
+    os.environ.setdefault("RAY_BACKEND_LOG_LEVEL", "error")
     try:
         ray.init(**kw)
     except (ConnectionError, RuntimeError, ValueError) as exc:
@@ -256,9 +286,7 @@ def _run_ray(
     on_row: Callable[[dict[str, Any]], None],
     tick: Callable[[int], None],
 ) -> None:
-    ray = import_ray()
-    started = _ray_init(ray, backend)
-    try:
+    with ray_session(backend) as ray:
         fn = _ray_remote(ray, backend.retries)
         refs = {fn.remote(t.as_dict(), str(out_root.resolve())): t for t in tasks}
         slots = _ray_slots(ray)
@@ -270,9 +298,6 @@ def _run_ray(
             for ref in refs:
                 ray.cancel(ref, force=True)
             raise
-    finally:
-        if started:
-            ray.shutdown()
 
 
 def _ray_results(
