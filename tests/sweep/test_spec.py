@@ -173,3 +173,18 @@ def test_two_backends_at_once_is_an_error(tmp_path: Path, data_dir: Path) -> Non
         app, ["sweep", str(f), "-o", str(tmp_path / "o"), "--local-processes", "2", "--address", "auto"]
     )
     assert "exclude each other" in one_line_error(res)
+
+
+def test_an_unreachable_ray_head_is_one_line_at_once(data_dir: Path, office: Path, tmp_path: Path) -> None:
+    import socket
+
+    with socket.socket() as s:  # a port that nothing listens on
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    f = tmp_path / "s.yaml"
+    f.write_text(sweep_yaml(data_dir, office, "  graph.node_distance: [0.25]", "[0]"))
+    res = runner.invoke(
+        app, ["sweep", str(f), "--out", str(tmp_path / "out"), "--address", f"127.0.0.1:{port}"]
+    )
+    assert f"cannot reach the Ray head at 127.0.0.1:{port}" in one_line_error(res)
+    assert not (tmp_path / "out" / "results.csv").exists()
