@@ -13,6 +13,7 @@ import json
 import logging
 import os
 import socket
+import time
 from collections.abc import Callable, Iterator
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
@@ -32,6 +33,9 @@ __all__ = ["WORKER_ENV", "Backend", "SweepOutcome", "import_ray", "ray_session",
 WORKER_ENV = ("NUMBA_NUM_THREADS", "SLAM2D_THREADS")
 """Thread settings every worker gets (1 each unless this process's environment sets them): one
 task per core, each single-threaded."""
+
+WRITE_EVERY_S = 1.0
+"""results.csv is rewritten after a finished task at most this often (and always at the end)."""
 
 OBJECT_STORE_MB = 100
 """Object store of a local Ray (tasks pass only small dicts)."""
@@ -112,12 +116,15 @@ def run_sweep(
     outcome = SweepOutcome(skipped=len(rows))
     grid_keys = list(spec.grid or {}) if grid_keys is None else grid_keys
     failed = [0]
+    written = [0.0]
 
     def on_row(row: dict[str, Any]) -> None:
         rows[row["key"]] = row
         failed[0] += row["status"] != "ok"
         outcome.ran += 1
-        write_results(out_root, [rows[t.key] for t in tasks if t.key in rows], grid_keys)
+        if time.monotonic() - written[0] >= WRITE_EVERY_S:  # a long sweep: not a rewrite per task
+            write_results(out_root, [rows[t.key] for t in tasks if t.key in rows], grid_keys)
+            written[0] = time.monotonic()
         if progress is not None:
             progress(len(rows), 0, failed[0])
 
