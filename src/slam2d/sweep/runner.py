@@ -266,7 +266,6 @@ def _ray_init(ray: Any, backend: Backend) -> bool:
         kw.update(num_cpus=backend.num_cpus or os.cpu_count() or 1, _node_ip_address="127.0.0.1")
         kw["object_store_memory"] = OBJECT_STORE_MB * 1024 * 1024
     os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
-    os.environ.setdefault("RAY_BACKEND_LOG_LEVEL", "error")
     try:
         ray.init(**kw)
     except (ConnectionError, RuntimeError, ValueError) as exc:
