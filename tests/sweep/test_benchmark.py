@@ -72,3 +72,14 @@ def test_benchmark_runs_every_estimator_on_every_log_and_writes_the_docs_table(
 def test_a_folder_without_references_is_one_line(tmp_path: Path) -> None:
     res = runner.invoke(app, ["benchmark", str(tmp_path), "--local-processes", "1"])
     assert res.exit_code == 2 and "no log with X.relations or X.ref.tum" in res.output
+
+
+def test_a_docs_file_without_the_markers_gets_the_block_appended(tmp_path: Path) -> None:
+    from slam2d.sweep.benchmark import replace_block
+
+    docs = tmp_path / "b.md"
+    docs.write_text("# B\n\ntext")
+    replace_block(docs, "| t |\n")
+    assert docs.read_text() == f"# B\n\ntext\n{BEGIN}\n| t |\n{END}\n"
+    replace_block(docs, "| u |\n")
+    assert docs.read_text() == f"# B\n\ntext\n{BEGIN}\n| u |\n{END}\n"
