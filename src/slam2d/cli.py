@@ -1145,7 +1145,7 @@ def bound(
     _print_table("slam2d bound", [(escape(k), escape(v)) for k, v in rows])
 
 
-register_sweep_commands(app, _clean_errors)  # slam2d sweep, slam2d benchmark
+register_sweep_commands(app, _clean_errors)  # slam2d sweep, benchmark, tune (slam2d.sweep)
 
 
 def main() -> None:
