@@ -30,7 +30,7 @@ LAYERS: list[list[str]] = [
     ["analysis"],
     ["reporting", "pipeline", "report_html", "live_view"],
     ["remap", "api", "resume", "lifelong", "compare", "viz_commands"],
-    ["cli"],
+    ["cli", "sweep"],
     ["entry"],
 ]
 RANK = {name: i for i, layer in enumerate(LAYERS) for name in layer}

@@ -26,6 +26,7 @@ from slam2d import signals
 from slam2d.config import SlamConfig, dump_config, load_config
 from slam2d.errors import ConfigError, InputError, Slam2dError
 from slam2d.estimators import estimator_help
+from slam2d.sweep.commands import register as register_sweep_commands
 from slam2d.viz_commands import compare_cmd, report_cmd
 
 app = typer.Typer(
@@ -1185,6 +1186,9 @@ def bound(
         ("laser-normalized time", f"{lnt:.4g}" if np.isfinite(lnt) else "inf (no convergence)"),
     ]
     _print_table("slam2d bound", [(escape(k), escape(v)) for k, v in rows])
+
+
+register_sweep_commands(app, _clean_errors)  # slam2d sweep, benchmark, tune (slam2d.sweep)
 
 
 def main() -> None:
