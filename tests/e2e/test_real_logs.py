@@ -27,8 +27,8 @@ def _run(data_dir: Path, log: str, rel: str, out: Path, extra: list[str] | None 
 
 
 # Issue 12: a whole-log figure must not hinge on the seed or on the last bits of the ranges (another
-# CPU's rounding): the four perturbations of benchmarks/robustness.py (seed 0; seeds 1 and 2 with a
-# seeded 1 mm range jitter; the log started 7 scans late).
+# CPU's rounding): the five perturbations of benchmarks/robustness.py (seed 0; seeds 1 and 2 with a
+# seeded 1 mm range jitter; the log started 7 scans late; seed 13 with a 1 nm jitter).
 
 
 @pytest.mark.slow
@@ -94,7 +94,7 @@ def test_graph_intel_relations(data_dir: Path, tmp_path: Path) -> None:
     m = report["metrics"]["relations"]
     assert m["n"] == 2984 and report["processed_scans"] == 13631
     # Issue 12's bar: 0.022 m / 0.45 deg on the worst perturbation (Cartographer 0.0229 m / 0.453
-    # deg). Measured 0.0180 m / 0.267 deg here, worst of four perturbations 0.0187 m / 0.267 deg
-    # (benchmarks/robustness.py); 2 mm of room for another CPU's rounding.
+    # deg). Measured 0.0178 m / 0.265 deg here, worst of the five perturbations 0.0199 m / 0.271
+    # deg (benchmarks/robustness.py; before the turn-rate bound the nano one gave 0.645 m).
     assert m["trans_mean_m"] <= 0.022
     assert m["rot_mean_deg"] <= 0.45

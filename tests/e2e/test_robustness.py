@@ -44,13 +44,13 @@ def test_default_command_on_mit_csail(data_dir: Path, tmp_path: Path, perturbati
     assert m["n"] >= 1150
     # Issue 12's bar is 0.028 m / 0.45 deg on the worst perturbation (Cartographer 0.0319 m).
     # Measured (benchmarks/robustness.py, docs/benchmarks.md): base 0.0269, seed1 0.0276, seed2
-    # 0.0269, late 0.0277 m; at most 0.360 deg. 2 mm of room for another CPU's rounding.
+    # 0.0269, late 0.0277, nano 0.0275 m; at most 0.402 deg. 2 mm of room for another CPU's rounding.
     assert m["trans_mean_m"] <= 0.030
     assert m["rot_mean_deg"] <= 0.45
 
 
 # Issue 12's bar: aligned ATE RMSE <= 0.5 m against the reference on acapulco and fhw (seattle
-# held to the same). Measured worst of the four: 0.342, 0.164 and 0.038 m (odometry 1.23, 26.2
+# held to the same). Measured worst of the five: 0.342, 0.192 and 0.039 m (odometry 1.23, 26.2
 # and 2.72 m).
 KEYFRAME_BOUNDS = {"acapulco": 0.5, "fhw": 0.5, "seattle": 0.5}
 
