@@ -183,8 +183,6 @@ def _run_frames(
             saver(est, start + n, "running")
         result = shape(result) if shape is not None else result
         write_run(out_dir, result, cfg, checkpoint_report(report, start + n))
-        if watch is not None:
-            watch.checkpoint(result)
 
     with _Progress(len(frames), label) as prog:
         prog(start, None)

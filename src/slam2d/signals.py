@@ -17,7 +17,17 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any
 
-__all__ = ["STOP_SIGNALS", "StopFlag", "Stopped", "deferred", "exit_code", "ignore", "install", "signal_name"]
+__all__ = [
+    "STOP_SIGNALS",
+    "StopFlag",
+    "Stopped",
+    "deferred",
+    "exit_code",
+    "ignore",
+    "install",
+    "restore",
+    "signal_name",
+]
 
 STOP_SIGNALS: tuple[int, ...] = tuple(
     int(s) for s in (signal.SIGINT, getattr(signal, "SIGTERM", None), getattr(signal, "SIGHUP", None)) if s
@@ -86,6 +96,15 @@ def ignore() -> None:
         _ignoring[0] = True
         for s in STOP_SIGNALS:
             signal.signal(s, signal.SIG_IGN)
+
+
+def restore(handlers: dict[int, Any]) -> None:
+    """Undo :func:`ignore` and put the stop signals' ``handlers`` (as ``signal.getsignal`` gave
+    them) back: for a process that goes on after a run's outputs were final (a sweep worker)."""
+    _ignoring[0] = False
+    if _main_thread():
+        for s, h in handlers.items():
+            signal.signal(s, h)
 
 
 @contextmanager

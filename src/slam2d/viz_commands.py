@@ -7,13 +7,10 @@ pipeline's per-frame callback, :func:`finish_watch` and :func:`write_visuals` at
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
 from typing import Annotated, Any
 
 import typer
-
-from slam2d.errors import Slam2dError
 
 __all__ = [
     "RunWatch",
@@ -53,7 +50,12 @@ class RunWatch:
         if self.record is not None:
             from slam2d.io.mcap_record import McapRecorder
 
-            self.recorder = McapRecorder(self.record, graph=callable(getattr(estimator, "graph_view", None)))
+            self.recorder = McapRecorder(
+                self.record,
+                graph=callable(getattr(estimator, "graph_view", None)),
+                grid=cfg.grid,
+                laser=cfg.laser,
+            )
 
     def _graph(self) -> dict[str, Any] | None:
         fn = getattr(self.estimator, "graph_view", None)
@@ -64,22 +66,9 @@ class RunWatch:
         if rec is not None:
             rec.frame(frame, est.pose)
             if rec.due(frame.stamp):
-                started = time.perf_counter()
-                try:
-                    snap = self.estimator.snapshot()
-                except Slam2dError:
-                    snap = None
-                if snap is not None:
-                    rec.state(frame.stamp, snap, self._graph(), time.perf_counter() - started)
+                rec.live_state(frame.stamp, self._graph())
         if self.view is not None:
             self.view.update(frame, est, self.estimator)
-
-    def checkpoint(self, result: Any) -> None:
-        """A checkpoint's snapshot (already paid for): the recording's map, path and graph, when
-        due by log time."""
-        rec = self.recorder
-        if rec is not None and result is not None and rec.due(rec.last_stamp):
-            rec.state(rec.last_stamp, result, self._graph())
 
     def finish(self, result: Any) -> dict[str, Any]:
         """Close the window and the recording (its final map, path and graph from ``result``);

@@ -106,6 +106,31 @@ def test_last_map_is_map_pgm_and_last_path_is_trajectory_tum(recorded: tuple[Pat
     np.testing.assert_allclose(dyaw, 0.0, atol=1e-6)
 
 
+def test_the_map_grows_every_five_seconds_of_log_time(recorded: tuple[Path, Path, Path]) -> None:
+    """Before the final map, the recording holds the map as it grows: one every 5 s of log time
+    (the writes are cheap, so the cost rule does not space them out on so small a map), each
+    knowing at least the cells of the one before, with the path so far (thinned, ending at that
+    moment's pose)."""
+    _, _, mcap = recorded
+    msgs = _rosbags_messages(mcap)
+
+    def stamp(m: Any) -> float:
+        return float(m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec)
+
+    maps, paths = msgs["/map"][:-1], msgs["/trajectory"][:-1]
+    scans = [stamp(m) for m in msgs["/scan"]]
+    assert len(maps) >= int((scans[-1] - scans[0]) // 5.0) >= 3
+    gaps = np.diff([stamp(m) for m in maps])
+    assert np.all(gaps >= 5.0 - 1e-6)
+    known = [int((np.asarray(m.data) != -1).sum()) for m in maps]
+    assert known == sorted(known) and known[-1] > known[0] > 0
+    assert (np.asarray(maps[0].data) == 100).sum() > 10
+    for k, path in enumerate(paths):  # the first at the first scan: its one pose
+        assert len(path.poses) >= min(k + 1, 2)
+        assert stamp(path.poses[-1]) == pytest.approx(stamp(path), abs=1e-6)
+    assert len(paths[-1].poses) < sum(1 for s in scans if s <= stamp(paths[-1]) + 1e-6)  # thinned
+
+
 def test_scans_odometry_and_tf_are_the_logs(recorded: tuple[Path, Path, Path]) -> None:
     from slam2d.io.carmen import read_carmen
 

@@ -9,12 +9,17 @@ Topics (ROS 2 Humble message definitions, CDR; stamps are the log's times):
   mounting) once;
 - ``/map`` ``nav_msgs/msg/OccupancyGrid``, ``/trajectory`` ``nav_msgs/msg/Path`` and, for the
   graph estimator, ``/graph`` ``visualization_msgs/msg/MarkerArray`` (nodes, loop edges):
-  every ``period_s`` seconds of log time (further apart where taking the estimator's snapshot
-  costs more than ``cost_share`` of the run's wall time; the run's checkpoints, which take a
-  snapshot anyway, add one each when due), and once more at the end from the final result.
-  So the last ``/map`` is the run's map.pgm cell for cell (row-major from the lower-left cell
-  at ``info.origin``; -1 unknown, 0 free, 100 occupied) and the last
-  ``/trajectory`` is trajectory.tum.
+  every ``period_s`` seconds of log time (5 s, as slam_toolbox and GMapping publish their maps;
+  further apart only where writing them costs more than ``cost_share`` of the run's wall time)
+  the map as it grows: a log-odds grid into which every scan is ray-cast at the estimator's pose
+  of the moment (what the robot believed then, before later loop closures moved it), the path
+  of those poses (one pose per 10 cm or 5 deg) and the graph drawn on them; and once more at
+  the end from the final result. So the last ``/map`` is the run's map.pgm cell for cell
+  (row-major from the lower-left cell at ``info.origin``; -1 unknown, 0 free, 100 occupied)
+  and the last ``/trajectory`` is trajectory.tum.
+
+Chunks are zstd-compressed (MCAP's own chunk compression, which Foxglove, ``ros2 bag`` and the
+``mcap`` package read): occupancy grids shrink about twentyfold.
 
 The bag is written into a temporary folder beside the target; at the end (also at the end of an
 interrupted or failed run) the writer is closed and its single ``.mcap`` file is renamed onto the
@@ -36,8 +41,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from slam2d import geometry
+from slam2d.config import GridConfig, LaserConfig
 from slam2d.errors import InputError
 from slam2d.maps.grid import GridSpec, to_three_state
+from slam2d.maps.occupancy import OccupancyGrid
+from slam2d.sensors.preprocess import prepare_scan
 from slam2d.types import Frame, Trajectory
 
 __all__ = ["TOPICS", "McapRecorder", "check_record_target", "occupancy_values"]
@@ -81,12 +89,24 @@ def occupancy_values(prob: Any) -> NDArray[np.int8]:
     return out
 
 
+PATH_STEP_XY, PATH_STEP_YAW = 0.1, float(np.deg2rad(5.0))
+"""The growing path keeps a pose this far (m) or this much turned (rad) from the last it kept."""
+
+
 class McapRecorder:
     """Writes the recording; ``frame()`` after every scan, ``due()``/``state()`` for the map,
     path and graph, ``close()`` at the end (see the module doc)."""
 
-    def __init__(self, target: Path, graph: bool, period_s: float = 5.0, cost_share: float = 0.03) -> None:
-        from rosbags.rosbag2 import StoragePlugin, Writer
+    def __init__(
+        self,
+        target: Path,
+        graph: bool,
+        period_s: float = 5.0,
+        cost_share: float = 0.03,
+        grid: GridConfig | None = None,
+        laser: LaserConfig | None = None,
+    ) -> None:
+        from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer
         from rosbags.typesys import Stores, get_typestore
 
         self.target = check_record_target(target)
@@ -100,7 +120,16 @@ class McapRecorder:
             shutil.rmtree(stale, ignore_errors=True)
         self.tmp = Path(tempfile.mkdtemp(prefix=f".{self.target.name}.", suffix=".tmp", dir=parent))
         self.writer = Writer(self.tmp / "bag", version=8, storage_plugin=StoragePlugin.MCAP)
+        self.writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
         self.writer.open()
+        # the map as it grows and the poses it was drawn from (m, rad; map frame)
+        self.grid_cfg = grid if grid is not None else GridConfig()
+        self.live: OccupancyGrid | None = None  # started around the first pose
+        self.laser = laser if laser is not None else LaserConfig()  # the returns the maps use
+        self.live_stamps: list[float] = []
+        self.live_poses: list[tuple[float, float, float]] = []
+        self.path_stamps: list[float] = []  # the thinned path (PATH_STEP_XY / PATH_STEP_YAW)
+        self.path_poses: list[tuple[float, float, float]] = []
         self.conns = {t: self.writer.add_connection(t, TOPICS[t], typestore=self.ts) for t in self.counts}
         self.next_state = -np.inf  # log time (s) of the next map/path/graph message
         self.not_before = 0.0  # wall time before which no snapshot is taken (cost share)
@@ -191,6 +220,48 @@ class McapRecorder:
         )
         self._write("/tf", tf, stamp)
         self.last_stamp = stamp
+        base = np.asarray(T_map_base, dtype=np.float64)
+        if self.live is None:
+            self.live = OccupancyGrid(self.grid_cfg, center=(float(base[0]), float(base[1])))
+        pts, hits = prepare_scan(scan, self.laser).all_points()
+        if len(pts):
+            self.live.integrate_scan(base, scan.T_robot_laser, pts, hits)
+        p = (float(base[0]), float(base[1]), float(base[2]))
+        self.live_stamps.append(stamp)
+        self.live_poses.append(p)
+        if self.path_poses:
+            q = self.path_poses[-1]
+            far = (p[0] - q[0]) ** 2 + (p[1] - q[1]) ** 2 >= PATH_STEP_XY**2
+            if not far and abs(float(geometry.wrap_angle(p[2] - q[2]))) < PATH_STEP_YAW:
+                return
+        self.path_stamps.append(stamp)
+        self.path_poses.append(p)
+
+    def live_state(self, stamp: float, graph: dict[str, Any] | None) -> None:
+        """Write the map as it grows, the path of the poses so far (thinned to one per
+        :data:`PATH_STEP_XY` / :data:`PATH_STEP_YAW`, the last one always) and the graph on them,
+        at log time ``stamp`` (s)."""
+        if self.live is None:
+            return
+        started = time.perf_counter()
+        self._write_map(stamp, self.live)
+        path_stamps, path_poses = list(self.path_stamps), list(self.path_poses)
+        if self.live_stamps and path_stamps[-1] != self.live_stamps[-1]:
+            path_stamps.append(self.live_stamps[-1])
+            path_poses.append(self.live_poses[-1])
+        path = Trajectory(np.asarray(path_stamps, dtype=np.float64), np.asarray(path_poses).reshape(-1, 3))
+        self._write_path(stamp, path)
+        if "/graph" in self.counts:
+            poses = np.asarray(self.live_poses, dtype=np.float64).reshape(-1, 3)
+            self._write_graph(stamp, Trajectory(np.asarray(self.live_stamps), poses), graph)
+        # the first write pays for building the message serialisers: it spaces nothing out
+        self._space(stamp, time.perf_counter() - started if self.counts["/map"] > 1 else 0.0)
+
+    def _space(self, stamp: float, spent: float) -> None:
+        """The next map, path and graph: ``period_s`` of log time after ``stamp``, and no sooner
+        than ``spent`` (s, what these took) allows within ``cost_share`` of the wall time."""
+        self.next_state = stamp + self.period_s
+        self.not_before = time.perf_counter() + (spent / self.cost_share if self.cost_share > 0 else 0.0)
 
     def due(self, stamp: float) -> bool:
         """Whether the map, path and graph are due at log time ``stamp`` (s)."""
@@ -204,9 +275,7 @@ class McapRecorder:
         self._write_path(stamp, result.trajectory)
         if "/graph" in self.counts:
             self._write_graph(stamp, result.trajectory, graph)
-        spent = cost_s + time.perf_counter() - started
-        self.next_state = stamp + self.period_s
-        self.not_before = time.perf_counter() + (spent / self.cost_share if self.cost_share > 0 else 0.0)
+        self._space(stamp, cost_s + time.perf_counter() - started)
 
     def _write_map(self, stamp: float, grid: Any) -> None:
         t = self.ts.types

@@ -150,9 +150,7 @@ def _restore_signal_handlers(handlers: dict[int, Any]) -> None:
     are final, as its process exits; a worker goes on to its next task)."""
     from slam2d import signals
 
-    signals._ignoring[0] = False
-    for s, h in handlers.items():
-        signal.signal(s, h)
+    signals.restore(handlers)
 
 
 def _report(run_dir: Path) -> dict[str, Any]:
