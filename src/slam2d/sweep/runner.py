@@ -186,8 +186,12 @@ def _run_pool(
     import multiprocessing
 
     ctx = multiprocessing.get_context("spawn")
-    pool = ProcessPoolExecutor(
-        backend.processes, mp_context=ctx, initializer=_pool_init, initargs=(_worker_env(),)
+    pool = ProcessPoolExecutor(  # one process per task, as on Ray (max_calls=1 there)
+        backend.processes,
+        mp_context=ctx,
+        initializer=_pool_init,
+        initargs=(_worker_env(),),
+        max_tasks_per_child=1,
     )
     futures: dict[Future[dict[str, Any]], Task] = {
         pool.submit(_pool_task, t.as_dict(), str(out_root)): t for t in tasks
@@ -278,7 +282,10 @@ def _ray_remote(ray: Any, retries: int) -> Any:
     def sweep_task(task: dict[str, Any], out_root: str) -> dict[str, Any]:
         return run_task(Task.from_dict(task), out_root)
 
-    return ray.remote(max_retries=retries, num_cpus=1, scheduling_strategy="SPREAD")(sweep_task)
+    # max_calls=1: a fresh worker process per task, so that a task's peak memory is its own (a
+    # long-lived worker keeps the heap and the compiled kernels of the tasks before it: the
+    # peaks crept from 0.9 to 1.9 GB over one benchmark) and a task cannot leak into the next
+    return ray.remote(max_retries=retries, num_cpus=1, scheduling_strategy="SPREAD", max_calls=1)(sweep_task)
 
 
 def _ray_slots(ray: Any) -> int:
