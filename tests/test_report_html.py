@@ -180,3 +180,19 @@ def test_compare_runs_of_one_log_and_warns_about_another(intel_run: Path, tmp_pa
     assert "not of" in res.output and "not comparable" in res.output
     line = one_line_error(runner.invoke(app, ["compare", str(intel_run), str(tmp_path / "nope")]))
     assert "no such run folder" in line
+
+
+def test_a_large_map_is_pooled_keeping_its_walls() -> None:
+    """A map larger than the page shows is pooled before drawing (memory: matplotlib copies every
+    drawn cell as float RGBA); a wall one cell thick survives, free beats unknown."""
+    from slam2d.report_html import MAP_PIXELS, pool_map
+
+    state = np.full((3000, 4001), -1, dtype=np.int8)
+    state[100:2900, 100:3900] = 0
+    state[1500, 100:3900] = 1  # a one-cell wall
+    pooled, b = pool_map(state)
+    assert b == 3 and max(pooled.shape) <= MAP_PIXELS and pooled.shape == (1000, 1334)
+    assert (pooled[500] == 1).sum() >= 1260 and (pooled == 1).sum() == (pooled[500] == 1).sum()
+    assert pooled[10, 10] == -1 and pooled[200, 200] == 0
+    small = np.zeros((50, 60), dtype=np.int8)
+    assert pool_map(small)[1] == 1 and pool_map(small)[0] is small

@@ -93,7 +93,7 @@ class LiveView:
         self.next_draw = done + max(self.min_dt, (done - started) / self.draw_share)
 
     def _refresh_map(self, estimator: Any) -> None:
-        from slam2d.report_html import map_rgb
+        from slam2d.report_html import map_rgb, pool_map
 
         started = time.perf_counter()
         try:
@@ -104,9 +104,10 @@ class LiveView:
         from slam2d.maps.grid import to_three_state
 
         spec = snap.grid.spec
-        rgb = map_rgb(to_three_state(snap.grid.probability_with_unknown()))
-        x0, y0 = spec.origin_x, spec.origin_y
-        extent = (x0, x0 + spec.width * spec.resolution, y0, y0 + spec.height * spec.resolution)
+        pooled, b = pool_map(to_three_state(snap.grid.probability_with_unknown()))
+        rgb = map_rgb(pooled)
+        x0, y0, size = spec.origin_x, spec.origin_y, b * spec.resolution
+        extent = (x0, x0 + pooled.shape[1] * size, y0, y0 + pooled.shape[0] * size)
         if self.image is None:
             self.image = self.ax.imshow(rgb, origin="lower", extent=extent, interpolation="nearest", zorder=0)
         else:

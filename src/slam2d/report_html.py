@@ -152,11 +152,39 @@ def map_rgb(state: NDArray[np.int8]) -> NDArray[np.uint8]:
     return rgb
 
 
+MAP_PIXELS = 1600
+"""The map image of a figure is at most this many cells along its longer side (more than the
+figure shows): a larger map is pooled first, so that drawing it does not cost matplotlib's
+float RGBA copy of every cell (an 80 m-range keyframe log's map has 11 million cells: 470 MB)."""
+
+
+def pool_map(state: NDArray[np.int8], most: int = MAP_PIXELS) -> tuple[NDArray[np.int8], int]:
+    """``state`` ``[iy, ix]`` (-1 unknown, 0 free, 1 occupied) pooled over blocks of ``b x b``
+    cells so that no side exceeds ``most``: a block is occupied if any of its cells is, else
+    free if any is, else unknown (a wall one cell thick stays visible). Returns it and ``b``."""
+    h, w = state.shape
+    b = max(1, -(-max(h, w) // most))
+    if b == 1:
+        return state, 1
+    ph, pw = -(-h // b) * b, -(-w // b) * b
+    padded = np.full((ph, pw), -1, dtype=np.int8)
+    padded[:h, :w] = state
+    blocks = padded.reshape(ph // b, b, pw // b, b)
+    pooled = np.where(
+        (blocks == 1).any(axis=(1, 3)),
+        np.int8(1),
+        np.where((blocks == 0).any(axis=(1, 3)), np.int8(0), np.int8(-1)),
+    ).astype(np.int8)
+    return pooled, b
+
+
 def draw_map(ax: Any, state: NDArray[np.int8], spec: GridSpec) -> None:
-    """The map in world coordinates (m, +y up) on ``ax``."""
+    """The map in world coordinates (m, +y up) on ``ax`` (pooled to :data:`MAP_PIXELS`)."""
+    pooled, b = pool_map(state)
     x0, y0 = spec.origin_x, spec.origin_y
-    extent = (x0, x0 + spec.width * spec.resolution, y0, y0 + spec.height * spec.resolution)
-    ax.imshow(map_rgb(state), origin="lower", extent=extent, interpolation="nearest")
+    size = b * spec.resolution
+    extent = (x0, x0 + pooled.shape[1] * size, y0, y0 + pooled.shape[0] * size)
+    ax.imshow(map_rgb(pooled), origin="lower", extent=extent, interpolation="nearest")
 
 
 def map_figure(view: RunView) -> str:
