@@ -267,15 +267,13 @@ class McapRecorder:
         """Whether the map, path and graph are due at log time ``stamp`` (s)."""
         return stamp >= self.next_state and time.perf_counter() >= self.not_before
 
-    def state(self, stamp: float, result: Any, graph: dict[str, Any] | None, cost_s: float = 0.0) -> None:
-        """Write the map, path and graph of ``result`` (a SlamResult) at log time ``stamp``;
-        ``cost_s``: the wall time the result took, which spaces the next one out."""
-        started = time.perf_counter()
+    def _final_state(self, stamp: float, result: Any, graph: dict[str, Any] | None) -> None:
+        """Write the map, path and graph of the run's final ``result`` (a SlamResult) at log
+        time ``stamp`` (the last of the recording: nothing is spaced out after it)."""
         self._write_map(stamp, result.grid)
         self._write_path(stamp, result.trajectory)
         if "/graph" in self.counts:
             self._write_graph(stamp, result.trajectory, graph)
-        self._space(stamp, cost_s + time.perf_counter() - started)
 
     def _write_map(self, stamp: float, grid: Any) -> None:
         t = self.ts.types
@@ -368,7 +366,7 @@ class McapRecorder:
         try:
             if result is not None and len(result.trajectory):
                 stamp = max(self.last_stamp, float(result.trajectory.stamps[-1]))
-                self.state(stamp, result, graph)
+                self._final_state(stamp, result, graph)
         finally:
             self.closed = True
             self.writer.close()
